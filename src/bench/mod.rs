@@ -1,0 +1,3 @@
+//! Benchmarks that write CSV (never timed assertions in tests).
+
+pub mod speed;

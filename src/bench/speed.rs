@@ -1,0 +1,156 @@
+//! `springbead bench speed`: milliseconds per full step and per stage against bead count.
+//!
+//! Each size is built from the bunny scene with the requested bead count (20 connections),
+//! warmed up, then timed over `repeats` runs of `steps` steps; the CSV has the median, min
+//! and max of the per-step time of each run.
+
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::Context as _;
+
+use crate::scene::registry;
+use crate::sim::{IntegratorKind, Params, Simulation, cpu::StageTimes};
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct SpeedConfig {
+    pub sizes: Vec<u32>,
+    pub connections: u32,
+    pub steps: u64,
+    pub repeats: usize,
+    pub warmup: u64,
+    pub integrators: Vec<IntegratorKind>,
+}
+
+impl Default for SpeedConfig {
+    fn default() -> Self {
+        Self {
+            sizes: vec![20_000, 100_000, 1_000_000],
+            connections: 20,
+            steps: 20,
+            repeats: 5,
+            warmup: 5,
+            integrators: IntegratorKind::ALL.to_vec(),
+        }
+    }
+}
+
+/// One line of `speed.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpeedRow {
+    pub backend: &'static str,
+    pub integrator: IntegratorKind,
+    pub beads: usize,
+    pub connections: u32,
+    pub stage: &'static str,
+    pub ms_median: f64,
+    pub ms_min: f64,
+    pub ms_max: f64,
+}
+
+impl SpeedRow {
+    pub fn ns_per_bead_step(&self) -> f64 {
+        self.ms_median * 1e6 / self.beads as f64
+    }
+}
+
+/// A stage's name and how to read its time.
+type StageColumn = (&'static str, fn(&StageTimes) -> f64);
+
+const STAGES: [StageColumn; 6] = [
+    ("step", StageTimes::total_ms),
+    ("cut", |t| t.cut_ms),
+    ("histogram", |t| t.histogram_ms),
+    ("springs", |t| t.springs_ms),
+    ("integrate", |t| t.integrate_ms),
+    ("obstacles", |t| t.obstacles_ms),
+];
+
+/// Runs the benchmark; `progress` hears one line per measurement.
+pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<SpeedRow>> {
+    let mut rows = Vec::new();
+    for &n in &cfg.sizes {
+        let mut scene = registry::scene("bunny")?;
+        scene.beads = n;
+        for m in &mut scene.materials {
+            m.connections = cfg.connections;
+        }
+        scene.validate()?;
+        let body = crate::body::build(&scene)?;
+        progress(&format!(
+            "built {} beads in {:.0} ms",
+            body.report.beads, body.report.build_ms
+        ));
+        let params = Params::from_scene(&scene, &body);
+        for &kind in &cfg.integrators {
+            let mut sim = Simulation::new(&body, params, kind)?;
+            sim.run(cfg.warmup);
+            let mut per_run: Vec<StageTimes> = Vec::new();
+            for _ in 0..cfg.repeats.max(1) {
+                sim.times = StageTimes::default();
+                sim.run(cfg.steps);
+                per_run.push(sim.times);
+            }
+            for (stage, pick) in STAGES {
+                let mut ms: Vec<f64> = per_run.iter().map(|t| pick(t) / cfg.steps as f64).collect();
+                ms.sort_by(f64::total_cmp);
+                let row = SpeedRow {
+                    backend: "cpu",
+                    integrator: kind,
+                    beads: body.report.beads,
+                    connections: cfg.connections,
+                    stage,
+                    ms_median: ms[ms.len() / 2],
+                    ms_min: ms[0],
+                    ms_max: ms[ms.len() - 1],
+                };
+                if stage == "step" {
+                    progress(&format!(
+                        "cpu {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step",
+                        kind.name(),
+                        row.beads,
+                        row.ms_median,
+                        row.ms_min,
+                        row.ms_max,
+                        row.ns_per_bead_step()
+                    ));
+                }
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Writes `speed.csv` into `dir` (through a temporary file, renamed when complete).
+pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let path = dir.join("speed.csv");
+    let tmp = dir.join(".speed.csv.tmp");
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?,
+    );
+    writeln!(
+        f,
+        "backend,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step"
+    )?;
+    for r in rows {
+        writeln!(
+            f,
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.2}",
+            r.backend,
+            r.integrator.name(),
+            r.beads,
+            r.connections,
+            r.stage,
+            r.ms_median,
+            r.ms_min,
+            r.ms_max,
+            r.ns_per_bead_step()
+        )?;
+    }
+    f.into_inner()?.sync_all()?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(path)
+}

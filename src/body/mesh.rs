@@ -1,0 +1,327 @@
+//! Closed triangle meshes: OBJ loading, the closedness check, and the inside test.
+//!
+//! The inside test casts a ray along +x and counts crossings (parity). Triangles are
+//! bucketed by their footprint in the y-z plane, so a test touches only the few triangles
+//! whose footprint covers the point. Edges on a footprint boundary follow a top-left style
+//! tie rule, so a ray through a shared edge is counted exactly once.
+
+use std::collections::HashMap;
+
+use glam::{DVec2, DVec3, Vec3};
+
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    #[error("{file}: not a readable OBJ mesh: {message}")]
+    Load { file: String, message: String },
+    #[error("{file}: the mesh has no triangles")]
+    Empty { file: String },
+    #[error(
+        "{file}: the mesh is not closed: {open_edges} open edges (edges not shared by exactly two triangles); springbead fills closed meshes only"
+    )]
+    Open { file: String, open_edges: usize },
+}
+
+/// A triangle mesh in world units.
+#[derive(Clone, Debug)]
+pub struct TriMesh {
+    pub vertices: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl TriMesh {
+    /// Loads every model of an OBJ file into one mesh; `file` names it in errors.
+    pub fn from_obj_bytes(bytes: &[u8], file: &str) -> Result<Self, MeshError> {
+        let mut reader = std::io::BufReader::new(bytes);
+        let opts = tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        };
+        let (models, _) =
+            tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+                .map_err(|e| MeshError::Load {
+                    file: file.to_string(),
+                    message: e.to_string(),
+                })?;
+        let mut mesh = TriMesh {
+            vertices: Vec::new(),
+            triangles: Vec::new(),
+        };
+        for model in models {
+            let m = model.mesh;
+            let base = mesh.vertices.len() as u32;
+            mesh.vertices.extend(
+                m.positions
+                    .chunks_exact(3)
+                    .map(|p| Vec3::new(p[0], p[1], p[2])),
+            );
+            mesh.triangles.extend(
+                m.indices
+                    .chunks_exact(3)
+                    .map(|t| [base + t[0], base + t[1], base + t[2]]),
+            );
+        }
+        if mesh.triangles.is_empty() {
+            return Err(MeshError::Empty {
+                file: file.to_string(),
+            });
+        }
+        if mesh.vertices.iter().any(|v| !v.is_finite()) {
+            return Err(MeshError::Load {
+                file: file.to_string(),
+                message: "a vertex coordinate is not a finite number".into(),
+            });
+        }
+        let open_edges = mesh.open_edges();
+        if open_edges > 0 {
+            return Err(MeshError::Open {
+                file: file.to_string(),
+                open_edges,
+            });
+        }
+        Ok(mesh)
+    }
+
+    /// Edges not shared by exactly two triangles (boundary or non-manifold edges).
+    /// Vertices at the same position count as one, since OBJ exporters often split them.
+    pub fn open_edges(&self) -> usize {
+        let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
+        let ids: Vec<u32> = self
+            .vertices
+            .iter()
+            .map(|v| {
+                let key = v.to_array().map(f32::to_bits);
+                let next = weld.len() as u32;
+                *weld.entry(key).or_insert(next)
+            })
+            .collect();
+        let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+        for t in &self.triangles {
+            for e in 0..3 {
+                let a = ids[t[e] as usize];
+                let b = ids[t[(e + 1) % 3] as usize];
+                if a != b {
+                    *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+                }
+            }
+        }
+        edges.values().filter(|&&n| n != 2).count()
+    }
+
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.vertices.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+        )
+    }
+
+    /// Scales the mesh so its largest extent is `size` and moves its box centre to `center`.
+    pub fn fit(&mut self, size: f32, center: Vec3) {
+        let (lo, hi) = self.bounds();
+        let scale = size / (hi - lo).max_element().max(f32::MIN_POSITIVE);
+        let mid = (lo + hi) * 0.5;
+        for v in &mut self.vertices {
+            *v = (*v - mid) * scale + center;
+        }
+    }
+
+    /// Enclosed volume (divergence theorem); positive for outward-facing triangles.
+    pub fn volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.vertices[i as usize].as_dvec3());
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+}
+
+/// A mesh prepared for fast inside tests.
+pub struct InsideTester {
+    tris: Vec<[DVec3; 3]>,
+    lo: DVec2,
+    cell: DVec2,
+    dims: [usize; 2],
+    buckets: Vec<Vec<u32>>,
+}
+
+impl InsideTester {
+    pub fn new(mesh: &TriMesh) -> Self {
+        let tris: Vec<[DVec3; 3]> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| mesh.vertices[i as usize].as_dvec3()))
+            .collect();
+        let (lo3, hi3) = mesh.bounds();
+        let lo = DVec2::new(lo3.y as f64, lo3.z as f64);
+        let hi = DVec2::new(hi3.y as f64, hi3.z as f64);
+        let side = ((tris.len() as f64).sqrt().ceil() as usize).clamp(1, 256);
+        let dims = [side, side];
+        let cell = ((hi - lo) / side as f64).max(DVec2::splat(1e-12));
+        let mut buckets = vec![Vec::new(); side * side];
+        for (ti, t) in tris.iter().enumerate() {
+            let ys = t.map(|p| p.y);
+            let zs = t.map(|p| p.z);
+            let (y0, y1) = (
+                ys.iter().cloned().fold(f64::MAX, f64::min),
+                ys.iter().cloned().fold(f64::MIN, f64::max),
+            );
+            let (z0, z1) = (
+                zs.iter().cloned().fold(f64::MAX, f64::min),
+                zs.iter().cloned().fold(f64::MIN, f64::max),
+            );
+            let (a0, a1) = (
+                Self::bucket(y0, lo.x, cell.x, side),
+                Self::bucket(y1, lo.x, cell.x, side),
+            );
+            let (b0, b1) = (
+                Self::bucket(z0, lo.y, cell.y, side),
+                Self::bucket(z1, lo.y, cell.y, side),
+            );
+            for b in b0..=b1 {
+                for a in a0..=a1 {
+                    buckets[b * side + a].push(ti as u32);
+                }
+            }
+        }
+        Self {
+            tris,
+            lo,
+            cell,
+            dims,
+            buckets,
+        }
+    }
+
+    fn bucket(v: f64, lo: f64, cell: f64, n: usize) -> usize {
+        (((v - lo) / cell).floor().max(0.0) as usize).min(n - 1)
+    }
+
+    /// Whether `p` is inside the closed mesh (crossing parity of a ray along +x).
+    pub fn contains(&self, p: Vec3) -> bool {
+        let p = p.as_dvec3();
+        let q = DVec2::new(p.y, p.z);
+        let rel = q - self.lo;
+        if rel.x < 0.0 || rel.y < 0.0 {
+            return false;
+        }
+        let a = (rel.x / self.cell.x) as usize;
+        let b = (rel.y / self.cell.y) as usize;
+        if a >= self.dims[0] || b >= self.dims[1] {
+            return false;
+        }
+        let mut crossings = 0u32;
+        for &ti in &self.buckets[b * self.dims[0] + a] {
+            let t = &self.tris[ti as usize];
+            if let Some(x) = ray_x_crossing(t, q)
+                && x > p.x
+            {
+                crossings += 1;
+            }
+        }
+        crossings % 2 == 1
+    }
+}
+
+/// Where the line through (y, z) = q parallel to x crosses the triangle, if it does.
+fn ray_x_crossing(t: &[DVec3; 3], q: DVec2) -> Option<f64> {
+    let p2 = t.map(|v| DVec2::new(v.y, v.z));
+    let area = (p2[1] - p2[0]).perp_dot(p2[2] - p2[0]);
+    if area == 0.0 {
+        return None;
+    }
+    let sign = area.signum();
+    let mut w = [0.0f64; 3];
+    for e in 0..3 {
+        let a = p2[(e + 1) % 3];
+        let b = p2[(e + 2) % 3];
+        let edge = b - a;
+        let value = edge.perp_dot(q - a) * sign;
+        // Tie rule: a point exactly on an edge belongs to the triangle only for edges whose
+        // direction (in the triangle's own winding) is "top-left"; the neighbour across the
+        // edge sees it reversed, so exactly one of the two counts the crossing.
+        let e_dir = edge * sign;
+        let owns = e_dir.y > 0.0 || (e_dir.y == 0.0 && e_dir.x < 0.0);
+        if value < 0.0 || (value == 0.0 && !owns) {
+            return None;
+        }
+        w[e] = value;
+    }
+    let total = w[0] + w[1] + w[2];
+    if total <= 0.0 {
+        return None;
+    }
+    Some((w[0] * t[0].x + w[1] * t[1].x + w[2] * t[2].x) / total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cube() -> TriMesh {
+        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let vertices = vec![
+            v(0., 0., 0.),
+            v(1., 0., 0.),
+            v(1., 1., 0.),
+            v(0., 1., 0.),
+            v(0., 0., 1.),
+            v(1., 0., 1.),
+            v(1., 1., 1.),
+            v(0., 1., 1.),
+        ];
+        let triangles = vec![
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [2, 3, 7],
+            [2, 7, 6],
+            [1, 2, 6],
+            [1, 6, 5],
+            [0, 4, 7],
+            [0, 7, 3],
+        ];
+        TriMesh {
+            vertices,
+            triangles,
+        }
+    }
+
+    #[test]
+    fn cube_is_closed_with_unit_volume() {
+        let m = cube();
+        assert_eq!(m.open_edges(), 0);
+        assert!((m.volume() - 1.0).abs() < 1e-9);
+        let mut open = m.clone();
+        open.triangles.pop();
+        assert_eq!(open.open_edges(), 3);
+    }
+
+    #[test]
+    fn inside_test_counts_shared_edges_once() {
+        let t = InsideTester::new(&cube());
+        // (y, z) = (0.5, 0.5) hits the diagonal edge shared by two triangles of each face.
+        assert!(t.contains(Vec3::new(0.5, 0.5, 0.5)));
+        assert!(t.contains(Vec3::new(0.25, 0.75, 0.25)));
+        assert!(!t.contains(Vec3::new(1.5, 0.5, 0.5)));
+        assert!(!t.contains(Vec3::new(-0.5, 0.5, 0.5)));
+        assert!(!t.contains(Vec3::new(0.5, 1.5, 0.5)));
+        let mut inside = 0;
+        let n = 40;
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    let p = (Vec3::new(i as f32, j as f32, k as f32) + 0.5) / n as f32 * 2.0
+                        - Vec3::splat(0.5);
+                    inside += t.contains(p) as u32;
+                }
+            }
+        }
+        // The cube [0,1]^3 covers exactly 1/8 of the sampled box [-0.5,1.5]^3.
+        assert_eq!(inside, n * n * n / 8);
+    }
+}

@@ -1,0 +1,322 @@
+//! The bead builder: from a scene's shapes to beads, one random chain per material (alpha
+//! springs) and random cross-links (beta springs), renumbered along a Morton curve.
+//!
+//! Knows nothing of the solver or of rendering; its output is a [`Body`].
+
+pub mod bead_grid;
+pub mod beta_links;
+pub mod mesh;
+pub mod morton_order;
+pub mod placement;
+pub mod random_chain;
+
+use std::time::Instant;
+
+use glam::{Vec3, Vec3A};
+use rand::SeedableRng as _;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::scene::{MaterialDesc, Scene, SceneError, ShapeDesc};
+use mesh::{InsideTester, MeshError, TriMesh};
+use placement::Solid;
+
+/// Marks an empty or cut slot of the neighbour table.
+pub const NO_PARTNER: u32 = u32::MAX;
+
+/// The paper's lookup table: a fixed number of spring slots per bead.
+///
+/// Slot `s` of bead `i` is `partner[i * width + s]` with rest length `rest_m[i * width + s]`.
+/// Every spring appears in both of its beads' rows; a cut spring is [`NO_PARTNER`] in both.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NeighborTable {
+    pub width: usize,
+    pub partner: Vec<u32>,
+    pub rest_m: Vec<f32>,
+}
+
+impl NeighborTable {
+    pub fn beads(&self) -> usize {
+        self.partner.len().checked_div(self.width).unwrap_or(0)
+    }
+
+    /// Springs alive (each counted once).
+    pub fn alive(&self) -> usize {
+        self.partner.iter().filter(|&&p| p != NO_PARTNER).count() / 2
+    }
+
+    /// Whether every alive slot i→j has a matching alive slot j→i with the same rest length.
+    pub fn is_symmetric(&self) -> bool {
+        let w = self.width;
+        (0..self.beads()).all(|i| {
+            (0..w).all(|s| {
+                let j = self.partner[i * w + s];
+                j == NO_PARTNER
+                    || (0..w).any(|t| {
+                        self.partner[j as usize * w + t] == i as u32
+                            && self.rest_m[j as usize * w + t] == self.rest_m[i * w + s]
+                    })
+            })
+        })
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("{origin}: could not place {beads} beads inside the bodies (are the shapes too thin?)")]
+    Placement { origin: String, beads: u32 },
+}
+
+/// Per-material line of the build report.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MaterialReport {
+    pub name: String,
+    pub beads: usize,
+    pub connections_target: u32,
+    pub connections_mean: f64,
+}
+
+/// What the builder made, as `springbead build --json` prints it.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct BuildReport {
+    pub beads: usize,
+    pub alpha_springs: usize,
+    pub beta_springs: usize,
+    pub chains: usize,
+    pub chain_jumps: usize,
+    pub connections_mean: f64,
+    pub connections_min: u32,
+    pub connections_max: u32,
+    pub bead_spacing_m: f32,
+    pub materials: Vec<MaterialReport>,
+    pub build_ms: f64,
+}
+
+/// A built bead body, ready for a solver.
+#[derive(Clone, Debug)]
+pub struct Body {
+    /// Rest positions, m (w lane unused).
+    pub positions: Vec<Vec3A>,
+    /// Index into `materials` per bead.
+    pub material: Vec<u8>,
+    pub table: NeighborTable,
+    /// The first `alpha_count[i]` slots of row i are alpha (chain) springs.
+    pub alpha_count: Vec<u8>,
+    /// Index of each bead before the Morton renumbering (the order the builder made them).
+    pub original_id: Vec<u32>,
+    pub materials: Vec<MaterialDesc>,
+    /// Mean distance between neighbouring beads, m.
+    pub spacing_m: f32,
+    pub report: BuildReport,
+}
+
+/// Loads the solid of a body description, in world coordinates.
+pub fn solid(scene: &Scene, shape: &ShapeDesc, center: Vec3) -> Result<Option<Solid>, BuildError> {
+    Ok(Some(match shape {
+        ShapeDesc::Mesh { path, size_m } => {
+            let (file, bytes) = scene.mesh_source(path)?;
+            let mut m = TriMesh::from_obj_bytes(&bytes, &file)?;
+            m.fit(*size_m, center);
+            let tester = InsideTester::new(&m);
+            Solid::Mesh(Box::new((m, tester)))
+        }
+        ShapeDesc::Sphere { radius_m } => Solid::Sphere {
+            center,
+            radius: *radius_m,
+        },
+        ShapeDesc::Ellipsoid { radii_m } => Solid::Ellipsoid {
+            center,
+            radii: Vec3::from(*radii_m),
+        },
+        ShapeDesc::Box { half_extents_m } => Solid::Box {
+            center,
+            half: Vec3::from(*half_extents_m),
+        },
+        ShapeDesc::Chain { .. } => return Ok(None),
+    }))
+}
+
+/// Radius (in spacings) within which the chain walk looks for its next bead.
+const CHAIN_STEP_SPACINGS: f32 = 1.75;
+
+/// Builds the bead body of a scene. The same scene and seed give the same body.
+pub fn build(scene: &Scene) -> Result<Body, BuildError> {
+    let start = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
+
+    // Volumetric bodies share one lattice; the later body owns overlapping beads.
+    let mut solids = Vec::new();
+    let mut solid_material = Vec::new();
+    for b in &scene.bodies {
+        let center = Vec3::from(b.center_m);
+        if let Some(s) = solid(scene, &b.shape, center)? {
+            solids.push(s);
+            solid_material.push(scene.material_index(&b.material).unwrap_or(0) as u8);
+        }
+    }
+    let mut positions = Vec::new();
+    let mut material = Vec::new();
+    let mut spacing = f32::INFINITY;
+    if !solids.is_empty() {
+        let placed = placement::fill(&solids, scene.beads as usize, scene.seed).ok_or(
+            BuildError::Placement {
+                origin: scene.origin.clone(),
+                beads: scene.beads,
+            },
+        )?;
+        positions = placed.positions;
+        material = placed
+            .owner
+            .iter()
+            .map(|&o| solid_material[o as usize])
+            .collect();
+        spacing = placed.spacing_m;
+    }
+    let volumetric = positions.len();
+    // Straight chains come after the lattice beads, in chain order.
+    let mut straight_chains = Vec::new();
+    for b in &scene.bodies {
+        if let ShapeDesc::Chain { beads, spacing_m } = b.shape {
+            let first = positions.len();
+            let c = Vec3A::from(b.center_m);
+            for k in 0..beads {
+                let x = (k as f32 - (beads - 1) as f32 * 0.5) * spacing_m;
+                positions.push(c + Vec3A::new(x, 0.0, 0.0));
+                material.push(scene.material_index(&b.material).unwrap_or(0) as u8);
+            }
+            straight_chains.push(first..positions.len());
+            spacing = spacing.min(spacing_m);
+        }
+    }
+
+    let n = positions.len();
+    let target: Vec<u8> = material
+        .iter()
+        .map(|&m| scene.materials[m as usize].connections as u8)
+        .collect();
+    let width = target.iter().copied().max().unwrap_or(2).max(2) as usize;
+    let mut links = beta_links::Links::new(n, width);
+
+    let grid = bead_grid::BeadGrid::new(&positions[..volumetric], spacing);
+    let mut chains = straight_chains.len();
+    let mut jumps = 0;
+    for m in 0..scene.materials.len() {
+        let members: Vec<u32> = (0..volumetric as u32)
+            .filter(|&i| material[i as usize] == m as u8)
+            .collect();
+        if members.is_empty() {
+            continue;
+        }
+        let chain = random_chain::walk(
+            &positions[..volumetric],
+            &grid,
+            &members,
+            CHAIN_STEP_SPACINGS * spacing,
+            &mut rng,
+        );
+        for w in chain.order.windows(2) {
+            links.link(w[0], w[1]);
+        }
+        chains += 1;
+        jumps += chain.jumps;
+    }
+    for range in &straight_chains {
+        for i in range.start..range.end - 1 {
+            links.link(i as u32, i as u32 + 1);
+        }
+    }
+    let alpha_count = links.degree.clone();
+    let alpha_springs = alpha_count.iter().map(|&a| a as usize).sum::<usize>() / 2;
+    // Straight chains keep only their alpha springs.
+    let mut beta_target = target.clone();
+    for range in &straight_chains {
+        for i in range.clone() {
+            beta_target[i] = alpha_count[i];
+        }
+    }
+    let beta_springs = beta_links::add(
+        &positions[..volumetric],
+        &grid,
+        &mut links,
+        &beta_target[..volumetric],
+        scene.link_radius_spacings * spacing,
+        &mut rng,
+    );
+
+    // Renumber along a Morton curve: order[new] = old.
+    let order = morton_order::order(&positions);
+    let mut new_of_old = vec![0u32; n];
+    for (new, &old) in order.iter().enumerate() {
+        new_of_old[old as usize] = new as u32;
+    }
+    let mut table = NeighborTable {
+        width,
+        partner: vec![NO_PARTNER; n * width],
+        rest_m: vec![0.0; n * width],
+    };
+    for (new, &old) in order.iter().enumerate() {
+        let old = old as usize;
+        for (s, &j) in links.row(old).iter().enumerate() {
+            table.partner[new * width + s] = new_of_old[j as usize];
+            table.rest_m[new * width + s] = positions[old].distance(positions[j as usize]);
+        }
+    }
+    let degree: Vec<u8> = order.iter().map(|&o| links.degree[o as usize]).collect();
+    let body_positions: Vec<Vec3A> = order.iter().map(|&o| positions[o as usize]).collect();
+    let body_material: Vec<u8> = order.iter().map(|&o| material[o as usize]).collect();
+    let body_alpha: Vec<u8> = order.iter().map(|&o| alpha_count[o as usize]).collect();
+
+    let materials_report = scene
+        .materials
+        .iter()
+        .enumerate()
+        .map(|(m, desc)| {
+            let degs: Vec<u32> = (0..n)
+                .filter(|&i| body_material[i] == m as u8)
+                .map(|i| degree[i] as u32)
+                .collect();
+            MaterialReport {
+                name: desc.name.clone(),
+                beads: degs.len(),
+                connections_target: desc.connections,
+                connections_mean: mean(&degs),
+            }
+        })
+        .collect();
+    let all: Vec<u32> = degree.iter().map(|&d| d as u32).collect();
+    let report = BuildReport {
+        beads: n,
+        alpha_springs,
+        beta_springs,
+        chains,
+        chain_jumps: jumps,
+        connections_mean: mean(&all),
+        connections_min: all.iter().copied().min().unwrap_or(0),
+        connections_max: all.iter().copied().max().unwrap_or(0),
+        bead_spacing_m: spacing,
+        materials: materials_report,
+        build_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(Body {
+        positions: body_positions,
+        material: body_material,
+        table,
+        alpha_count: body_alpha,
+        original_id: order,
+        materials: scene.materials.clone(),
+        spacing_m: spacing,
+        report,
+    })
+}
+
+fn mean(v: &[u32]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
+    }
+}

@@ -1,0 +1,11 @@
+//! springbead: spring-bead animation of viscoelastic materials (Tamura et al., SIGGRAPH 2006
+//! sketch, after Rouse 1953).
+//!
+//! Data walks one way: [`scene`] (what to simulate) → [`body`] (beads, the random chain, the
+//! cross-links) → [`sim`] (the model and its solvers) → summaries, benchmarks, pictures.
+//! See ARCHITECTURE.md.
+
+pub mod bench;
+pub mod body;
+pub mod scene;
+pub mod sim;

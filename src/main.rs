@@ -1,0 +1,334 @@
+//! The `springbead` command line: a thin layer over the library.
+//! `--json` output is one line on stdout; logs and progress go to stderr.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context as _, bail};
+use clap::{Args, Parser, Subcommand};
+use glam::Vec3A;
+
+use springbead::body;
+use springbead::scene::{BodyDesc, Scene, ShapeDesc, registry};
+use springbead::sim::{IntegratorKind, Params, Simulation};
+
+#[derive(Parser)]
+#[command(
+    name = "springbead",
+    version,
+    about = "Spring-bead animation of viscoelastic materials (Tamura et al. 2006)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the built-in scenes.
+    Scenes {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Build a bead body and report its beads and springs.
+    Build {
+        #[command(flatten)]
+        body: BodyArgs,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate a body on the CPU and report what happened.
+    Sim(SimArgs),
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Milliseconds per full step and per stage at several bead counts (speed.csv).
+    Speed {
+        #[arg(long)]
+        out: PathBuf,
+        /// Bead counts, comma separated.
+        #[arg(long, value_delimiter = ',', default_values_t = [20_000u32, 100_000, 1_000_000])]
+        sizes: Vec<u32>,
+        #[arg(long, default_value_t = 20)]
+        connections: u32,
+        /// Steps per timed run.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Timed runs per measurement (median, min and max are reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Integrators, comma separated (default: all).
+        #[arg(long, value_delimiter = ',')]
+        integrator: Vec<IntegratorKind>,
+    },
+}
+
+#[derive(Args, Clone)]
+struct BodyArgs {
+    /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
+    #[arg(long, conflicts_with = "mesh", required_unless_present = "mesh")]
+    scene: Option<String>,
+    /// A closed OBJ mesh to fill with beads (with the bunny scene's materials and solver).
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Beads to fill the bodies with.
+    #[arg(long)]
+    beads: Option<u32>,
+    /// Connections per bead, for every material.
+    #[arg(long)]
+    connections: Option<u32>,
+    /// Seed of the builder's random choices.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+#[derive(Args)]
+struct SimArgs {
+    #[command(flatten)]
+    body: BodyArgs,
+    /// Steps to simulate.
+    #[arg(long)]
+    steps: u64,
+    /// explicit-euler (the paper's), symplectic-euler or velocity-verlet; default: the scene's.
+    #[arg(long)]
+    integrator: Option<IntegratorKind>,
+    /// Time step in seconds; default: the scene's.
+    #[arg(long)]
+    dt: Option<f32>,
+    /// Where the model runs. Only `cpu` exists in this build.
+    #[arg(long, default_value = "cpu")]
+    backend: String,
+    /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
+    #[arg(long)]
+    sphere_push: Option<f32>,
+    /// Fraction of alive springs cut per second by melting.
+    #[arg(long)]
+    melt_rate: Option<f32>,
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
+        .format_timestamp(None)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("springbead: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        None => demo(),
+        Some(Command::Scenes { json }) => {
+            if json {
+                let list: Vec<_> = registry::SCENES
+                    .iter()
+                    .map(|e| serde_json::json!({ "name": e.name, "summary": e.summary }))
+                    .collect();
+                println!("{}", serde_json::to_string(&list)?);
+            } else {
+                for e in registry::SCENES {
+                    println!("{:<8} {}", e.name, e.summary);
+                }
+            }
+            Ok(())
+        }
+        Some(Command::Build { body, json }) => {
+            let scene = load_scene(&body)?;
+            let built = body::build(&scene)?;
+            let r = &built.report;
+            if json {
+                println!("{}", serde_json::to_string(r)?);
+            } else {
+                println!(
+                    "{} beads, {} alpha + {} beta springs, {} chains ({} jumps), connections {:.2} (min {}, max {}), built in {:.0} ms",
+                    r.beads,
+                    r.alpha_springs,
+                    r.beta_springs,
+                    r.chains,
+                    r.chain_jumps,
+                    r.connections_mean,
+                    r.connections_min,
+                    r.connections_max,
+                    r.build_ms
+                );
+            }
+            Ok(())
+        }
+        Some(Command::Sim(args)) => {
+            let summary = simulate(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            }
+            Ok(())
+        }
+        Some(Command::Bench { which }) => match which {
+            BenchCommand::Speed {
+                out,
+                sizes,
+                connections,
+                steps,
+                repeats,
+                integrator,
+            } => {
+                let cfg = springbead::bench::speed::SpeedConfig {
+                    sizes,
+                    connections,
+                    steps,
+                    repeats,
+                    integrators: if integrator.is_empty() {
+                        IntegratorKind::ALL.to_vec()
+                    } else {
+                        integrator
+                    },
+                    ..Default::default()
+                };
+                log::info!(
+                    "bench speed on {} threads; timings are wall clock, median of {} runs",
+                    rayon::current_num_threads(),
+                    cfg.repeats
+                );
+                let rows = springbead::bench::speed::run(&cfg, |line| log::info!("{line}"))?;
+                let path = springbead::bench::speed::write_csv(&rows, &out)?;
+                log::info!("wrote {}", path.display());
+                Ok(())
+            }
+        },
+    }
+}
+
+/// The scene a command names, with its command-line overrides applied and checked.
+fn load_scene(args: &BodyArgs) -> anyhow::Result<Scene> {
+    let mut scene = match (&args.scene, &args.mesh) {
+        (Some(name), _) => registry::scene_by_name_or_file(name)?,
+        (None, Some(mesh)) => {
+            let mut s = registry::scene("bunny")?;
+            let path = std::fs::canonicalize(mesh)
+                .with_context(|| format!("{}: cannot read the mesh", mesh.display()))?;
+            s.name = "mesh".into();
+            s.origin = format!("--mesh {}", mesh.display());
+            s.bodies = vec![BodyDesc {
+                material: s.materials[0].name.clone(),
+                shape: ShapeDesc::Mesh {
+                    path: path.display().to_string(),
+                    size_m: 1.0,
+                },
+                center_m: [0.0, 0.55, 0.0],
+            }];
+            s
+        }
+        (None, None) => bail!("give --scene NAME or --mesh FILE"),
+    };
+    let mut overridden = false;
+    if let Some(b) = args.beads {
+        scene.beads = b;
+        overridden = true;
+    }
+    if let Some(k) = args.connections {
+        for m in &mut scene.materials {
+            m.connections = k;
+        }
+        overridden = true;
+    }
+    if let Some(s) = args.seed {
+        scene.seed = s;
+    }
+    if overridden {
+        scene.origin = format!("{} (with command-line overrides)", scene.origin);
+        scene.validate()?;
+    }
+    Ok(scene)
+}
+
+fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
+    if args.backend != "cpu" {
+        bail!(
+            "--backend {:?}: only `cpu` is built into this version of springbead",
+            args.backend
+        );
+    }
+    let scene = load_scene(&args.body)?;
+    let built = body::build(&scene)?;
+    log::info!(
+        "built {} beads ({} springs) in {:.0} ms",
+        built.report.beads,
+        built.table.alive(),
+        built.report.build_ms
+    );
+    let mut params = Params::from_scene(&scene, &built);
+    if let Some(dt) = args.dt {
+        params.dt_s = dt;
+    }
+    if let Some(rate) = args.melt_rate {
+        params.melt_rate_per_s = rate;
+    }
+    if let Some(speed) = args.sphere_push {
+        let Some(sphere) = params.sphere.as_mut() else {
+            bail!("--sphere-push: scene `{}` has no sphere", scene.name);
+        };
+        let n = built.positions.len().max(1) as f32;
+        let centre = built.positions.iter().fold(Vec3A::ZERO, |a, p| a + *p) / n;
+        let dir = (centre - sphere.center_m).normalize_or_zero();
+        sphere.velocity_m_per_s = dir * speed;
+    }
+    let kind = args.integrator.unwrap_or(scene.solver.integrator);
+    let mut sim = Simulation::new(&built, params, kind)?;
+    let report_every = (args.steps / 10).max(1);
+    for s in 0..args.steps {
+        sim.step();
+        if (s + 1) % report_every == 0 {
+            log::debug!("step {} of {}", s + 1, args.steps);
+        }
+    }
+    Ok(sim.summary())
+}
+
+/// What `springbead` alone does in this version: the bunny demo, headless.
+fn demo() -> anyhow::Result<()> {
+    log::info!(
+        "no viewer in this version of springbead: running the bunny demo headless (the sphere pushes into the bunny for 1 s of simulated time)"
+    );
+    let args = SimArgs {
+        body: BodyArgs {
+            scene: Some("bunny".into()),
+            mesh: None,
+            beads: None,
+            connections: None,
+            seed: None,
+        },
+        steps: 2500,
+        integrator: None,
+        dt: None,
+        backend: "cpu".into(),
+        sphere_push: Some(0.6),
+        melt_rate: None,
+        json: false,
+    };
+    let s = simulate(&args)?;
+    println!(
+        "bunny: {} beads, {} of {} springs cut after {:.2} s simulated, {:.2} ms per step on {} threads, finite: {}",
+        s.beads,
+        s.springs_cut,
+        s.springs_alive as u64 + s.springs_cut,
+        s.sim_time_s,
+        s.ms_per_step,
+        rayon::current_num_threads(),
+        s.finite
+    );
+    println!("{}", serde_json::to_string(&s)?);
+    Ok(())
+}

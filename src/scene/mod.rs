@@ -1,0 +1,446 @@
+//! Scenes: what bodies exist, what they are made of, what they hit, and how they are solved.
+//!
+//! A scene is a TOML file (format in README.md, commented example in
+//! `assets/scenes/bunny.toml`) or one of the built-in scenes of [`registry`]. Loading checks
+//! every field against its allowed range, so the builder and the solver only ever see sane
+//! values; a bad file gives one [`SceneError`] naming the file, the field and the range.
+
+pub mod registry;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The most materials one scene may define (the solver keeps them in a fixed array).
+pub const MAX_MATERIALS: usize = 4;
+/// The most connections (table width) a bead may have.
+pub const MAX_CONNECTIONS: u32 = 64;
+/// The most beads a scene may ask for.
+pub const MAX_BEADS: u32 = 16_000_000;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: field `{field}` = {value} is out of range (allowed: {allowed})")]
+    Field {
+        file: String,
+        field: String,
+        value: String,
+        allowed: String,
+    },
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("unknown scene `{0}` (run `springbead scenes` for the list)")]
+    Unknown(String),
+}
+
+/// A whole scene as read from a file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name, used by `--scene`.
+    pub name: String,
+    /// One line for `springbead scenes`.
+    #[serde(default)]
+    pub description: String,
+    /// Beads filling all volumetric bodies together (chains bring their own count).
+    #[serde(default = "default_beads")]
+    pub beads: u32,
+    /// Seed of every random choice the builder makes.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Radius, in bead spacings, within which beta springs find their partners.
+    #[serde(default = "default_link_radius")]
+    pub link_radius_spacings: f32,
+    pub materials: Vec<MaterialDesc>,
+    pub bodies: Vec<BodyDesc>,
+    #[serde(default)]
+    pub sphere: Option<SphereDesc>,
+    #[serde(default)]
+    pub floor: Option<FloorDesc>,
+    #[serde(default)]
+    pub solver: SolverDesc,
+    #[serde(default)]
+    pub camera: CameraDesc,
+    /// Folder that relative mesh paths are resolved against (not part of the file).
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
+    /// Where the scene came from, for error messages (not part of the file).
+    #[serde(skip)]
+    pub origin: String,
+}
+
+fn default_beads() -> u32 {
+    20_000
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_link_radius() -> f32 {
+    2.5
+}
+
+/// What a material is made of. Springs between two materials use the mean of both.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialDesc {
+    pub name: String,
+    /// Springs per bead: 2 alpha (the chain) + the rest beta (cross-links).
+    pub connections: u32,
+    /// Hooke constant of one spring, N/m.
+    pub stiffness_n_per_m: f32,
+    /// Dashpot along one spring, N·s/m.
+    pub damping_n_s_per_m: f32,
+    /// A spring whose strain |d|/L0 - 1 exceeds this is cut. Use a large value to never cut.
+    #[serde(default = "default_strain")]
+    pub strain_threshold: f32,
+    /// Mass of one bead, kg.
+    pub mass_kg: f32,
+    /// Display colour, linear RGB in 0..1.
+    #[serde(default = "default_color")]
+    pub color: [f32; 3],
+}
+
+fn default_strain() -> f32 {
+    0.6
+}
+fn default_color() -> [f32; 3] {
+    [0.8, 0.7, 0.6]
+}
+
+/// One body: a shape filled with beads of one material.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BodyDesc {
+    /// Name of an entry of `materials`.
+    pub material: String,
+    pub shape: ShapeDesc,
+    /// Centre of the shape's bounding box, m.
+    #[serde(default)]
+    pub center_m: [f32; 3],
+}
+
+/// The shape a body fills. Where shapes overlap, the later body owns the beads.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ShapeDesc {
+    /// A closed triangle mesh (OBJ), scaled so its largest extent is `size_m`.
+    /// `path` is relative to the scene file; `builtin:bunny.obj` names the embedded bunny.
+    Mesh {
+        path: String,
+        size_m: f32,
+    },
+    Sphere {
+        radius_m: f32,
+    },
+    Ellipsoid {
+        radii_m: [f32; 3],
+    },
+    Box {
+        half_extents_m: [f32; 3],
+    },
+    /// A straight chain of beads along x, alpha springs only (not filled from `beads`).
+    Chain {
+        beads: u32,
+        spacing_m: f32,
+    },
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SphereDesc {
+    pub center_m: [f32; 3],
+    pub radius_m: f32,
+    #[serde(default)]
+    pub velocity_m_per_s: [f32; 3],
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FloorDesc {
+    #[serde(default)]
+    pub height_m: f32,
+    /// Coulomb friction coefficient against the floor.
+    #[serde(default = "default_friction")]
+    pub friction: f32,
+}
+
+fn default_friction() -> f32 {
+    0.5
+}
+
+/// Solver settings of a scene; each maps onto a field of [`crate::sim::Params`].
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverDesc {
+    pub dt_s: f32,
+    pub integrator: crate::sim::IntegratorKind,
+    pub gravity_m_s2: [f32; 3],
+    /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell.
+    pub pressure_n_m: f32,
+    /// Histogram cell size in bead spacings.
+    pub cell_spacings: f32,
+    /// Friction of each bead with its surroundings (Rouse's zeta), N·s/m.
+    pub drag_n_s_per_m: f32,
+    /// Fraction of the alive springs cut per second by melting.
+    pub melt_rate_per_s: f32,
+    /// Strain cutting on or off.
+    pub cutting: bool,
+}
+
+impl Default for SolverDesc {
+    fn default() -> Self {
+        let p = crate::sim::Params::default();
+        Self {
+            dt_s: p.dt_s,
+            integrator: crate::sim::IntegratorKind::ExplicitEuler,
+            gravity_m_s2: p.gravity_m_s2.to_array(),
+            pressure_n_m: p.pressure_n_m,
+            cell_spacings: 2.0,
+            drag_n_s_per_m: p.drag_n_s_per_m,
+            melt_rate_per_s: p.melt_rate_per_s,
+            cutting: p.cutting,
+        }
+    }
+}
+
+/// Orbit camera of the viewer and renderer.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraDesc {
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+    pub distance_m: f32,
+    pub target_m: [f32; 3],
+    pub fov_deg: f32,
+}
+
+impl Default for CameraDesc {
+    fn default() -> Self {
+        Self {
+            yaw_deg: 30.0,
+            pitch_deg: 20.0,
+            distance_m: 2.5,
+            target_m: [0.0, 0.4, 0.0],
+            fov_deg: 45.0,
+        }
+    }
+}
+
+impl Scene {
+    /// Reads and checks a scene file.
+    pub fn from_file(path: &Path) -> Result<Self, SceneError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let mut scene = Self::from_toml(&text, &file)?;
+        scene.base_dir = path.parent().map(Path::to_path_buf);
+        Ok(scene)
+    }
+
+    /// Parses and checks scene text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, SceneError> {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
+            file: origin.to_string(),
+            message: one_line_toml_error(text, &e),
+        })?;
+        scene.origin = origin.to_string();
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Checks every field against its allowed range.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let v = Validator { file: &self.origin };
+        let has_volume = self
+            .bodies
+            .iter()
+            .any(|b| !matches!(b.shape, ShapeDesc::Chain { .. }));
+        if has_volume {
+            v.range_u("beads", self.beads as f64, 1.0, MAX_BEADS as f64)?;
+        }
+        v.range("link_radius_spacings", self.link_radius_spacings, 1.0, 10.0)?;
+        if self.materials.is_empty() || self.materials.len() > MAX_MATERIALS {
+            return Err(v.err(
+                "materials",
+                format!("{} entries", self.materials.len()),
+                format!("1..={MAX_MATERIALS} entries"),
+            ));
+        }
+        for (i, m) in self.materials.iter().enumerate() {
+            let f = |name: &str| format!("materials[{i}].{name}");
+            v.range_u(
+                &f("connections"),
+                m.connections as f64,
+                1.0,
+                MAX_CONNECTIONS as f64,
+            )?;
+            v.range(&f("stiffness_n_per_m"), m.stiffness_n_per_m, 0.0, 1e9)?;
+            v.range(&f("damping_n_s_per_m"), m.damping_n_s_per_m, 0.0, 1e9)?;
+            v.range(&f("strain_threshold"), m.strain_threshold, 1e-4, 1e9)?;
+            v.range(&f("mass_kg"), m.mass_kg, 1e-9, 1e6)?;
+            for (c, value) in m.color.iter().enumerate() {
+                v.range(&f(&format!("color[{c}]")), *value, 0.0, 1.0)?;
+            }
+            if self.materials[..i].iter().any(|o| o.name == m.name) {
+                return Err(v.err(&f("name"), format!("{:?}", m.name), "a unique name".into()));
+            }
+        }
+        if self.bodies.is_empty() {
+            return Err(v.err("bodies", "0 entries".into(), "at least 1 entry".into()));
+        }
+        for (i, b) in self.bodies.iter().enumerate() {
+            let f = |name: &str| format!("bodies[{i}].{name}");
+            if !self.materials.iter().any(|m| m.name == b.material) {
+                let names: Vec<_> = self.materials.iter().map(|m| m.name.as_str()).collect();
+                return Err(v.err(
+                    &f("material"),
+                    format!("{:?}", b.material),
+                    format!("one of {names:?}"),
+                ));
+            }
+            for (c, x) in b.center_m.iter().enumerate() {
+                v.range(&f(&format!("center_m[{c}]")), *x, -1e4, 1e4)?;
+            }
+            match &b.shape {
+                ShapeDesc::Mesh { size_m, path } => {
+                    v.range(&f("shape.size_m"), *size_m, 1e-4, 1e4)?;
+                    if path.is_empty() {
+                        return Err(v.err(&f("shape.path"), "\"\"".into(), "a file".into()));
+                    }
+                }
+                ShapeDesc::Sphere { radius_m } => {
+                    v.range(&f("shape.radius_m"), *radius_m, 1e-4, 1e4)?
+                }
+                ShapeDesc::Ellipsoid { radii_m } => {
+                    for (c, r) in radii_m.iter().enumerate() {
+                        v.range(&f(&format!("shape.radii_m[{c}]")), *r, 1e-4, 1e4)?;
+                    }
+                }
+                ShapeDesc::Box { half_extents_m } => {
+                    for (c, r) in half_extents_m.iter().enumerate() {
+                        v.range(&f(&format!("shape.half_extents_m[{c}]")), *r, 1e-4, 1e4)?;
+                    }
+                }
+                ShapeDesc::Chain { beads, spacing_m } => {
+                    v.range_u(&f("shape.beads"), *beads as f64, 2.0, MAX_BEADS as f64)?;
+                    v.range(&f("shape.spacing_m"), *spacing_m, 1e-5, 1e3)?;
+                }
+            }
+        }
+        if let Some(s) = &self.sphere {
+            v.range("sphere.radius_m", s.radius_m, 1e-4, 1e4)?;
+            for c in 0..3 {
+                v.range(&format!("sphere.center_m[{c}]"), s.center_m[c], -1e4, 1e4)?;
+                v.range(
+                    &format!("sphere.velocity_m_per_s[{c}]"),
+                    s.velocity_m_per_s[c],
+                    -1e3,
+                    1e3,
+                )?;
+            }
+        }
+        if let Some(fl) = &self.floor {
+            v.range("floor.height_m", fl.height_m, -1e4, 1e4)?;
+            v.range("floor.friction", fl.friction, 0.0, 10.0)?;
+        }
+        let s = &self.solver;
+        v.range("solver.dt_s", s.dt_s, 1e-7, 0.1)?;
+        for c in 0..3 {
+            v.range(
+                &format!("solver.gravity_m_s2[{c}]"),
+                s.gravity_m_s2[c],
+                -1e3,
+                1e3,
+            )?;
+        }
+        v.range("solver.pressure_n_m", s.pressure_n_m, 0.0, 1e6)?;
+        v.range("solver.cell_spacings", s.cell_spacings, 0.5, 16.0)?;
+        v.range("solver.drag_n_s_per_m", s.drag_n_s_per_m, 0.0, 1e6)?;
+        v.range("solver.melt_rate_per_s", s.melt_rate_per_s, 0.0, 1e3)?;
+        let c = &self.camera;
+        v.range("camera.distance_m", c.distance_m, 1e-3, 1e5)?;
+        v.range("camera.fov_deg", c.fov_deg, 1.0, 170.0)?;
+        v.range("camera.pitch_deg", c.pitch_deg, -89.0, 89.0)?;
+        Ok(())
+    }
+
+    /// The material index of each body.
+    pub fn material_index(&self, name: &str) -> Option<usize> {
+        self.materials.iter().position(|m| m.name == name)
+    }
+
+    /// Resolves a mesh path of this scene to its OBJ text.
+    pub fn mesh_source(&self, path: &str) -> Result<(String, Vec<u8>), SceneError> {
+        if let Some(name) = path.strip_prefix("builtin:") {
+            return registry::builtin_asset(name)
+                .map(|bytes| (path.to_string(), bytes.to_vec()))
+                .ok_or_else(|| SceneError::Field {
+                    file: self.origin.clone(),
+                    field: "bodies[].shape.path".into(),
+                    value: format!("{path:?}"),
+                    allowed: format!("a file, or one of {:?}", registry::builtin_asset_names()),
+                });
+        }
+        let full = match &self.base_dir {
+            Some(dir) => dir.join(path),
+            None => PathBuf::from(path),
+        };
+        let file = full.display().to_string();
+        std::fs::read(&full)
+            .map(|bytes| (file.clone(), bytes))
+            .map_err(|source| SceneError::Io { file, source })
+    }
+}
+
+struct Validator<'a> {
+    file: &'a str,
+}
+
+impl Validator<'_> {
+    fn err(&self, field: &str, value: String, allowed: String) -> SceneError {
+        SceneError::Field {
+            file: self.file.to_string(),
+            field: field.to_string(),
+            value,
+            allowed,
+        }
+    }
+
+    fn range(&self, field: &str, value: f32, lo: f32, hi: f32) -> Result<(), SceneError> {
+        if value.is_finite() && value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("{value}"), format!("{lo} to {hi}")))
+        }
+    }
+
+    fn range_u(&self, field: &str, value: f64, lo: f64, hi: f64) -> Result<(), SceneError> {
+        if value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("{value}"), format!("{lo} to {hi}")))
+        }
+    }
+}
+
+/// Folds toml's multi-line error report into one line with its line and column.
+fn one_line_toml_error(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+            format!("line {line}, column {col}: {message}")
+        }
+        None => message,
+    }
+}

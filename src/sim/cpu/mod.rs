@@ -1,0 +1,196 @@
+//! The CPU stages, one file per stage, each the twin of a WGSL shader of the same name.
+//!
+//! [`CpuForces`] strings them together into the acceleration of every bead, which is all an
+//! integrator asks of the model.
+
+pub mod histogram_clear;
+pub mod histogram_gradient;
+pub mod histogram_pressure;
+pub mod histogram_splat;
+pub mod obstacles;
+pub mod springs;
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+pub use histogram_clear::histogram_clear;
+pub use histogram_gradient::histogram_gradient;
+pub use histogram_splat::histogram_splat;
+
+use super::grid::{self, GridSpec};
+use super::integrators::ForceField;
+use super::params::{Coefficients, Params};
+use crate::body::NeighborTable;
+
+/// Beads per parallel work item: large enough to amortise scheduling, small enough that two
+/// cores share the work evenly.
+pub const CHUNK: usize = 1024;
+
+/// The histogram and its gradient, kept between steps so no step allocates once warm.
+#[derive(Clone, Debug)]
+pub struct Histogram {
+    pub grid: GridSpec,
+    pub counts: Vec<u32>,
+    pub gradient: Vec<Vec3A>,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self {
+            grid: GridSpec::covering(Vec3A::ZERO, Vec3A::ZERO, 1.0),
+            counts: Vec::new(),
+            gradient: Vec::new(),
+        }
+    }
+}
+
+impl Histogram {
+    /// Stages histogram_clear, histogram_splat and histogram_gradient on the beads at `pos`.
+    pub fn update(&mut self, pos: &[Vec3A], cell_m: f32) {
+        let (lo, hi) = grid::bounds(pos);
+        self.grid = GridSpec::covering(lo, hi, cell_m);
+        histogram_clear(&self.grid, &mut self.counts);
+        histogram_splat(&self.grid, pos, &mut self.counts);
+        histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
+    }
+}
+
+/// The whole force on bead `i` divided by its mass. Both the plain and the fused paths call
+/// this, so they add the same terms in the same order.
+#[inline]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+)]
+pub fn bead_acceleration(
+    i: usize,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    table: &NeighborTable,
+    params: &Params,
+    coef: &Coefficients,
+    histogram: Option<&Histogram>,
+) -> Vec3A {
+    let w = table.width;
+    let m = material[i] as usize;
+    let row = i * w..(i + 1) * w;
+    let mut f = springs::spring_force(
+        i,
+        pos,
+        vel,
+        material,
+        &table.partner[row.clone()],
+        &table.rest_m[row],
+        coef,
+    );
+    if let Some(h) = histogram {
+        f += histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, pos[i]);
+    }
+    f += params.gravity_m_s2 * coef.mass[m];
+    f -= vel[i] * params.drag_n_s_per_m;
+    f * coef.inv_mass[m]
+}
+
+/// Wall-clock milliseconds spent in each stage, summed over steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Strain cutting and melting.
+    pub cut_ms: f64,
+    /// Histogram bounds, clear, splat and gradient.
+    pub histogram_ms: f64,
+    /// Springs, pressure sampling, gravity and drag per bead.
+    pub springs_ms: f64,
+    /// The integrator's own updates (its total less the force evaluations).
+    pub integrate_ms: f64,
+    /// Sphere and floor.
+    pub obstacles_ms: f64,
+}
+
+impl StageTimes {
+    pub fn total_ms(&self) -> f64 {
+        self.cut_ms + self.histogram_ms + self.springs_ms + self.integrate_ms + self.obstacles_ms
+    }
+}
+
+/// The spring-bead model on the CPU, as an integrator sees it.
+pub struct CpuForces<'a> {
+    pub histogram: &'a mut Histogram,
+    pub times: &'a mut StageTimes,
+    pub table: &'a NeighborTable,
+    pub material: &'a [u8],
+    pub params: &'a Params,
+    pub coef: &'a Coefficients,
+}
+
+impl ForceField for CpuForces<'_> {
+    fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
+        // A scene without pressure pays nothing for the histogram.
+        let pressure = self.params.pressure_n_m > 0.0;
+        if pressure {
+            let t = std::time::Instant::now();
+            self.histogram.update(pos, self.params.cell_m);
+            self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+        }
+        let t = std::time::Instant::now();
+        let histogram = pressure.then_some(&*self.histogram);
+        let (material, table, params, coef) = (self.material, self.table, self.params, self.coef);
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, a) in chunk.iter_mut().enumerate() {
+                    *a = bead_acceleration(
+                        c * CHUNK + k,
+                        pos,
+                        vel,
+                        material,
+                        table,
+                        params,
+                        coef,
+                        histogram,
+                    );
+                }
+            });
+        self.times.springs_ms += t.elapsed().as_secs_f64() * 1e3;
+    }
+}
+
+/// Cuts over-strained and melted springs on both ends; returns the slots cut (twice the
+/// springs).
+pub fn cut_springs(
+    pos: &[Vec3A],
+    material: &[u8],
+    table: &mut NeighborTable,
+    coef: &Coefficients,
+    params: &Params,
+    step: u64,
+) -> u64 {
+    let melt = (step, springs::melt_cut_threshold(params));
+    if !params.cutting && melt.1 == 0 {
+        return 0;
+    }
+    let w = table.width;
+    let rest = &table.rest_m;
+    table
+        .partner
+        .par_chunks_mut(w * CHUNK)
+        .enumerate()
+        .map(|(c, rows)| {
+            let mut cuts = 0u64;
+            for (k, row) in rows.chunks_mut(w).enumerate() {
+                let i = c * CHUNK + k;
+                cuts += springs::cut_row(
+                    i,
+                    pos,
+                    material,
+                    row,
+                    &rest[i * w..(i + 1) * w],
+                    coef,
+                    params.cutting,
+                    melt,
+                ) as u64;
+            }
+            cuts
+        })
+        .sum()
+}

@@ -1,0 +1,45 @@
+//! Forward (explicit) Euler, the method of Tamura et al. 2006:
+//! x(t+h) = x(t) + h v(t), v(t+h) = v(t) + h a(x(t), v(t)). First order; stable on a damped
+//! mode of stiffness κ and damping γ only while h < γ/κ.
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::{ForceField, Integrator, IntegratorKind, State};
+
+pub struct ExplicitEuler {
+    acc: Vec<Vec3A>,
+}
+
+impl ExplicitEuler {
+    pub fn new(beads: usize) -> Self {
+        Self {
+            acc: vec![Vec3A::ZERO; beads],
+        }
+    }
+}
+
+/// The update of one bead; the fused fast path calls the same function.
+#[inline]
+pub fn update(x: &mut Vec3A, v: &mut Vec3A, a: Vec3A, h: f32) {
+    *x += *v * h;
+    *v += a * h;
+}
+
+impl Integrator for ExplicitEuler {
+    fn kind(&self) -> IntegratorKind {
+        IntegratorKind::ExplicitEuler
+    }
+
+    fn step(&mut self, state: &mut State, forces: &mut dyn ForceField, h: f32) {
+        self.acc.resize(state.pos.len(), Vec3A::ZERO);
+        forces.accelerations(&state.pos, &state.vel, &mut self.acc);
+        state
+            .pos
+            .par_iter_mut()
+            .zip(state.vel.par_iter_mut())
+            .zip(self.acc.par_iter())
+            .with_min_len(1024)
+            .for_each(|((x, v), a)| update(x, v, *a, h));
+    }
+}

@@ -1,0 +1,220 @@
+//! The bead builder: counts, connections, one chain per material, determinism, inside the
+//! mesh, and rejected meshes.
+
+use glam::Vec3;
+use springbead::body::{self, NO_PARTNER};
+use springbead::scene::{ShapeDesc, registry};
+
+/// Follows the alpha springs from one chain end; returns the beads visited in order.
+fn walk_alpha_chain(b: &body::Body, start: usize) -> Vec<usize> {
+    let w = b.table.width;
+    let mut order = vec![start];
+    let mut prev = usize::MAX;
+    let mut cur = start;
+    loop {
+        let next = (0..b.alpha_count[cur] as usize)
+            .map(|s| b.table.partner[cur * w + s] as usize)
+            .find(|&j| j != prev);
+        match next {
+            Some(j) => {
+                prev = cur;
+                cur = j;
+                order.push(j);
+            }
+            None => return order,
+        }
+    }
+}
+
+fn chains_of(b: &body::Body) -> Vec<Vec<usize>> {
+    (0..b.positions.len())
+        .filter(|&i| b.alpha_count[i] == 1)
+        .map(|i| walk_alpha_chain(b, i))
+        .filter(|c| c[0] < c[c.len() - 1])
+        .collect()
+}
+
+#[test]
+fn bunny_has_the_papers_counts_and_one_chain() {
+    let scene = registry::scene("bunny").expect("bunny scene");
+    let b = body::build(&scene).expect("bunny builds");
+    let r = &b.report;
+    let n = r.beads as f64;
+    assert!((n - 20_000.0).abs() <= 0.02 * 20_000.0, "beads {n}");
+    assert!(
+        (r.connections_mean - 20.0).abs() <= 0.5,
+        "connections mean {}",
+        r.connections_mean
+    );
+    assert!(r.connections_max <= 20);
+    // One chain through all beads: N-1 alpha springs, two ends, every bead visited once.
+    assert_eq!(r.chains, 1);
+    assert_eq!(r.alpha_springs, r.beads - 1);
+    let chains = chains_of(&b);
+    assert_eq!(chains.len(), 1);
+    assert_eq!(chains[0].len(), r.beads);
+    let mut seen = vec![false; r.beads];
+    for &i in &chains[0] {
+        assert!(!seen[i], "bead {i} is on the chain twice");
+        seen[i] = true;
+    }
+    // The table is symmetric and its alive count matches the report.
+    assert!(b.table.is_symmetric());
+    assert_eq!(b.table.alive(), r.alpha_springs + r.beta_springs);
+    // Rest length is the initial distance.
+    let w = b.table.width;
+    for i in (0..r.beads).step_by(97) {
+        for s in 0..w {
+            let j = b.table.partner[i * w + s];
+            if j != NO_PARTNER {
+                let d = b.positions[i].distance(b.positions[j as usize]);
+                assert_eq!(d, b.table.rest_m[i * w + s]);
+            }
+        }
+    }
+    // The consecutive alpha springs turn by random angles, not along lattice axes only.
+    let c = &chains[0];
+    let mut cosines: Vec<f32> = (1..c.len() - 1)
+        .step_by(7)
+        .map(|k| {
+            let a = (b.positions[c[k]] - b.positions[c[k - 1]]).normalize();
+            let bb = (b.positions[c[k + 1]] - b.positions[c[k]]).normalize();
+            a.dot(bb)
+        })
+        .collect();
+    cosines.sort_by(f32::total_cmp);
+    let spread = cosines[cosines.len() * 9 / 10] - cosines[cosines.len() / 10];
+    assert!(
+        spread > 0.8,
+        "alpha angles barely vary: 10-90% cosine spread {spread}"
+    );
+}
+
+#[test]
+fn all_beads_lie_inside_the_bunny_mesh() {
+    let scene = registry::scene("bunny").expect("bunny scene");
+    let b = body::build(&scene).expect("bunny builds");
+    let desc = &scene.bodies[0];
+    let solid = body::solid(&scene, &desc.shape, Vec3::from(desc.center_m))
+        .expect("mesh loads")
+        .expect("a volumetric shape");
+    let outside = b
+        .positions
+        .iter()
+        .filter(|p| !solid.contains(Vec3::from(**p)))
+        .count();
+    assert_eq!(outside, 0);
+    // And the beads fill it: their box is close to the mesh's box.
+    let (lo, hi) = solid.bounds();
+    let (blo, bhi) = b.positions.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(a, c), p| (a.min(Vec3::from(*p)), c.max(Vec3::from(*p))),
+    );
+    let tol = 2.0 * b.spacing_m;
+    assert!((blo - lo).abs().max_element() < tol && (bhi - hi).abs().max_element() < tol);
+}
+
+#[test]
+fn same_seed_same_body_other_seed_other_body() {
+    let mut scene = registry::scene("bunny").expect("bunny scene");
+    scene.beads = 5000;
+    let a = body::build(&scene).expect("builds");
+    let b = body::build(&scene).expect("builds");
+    assert_eq!(a.positions, b.positions);
+    assert_eq!(a.table, b.table);
+    assert_eq!(a.report.chain_jumps, b.report.chain_jumps);
+    scene.seed += 1;
+    let c = body::build(&scene).expect("builds");
+    assert_ne!(a.table, c.table);
+}
+
+#[test]
+fn egg_has_a_chain_per_material_and_its_connection_counts() {
+    let scene = registry::scene("egg").expect("egg scene");
+    let b = body::build(&scene).expect("egg builds");
+    let r = &b.report;
+    assert_eq!(r.chains, 2);
+    assert_eq!(chains_of(&b).len(), 2);
+    let white = &r.materials[0];
+    let yolk = &r.materials[1];
+    assert_eq!(white.name, "white");
+    assert!((white.connections_mean - 4.0).abs() <= 0.5, "{white:?}");
+    assert!((yolk.connections_mean - 20.0).abs() <= 0.5, "{yolk:?}");
+    assert_eq!(white.beads + yolk.beads, r.beads);
+    // Each chain stays within one material.
+    for c in chains_of(&b) {
+        let m = b.material[c[0]];
+        assert!(c.iter().all(|&i| b.material[i] == m));
+    }
+    // The yolk beads are the ones inside the yolk sphere.
+    let ShapeDesc::Sphere { radius_m } = scene.bodies[1].shape else {
+        panic!("yolk is a sphere")
+    };
+    let centre = glam::Vec3A::from(scene.bodies[1].center_m);
+    for (p, &m) in b.positions.iter().zip(&b.material) {
+        assert_eq!(m == 1, p.distance(centre) <= radius_m, "bead at {p:?}");
+    }
+}
+
+#[test]
+fn mesh_and_connections_overrides_build_any_closed_obj() {
+    let dir = tempdir();
+    let path = dir.join("cube.obj");
+    std::fs::write(&path, CUBE_OBJ).expect("write");
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.bodies[0].shape = ShapeDesc::Mesh {
+        path: path.display().to_string(),
+        size_m: 0.5,
+    };
+    scene.beads = 3000;
+    scene.materials[0].connections = 10;
+    let b = body::build(&scene).expect("cube builds");
+    assert_eq!(b.report.beads, 3000);
+    assert!((b.report.connections_mean - 10.0).abs() <= 0.5);
+}
+
+#[test]
+fn open_and_empty_meshes_are_rejected_with_the_file_named() {
+    let dir = tempdir();
+    let open = dir.join("open.obj");
+    // The cube without its last face: the 3 edges of that triangle are open (one is the
+    // diagonal, the others border the missing triangle).
+    let text: Vec<&str> = CUBE_OBJ.lines().collect();
+    std::fs::write(&open, text[..text.len() - 1].join("\n")).expect("write");
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.bodies[0].shape = ShapeDesc::Mesh {
+        path: open.display().to_string(),
+        size_m: 0.5,
+    };
+    let err = body::build(&scene)
+        .expect_err("open mesh must fail")
+        .to_string();
+    assert!(err.contains("open.obj"), "{err}");
+    assert!(err.contains("3 open edges"), "{err}");
+    let empty = dir.join("empty.obj");
+    std::fs::write(&empty, "# nothing\nv 0 0 0\n").expect("write");
+    scene.bodies[0].shape = ShapeDesc::Mesh {
+        path: empty.display().to_string(),
+        size_m: 0.5,
+    };
+    let err = body::build(&scene)
+        .expect_err("empty mesh must fail")
+        .to_string();
+    assert!(
+        err.contains("empty.obj") && err.contains("no triangles"),
+        "{err}"
+    );
+}
+
+const CUBE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 3 4 8\nf 3 8 7\nf 2 3 7\nf 2 7 6\nf 1 5 8\nf 1 8 4";
+
+fn tempdir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "springbead-test-{}-{:?}",
+        std::process::id(),
+        std::thread::current().id()
+    ));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
