@@ -7,13 +7,12 @@ use springbead::scene::{ShapeDesc, registry};
 
 /// Follows the alpha springs from one chain end; returns the beads visited in order.
 fn walk_alpha_chain(b: &body::Body, start: usize) -> Vec<usize> {
-    let w = b.table.width;
     let mut order = vec![start];
     let mut prev = usize::MAX;
     let mut cur = start;
     loop {
         let next = (0..b.alpha_count[cur] as usize)
-            .map(|s| b.table.partner[cur * w + s] as usize)
+            .map(|s| b.table.partner[b.table.slot(cur, s)] as usize)
             .find(|&j| j != prev);
         match next {
             Some(j) => {
@@ -62,13 +61,12 @@ fn bunny_has_the_papers_counts_and_one_chain() {
     assert!(b.table.is_symmetric());
     assert_eq!(b.table.alive(), r.alpha_springs + r.beta_springs);
     // Rest length is the initial distance.
-    let w = b.table.width;
     for i in (0..r.beads).step_by(97) {
-        for s in 0..w {
-            let j = b.table.partner[i * w + s];
+        for slot in b.table.row(i) {
+            let j = b.table.partner[slot];
             if j != NO_PARTNER {
                 let d = b.positions[i].distance(b.positions[j as usize]);
-                assert_eq!(d, b.table.rest_m[i * w + s]);
+                assert_eq!(d, b.table.rest_m[slot]);
             }
         }
     }

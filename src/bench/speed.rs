@@ -2,7 +2,9 @@
 //!
 //! Each size is built from the bunny scene with the requested bead count (20 connections),
 //! warmed up, then timed over `repeats` runs of `steps` steps; the CSV has the median, min
-//! and max of the per-step time of each run.
+//! and max of the per-step time of each run. The Euler methods are timed on both CPU paths:
+//! `plain` (one pass per stage, each the twin of a shader) and `fused` (one pass for cut,
+//! springs, pressure, integration and obstacles, which the `springs` column then holds).
 
 use std::io::Write as _;
 use std::path::Path;
@@ -40,6 +42,8 @@ impl Default for SpeedConfig {
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpeedRow {
     pub backend: &'static str,
+    /// `fused` (the fast path) or `plain` (one pass per stage).
+    pub path: &'static str,
     pub integrator: IntegratorKind,
     pub beads: usize,
     pub connections: u32,
@@ -83,8 +87,15 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
             body.report.beads, body.report.build_ms
         ));
         let params = Params::from_scene(&scene, &body);
-        for &kind in &cfg.integrators {
+        let runs = cfg.integrators.iter().flat_map(|&kind| {
+            let fused = crate::sim::cpu::fused_step::supports(kind);
+            [(kind, "plain", false)]
+                .into_iter()
+                .chain(fused.then_some((kind, "fused", true)))
+        });
+        for (kind, path, fused) in runs {
             let mut sim = Simulation::new(&body, params, kind)?;
+            sim.fused = fused;
             sim.run(cfg.warmup);
             let mut per_run: Vec<StageTimes> = Vec::new();
             for _ in 0..cfg.repeats.max(1) {
@@ -97,6 +108,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                 ms.sort_by(f64::total_cmp);
                 let row = SpeedRow {
                     backend: "cpu",
+                    path,
                     integrator: kind,
                     beads: body.report.beads,
                     connections: cfg.connections,
@@ -107,7 +119,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                 };
                 if stage == "step" {
                     progress(&format!(
-                        "cpu {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step",
+                        "cpu {path:<5} {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step",
                         kind.name(),
                         row.beads,
                         row.ms_median,
@@ -133,13 +145,14 @@ pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::Pat
     );
     writeln!(
         f,
-        "backend,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step"
+        "backend,path,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step"
     )?;
     for r in rows {
         writeln!(
             f,
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.2}",
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.2}",
             r.backend,
+            r.path,
             r.integrator.name(),
             r.beads,
             r.connections,

@@ -26,18 +26,47 @@ pub const NO_PARTNER: u32 = u32::MAX;
 
 /// The paper's lookup table: a fixed number of spring slots per bead.
 ///
-/// Slot `s` of bead `i` is `partner[i * width + s]` with rest length `rest_m[i * width + s]`.
-/// Every spring appears in both of its beads' rows; a cut spring is [`NO_PARTNER`] in both.
+/// Beads come in groups of [`NeighborTable::GROUP`]; a group's slots are stored slot by
+/// slot, the group's beads side by side, so the same slot of neighbouring beads is
+/// contiguous (one SIMD load on the CPU, coalesced reads on the GPU). [`NeighborTable::slot`]
+/// gives the index of slot `s` of bead `i` in `partner` and `rest_m`. Every spring appears
+/// in both of its beads' rows; a cut or empty slot is [`NO_PARTNER`] in both.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NeighborTable {
     pub width: usize,
+    pub beads: usize,
     pub partner: Vec<u32>,
     pub rest_m: Vec<f32>,
 }
 
 impl NeighborTable {
+    /// Beads per interleaved group. Keep in sync with `shaders/springs.wgsl`.
+    pub const GROUP: usize = 4;
+
+    /// An empty table for `beads` beads of `width` slots (padded to whole groups).
+    pub fn new(beads: usize, width: usize) -> Self {
+        let slots = beads.div_ceil(Self::GROUP) * Self::GROUP * width;
+        Self {
+            width,
+            beads,
+            partner: vec![NO_PARTNER; slots],
+            rest_m: vec![0.0; slots],
+        }
+    }
+
+    /// Index of slot `s` of bead `i`.
+    #[inline(always)]
+    pub fn slot(&self, i: usize, s: usize) -> usize {
+        slot_index(self.width, i, s)
+    }
+
     pub fn beads(&self) -> usize {
-        self.partner.len().checked_div(self.width).unwrap_or(0)
+        self.beads
+    }
+
+    /// The slot indices of bead `i`'s row.
+    pub fn row(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        (0..self.width).map(move |s| self.slot(i, s))
     }
 
     /// Springs alive (each counted once).
@@ -47,18 +76,23 @@ impl NeighborTable {
 
     /// Whether every alive slot i→j has a matching alive slot j→i with the same rest length.
     pub fn is_symmetric(&self) -> bool {
-        let w = self.width;
-        (0..self.beads()).all(|i| {
-            (0..w).all(|s| {
-                let j = self.partner[i * w + s];
+        (0..self.beads).all(|i| {
+            self.row(i).all(|a| {
+                let j = self.partner[a];
                 j == NO_PARTNER
-                    || (0..w).any(|t| {
-                        self.partner[j as usize * w + t] == i as u32
-                            && self.rest_m[j as usize * w + t] == self.rest_m[i * w + s]
-                    })
+                    || self
+                        .row(j as usize)
+                        .any(|b| self.partner[b] == i as u32 && self.rest_m[b] == self.rest_m[a])
             })
         })
     }
+}
+
+/// Index of slot `s` of bead `i` in a table of `width` slots per bead.
+#[inline(always)]
+pub fn slot_index(width: usize, i: usize, s: usize) -> usize {
+    const G: usize = NeighborTable::GROUP;
+    (i / G) * G * width + s * G + i % G
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -253,16 +287,13 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     for (new, &old) in order.iter().enumerate() {
         new_of_old[old as usize] = new as u32;
     }
-    let mut table = NeighborTable {
-        width,
-        partner: vec![NO_PARTNER; n * width],
-        rest_m: vec![0.0; n * width],
-    };
+    let mut table = NeighborTable::new(n, width);
     for (new, &old) in order.iter().enumerate() {
         let old = old as usize;
         for (s, &j) in links.row(old).iter().enumerate() {
-            table.partner[new * width + s] = new_of_old[j as usize];
-            table.rest_m[new * width + s] = positions[old].distance(positions[j as usize]);
+            let slot = table.slot(new, s);
+            table.partner[slot] = new_of_old[j as usize];
+            table.rest_m[slot] = positions[old].distance(positions[j as usize]);
         }
     }
     let degree: Vec<u8> = order.iter().map(|&o| links.degree[o as usize]).collect();

@@ -20,6 +20,10 @@ pub struct GridSpec {
     pub origin_m: Vec3A,
     pub cell_m: f32,
     pub dims: [u32; 3],
+    /// 1 / `cell_m`, so locating a bead multiplies instead of divides.
+    pub inv_cell_m: f32,
+    /// `dims - 2` per axis: a bead's lower corner must lie below it.
+    upper: Vec3A,
 }
 
 impl GridSpec {
@@ -49,7 +53,23 @@ impl GridSpec {
             origin_m: Vec3A::new(first[0] as f32, first[1] as f32, first[2] as f32) * cell_m,
             cell_m,
             dims,
+            inv_cell_m: 1.0 / cell_m,
+            upper: Vec3A::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - Vec3A::splat(2.0),
         }
+    }
+
+    /// Index steps between neighbouring cells along x, y, z.
+    #[inline]
+    pub fn strides(&self) -> [usize; 3] {
+        let sy = self.dims[0] as usize;
+        [1, sy, sy * self.dims[1] as usize]
+    }
+
+    /// Index offsets of the 8 cells of a cloud-in-cell stencil, corner k = (k&1, k>>1&1, k>>2&1).
+    #[inline]
+    pub fn corner_offsets(&self) -> [usize; 8] {
+        let [_, sy, sz] = self.strides();
+        [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1]
     }
 
     pub fn cells(&self) -> usize {
@@ -60,27 +80,36 @@ impl GridSpec {
         (z as usize * self.dims[1] as usize + y as usize) * self.dims[0] as usize + x as usize
     }
 
-    /// The lower of the 8 cells a bead at `p` touches and its fractional offset, or None
-    /// when the bead is outside the grid. Cell centres are the sample points.
+    /// The index of the lower of the 8 cells a bead at `p` touches and its fractional
+    /// offset in cells, or None when the bead is not inside the grid's interior (the 8 cells
+    /// and their central-difference neighbours must all exist). Cell centres are the sample
+    /// points. Keep in sync with `locate` in `shaders/histogram_splat.wgsl`.
     #[inline]
-    pub fn locate(&self, p: Vec3A) -> Option<([u32; 3], Vec3A)> {
-        let u = (p - self.origin_m) / self.cell_m - Vec3A::splat(0.5);
-        let f = u.floor();
-        let hi = Vec3A::new(
-            self.dims[0] as f32 - 2.0,
-            self.dims[1] as f32 - 2.0,
-            self.dims[2] as f32 - 2.0,
-        );
-        if !(f.cmpge(Vec3A::ZERO).all() && f.cmplt(hi).all()) {
+    pub fn locate(&self, p: Vec3A) -> Option<(usize, Vec3A)> {
+        let u = (p - self.origin_m) * self.inv_cell_m - Vec3A::splat(0.5);
+        // Written so that NaN fails it.
+        if !(u.cmpge(Vec3A::ONE).all() && u.cmplt(self.upper).all()) {
             return None;
         }
-        Some(([f.x as u32, f.y as u32, f.z as u32], u - f))
+        // u >= 1, so truncation is the floor. (Signed conversions: the unsigned ones are not
+        // single instructions on x86-64.)
+        let c = u.as_ivec3();
+        let [_, sy, sz] = self.strides();
+        let index = c.x as usize + c.y as usize * sy + c.z as usize * sz;
+        Some((index, u - c.as_vec3a()))
     }
 }
 
 /// Bounds of the beads (lo, hi). Non-finite positions are skipped.
 pub fn bounds(pos: &[Vec3A]) -> (Vec3A, Vec3A) {
     use rayon::prelude::*;
+    // Below this many beads one thread is faster than waking the others.
+    if pos.len() < 65_536 {
+        return pos.iter().filter(|p| p.is_finite()).fold(
+            (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+    }
     pos.par_chunks(4096)
         .map(|c| {
             c.iter().filter(|p| p.is_finite()).fold(

@@ -38,6 +38,12 @@ pub struct Simulation {
     initial: (State, NeighborTable, Params),
     /// Wall-clock milliseconds of the steps so far, per stage.
     pub times: cpu::StageTimes,
+    /// Take the fused fast path where the integrator has one (the Euler methods). It gives
+    /// bit-identical results to the plain stages; off, every stage runs on its own.
+    pub fused: bool,
+    fused_scratch: cpu::fused_step::FusedScratch,
+    /// Every bead is material 0, so the springs need not look up their partner's material.
+    one_material: bool,
 }
 
 impl Simulation {
@@ -64,6 +70,9 @@ impl Simulation {
             histogram: cpu::Histogram::default(),
             integrator: integrator.create(n),
             times: cpu::StageTimes::default(),
+            fused: true,
+            fused_scratch: Default::default(),
+            one_material: body.material.iter().all(|&m| m == 0),
         })
     }
 
@@ -104,9 +113,38 @@ impl Simulation {
 
     /// Advances the simulation by one step of `params.dt_s`.
     pub fn step(&mut self) {
-        let t0 = Instant::now();
         let p = self.params;
         let coef = Coefficients::new(&p);
+        if self.fused && cpu::fused_step::supports(self.integrator.kind()) {
+            let cut_slots = cpu::fused_step::fused_euler_step(
+                self.integrator.kind(),
+                &mut self.state,
+                &mut self.fused_scratch,
+                &mut self.table,
+                &self.material,
+                self.one_material,
+                &p,
+                &coef,
+                &mut self.histogram,
+                self.steps,
+                &mut self.times,
+            );
+            self.springs_cut += cut_slots / 2;
+        } else {
+            self.plain_step(&p, &coef);
+        }
+        if let Some(s) = &mut self.params.sphere {
+            s.center_m += s.velocity_m_per_s * p.dt_s;
+        }
+        self.time_s += p.dt_s as f64;
+        self.steps += 1;
+    }
+
+    /// One step as separate stages, each the twin of a GPU shader.
+    fn plain_step(&mut self, p: &Params, coef: &Coefficients) {
+        let t0 = Instant::now();
+        let p = *p;
+        let coef = *coef;
         let cut_slots = cpu::cut_springs(
             &self.state.pos,
             &self.material,
@@ -141,12 +179,7 @@ impl Simulation {
             p.sphere.as_ref(),
             p.floor.as_ref(),
         );
-        if let Some(s) = &mut self.params.sphere {
-            s.center_m += s.velocity_m_per_s * p.dt_s;
-        }
         self.times.obstacles_ms += t2.elapsed().as_secs_f64() * 1e3;
-        self.time_s += p.dt_s as f64;
-        self.steps += 1;
     }
 
     /// Runs `n` steps.
@@ -179,22 +212,20 @@ impl Simulation {
     /// Elastic energy stored in the alive springs, J.
     pub fn spring_energy(&self) -> f64 {
         let coef = Coefficients::new(&self.params);
-        let w = self.table.width;
         let pos = &self.state.pos;
         (0..self.beads())
             .into_par_iter()
             .map(|i| {
                 let mut e = 0.0f64;
-                for s in 0..w {
-                    let j = self.table.partner[i * w + s];
+                for slot in self.table.row(i) {
+                    let j = self.table.partner[slot];
                     // Each spring is in two rows; count it from its lower end.
                     if j == NO_PARTNER || (j as usize) < i {
                         continue;
                     }
                     let c =
                         coef.pair[self.material[i] as usize][self.material[j as usize] as usize];
-                    let stretch =
-                        (pos[j as usize] - pos[i]).length() - self.table.rest_m[i * w + s];
+                    let stretch = (pos[j as usize] - pos[i]).length() - self.table.rest_m[slot];
                     e += 0.5 * c.stiffness as f64 * (stretch as f64).powi(2);
                 }
                 e

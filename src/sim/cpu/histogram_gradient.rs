@@ -6,28 +6,43 @@ use rayon::prelude::*;
 
 use crate::sim::grid::{GridSpec, SPLAT_ONE};
 
-/// Writes ∇ρ at every cell centre; cells outside the grid count as empty.
+/// Writes ∇ρ at every interior cell centre (the border layer stays zero: no bead samples it,
+/// see [`GridSpec::locate`]).
 pub fn histogram_gradient(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>) {
     gradient.clear();
     gradient.resize(grid.cells(), Vec3A::ZERO);
     let [nx, ny, nz] = grid.dims.map(|d| d as usize);
+    let [_, sy, sz] = grid.strides();
+    if nx < 3 || ny < 3 || nz < 3 {
+        return;
+    }
     // Integer differences first, so the result is exact before the one scaling.
     let scale = 1.0 / (SPLAT_ONE as f32 * 2.0 * grid.cell_m);
-    let at = |x: usize, y: usize, z: usize| counts[(z * ny + y) * nx + x] as i64;
-    gradient
-        .par_chunks_mut(nx * ny)
-        .enumerate()
-        .for_each(|(z, slab)| {
-            for y in 0..ny {
-                for x in 0..nx {
-                    let dx = if x + 1 < nx { at(x + 1, y, z) } else { 0 }
-                        - if x > 0 { at(x - 1, y, z) } else { 0 };
-                    let dy = if y + 1 < ny { at(x, y + 1, z) } else { 0 }
-                        - if y > 0 { at(x, y - 1, z) } else { 0 };
-                    let dz = if z + 1 < nz { at(x, y, z + 1) } else { 0 }
-                        - if z > 0 { at(x, y, z - 1) } else { 0 };
-                    slab[y * nx + x] = Vec3A::new(dx as f32, dy as f32, dz as f32) * scale;
-                }
+    let slab = |z: usize, out: &mut [Vec3A]| {
+        for y in 1..ny - 1 {
+            let row = z * sz + y * sy;
+            for x in 1..nx - 1 {
+                let i = row + x;
+                let d = |a: usize, b: usize| counts[a] as i64 - counts[b] as i64;
+                out[y * sy + x] = Vec3A::new(
+                    d(i + 1, i - 1) as f32,
+                    d(i + sy, i - sy) as f32,
+                    d(i + sz, i - sz) as f32,
+                ) * scale;
             }
-        });
+        }
+    };
+    // Small grids are faster on one thread than split.
+    if grid.cells() < 1 << 16 {
+        for (z, out) in gradient.chunks_mut(sz).enumerate().take(nz - 1).skip(1) {
+            slab(z, out);
+        }
+    } else {
+        gradient
+            .par_chunks_mut(sz)
+            .enumerate()
+            .take(nz - 1)
+            .skip(1)
+            .for_each(|(z, out)| slab(z, out));
+    }
 }

@@ -9,36 +9,103 @@ use glam::Vec3A;
 
 use crate::sim::grid::{GridSpec, SPLAT_AXIS};
 
-/// The 8 (cell, weight) pairs a bead at `p` adds, or None outside the grid.
+/// The lower corner's index and the 8 weights (corner order of
+/// [`GridSpec::corner_offsets`]) a bead at `p` adds, or None outside the grid.
 #[inline]
-pub fn splat_weights(grid: &GridSpec, p: Vec3A) -> Option<[(usize, u32); 8]> {
-    let (c, f) = grid.locate(p)?;
+pub fn splat_weights(grid: &GridSpec, p: Vec3A) -> Option<(usize, [u32; 8])> {
+    let (base, f) = grid.locate(p)?;
     let q = (f * SPLAT_AXIS as f32)
-        .as_uvec3()
-        .min(glam::UVec3::splat(SPLAT_AXIS));
-    let w = [
+        .as_ivec3()
+        .min(glam::IVec3::splat(SPLAT_AXIS as i32))
+        .as_uvec3();
+    let (x, y, z) = (
         [SPLAT_AXIS - q.x, q.x],
         [SPLAT_AXIS - q.y, q.y],
         [SPLAT_AXIS - q.z, q.z],
-    ];
-    let mut out = [(0usize, 0u32); 8];
-    for (k, o) in out.iter_mut().enumerate() {
-        let (dx, dy, dz) = (k & 1, (k >> 1) & 1, (k >> 2) & 1);
-        *o = (
-            grid.index(c[0] + dx as u32, c[1] + dy as u32, c[2] + dz as u32),
-            w[0][dx] * w[1][dy] * w[2][dz],
-        );
-    }
-    Some(out)
+    );
+    let (yz00, yz10, yz01, yz11) = (y[0] * z[0], y[1] * z[0], y[0] * z[1], y[1] * z[1]);
+    Some((
+        base,
+        [
+            x[0] * yz00,
+            x[1] * yz00,
+            x[0] * yz10,
+            x[1] * yz10,
+            x[0] * yz01,
+            x[1] * yz01,
+            x[0] * yz11,
+            x[1] * yz11,
+        ],
+    ))
 }
 
 /// Adds every bead to `counts` (which [`super::histogram_clear`] sized and zeroed).
 pub fn histogram_splat(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
-    for &p in pos {
-        if let Some(ws) = splat_weights(grid, p) {
-            for (cell, w) in ws {
-                counts[cell] = counts[cell].wrapping_add(w);
+    let offsets = grid.corner_offsets();
+    let mut add = |p: Vec3A| {
+        if let Some((base, w)) = splat_weights(grid, p) {
+            for k in 0..8 {
+                let cell = &mut counts[base + offsets[k]];
+                *cell = cell.wrapping_add(w[k]);
             }
         }
+    };
+    // Neighbours in memory are neighbours in space (Morton order) and add to the same cells,
+    // which chains each addition behind the previous one. Taking the beads from four
+    // quarters in turn keeps four independent chains in flight; integer sums do not care.
+    let quarter = pos.len() / 4;
+    for k in 0..quarter {
+        add(pos[k]);
+        add(pos[k + quarter]);
+        add(pos[k + 2 * quarter]);
+        add(pos[k + 3 * quarter]);
     }
+    for &p in &pos[4 * quarter..] {
+        add(p);
+    }
+}
+
+/// Beads per private grid below which one thread splats alone (merging costs a grid pass).
+const BEADS_PER_PRIVATE_GRID: usize = 8_192;
+
+/// The same counts as `histogram_clear` + [`histogram_splat`], made by several threads: each
+/// splats a contiguous share of the beads into its own grid, then the grids are added cell
+/// by cell. `private` keeps the grids between calls so a warm step does not allocate.
+pub fn histogram_splat_parallel(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    counts: &mut Vec<u32>,
+    private: &mut Vec<Vec<u32>>,
+) {
+    use rayon::prelude::*;
+    let cells = grid.cells();
+    let shares = (pos.len() / BEADS_PER_PRIVATE_GRID).clamp(1, rayon::current_num_threads());
+    counts.clear();
+    counts.resize(cells, 0);
+    if shares == 1 {
+        histogram_splat(grid, pos, counts);
+        return;
+    }
+    private.resize_with(shares, Vec::new);
+    let share = pos.len().div_ceil(shares);
+    private
+        .par_iter_mut()
+        .zip(pos.par_chunks(share))
+        .for_each(|(target, beads)| {
+            target.clear();
+            target.resize(cells, 0);
+            histogram_splat(grid, beads, target);
+        });
+    let private = &private[..shares];
+    counts
+        .par_chunks_mut(4096)
+        .enumerate()
+        .for_each(|(c, out)| {
+            for grid in private {
+                let part = &grid[c * 4096..c * 4096 + out.len()];
+                for (o, &x) in out.iter_mut().zip(part) {
+                    *o = o.wrapping_add(x);
+                }
+            }
+        });
 }

@@ -3,6 +3,7 @@
 //! [`CpuForces`] strings them together into the acceleration of every bead, which is all an
 //! integrator asks of the model.
 
+pub mod fused_step;
 pub mod histogram_clear;
 pub mod histogram_gradient;
 pub mod histogram_pressure;
@@ -53,6 +54,15 @@ impl Histogram {
         histogram_splat(&self.grid, pos, &mut self.counts);
         histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
     }
+
+    /// The same histogram as [`Histogram::update`], splatted by several threads into
+    /// private grids that are then added (integer sums, so the result is identical).
+    pub fn update_parallel(&mut self, pos: &[Vec3A], cell_m: f32, private: &mut Vec<Vec<u32>>) {
+        let (lo, hi) = grid::bounds(pos);
+        self.grid = GridSpec::covering(lo, hi, cell_m);
+        histogram_splat::histogram_splat_parallel(&self.grid, pos, &mut self.counts, private);
+        histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
+    }
 }
 
 /// The whole force on bead `i` divided by its mass. Both the plain and the fused paths call
@@ -72,10 +82,9 @@ pub fn bead_acceleration(
     coef: &Coefficients,
     histogram: Option<&Histogram>,
 ) -> Vec3A {
-    let w = table.width;
-    let m = material[i] as usize;
-    let row = i * w..(i + 1) * w;
-    let mut f = springs::spring_force(
+    let g = table.width * NeighborTable::GROUP;
+    let row = (i / NeighborTable::GROUP) * g..(i / NeighborTable::GROUP + 1) * g;
+    let f = springs::spring_force(
         i,
         pos,
         vel,
@@ -84,11 +93,27 @@ pub fn bead_acceleration(
         &table.rest_m[row],
         coef,
     );
+    acceleration_from_spring_force(f, pos[i], vel[i], material[i], params, coef, histogram)
+}
+
+/// Adds pressure, gravity and drag to the spring force of a bead and divides by its mass.
+#[inline(always)]
+pub fn acceleration_from_spring_force(
+    spring_force: Vec3A,
+    x: Vec3A,
+    v: Vec3A,
+    material: u8,
+    params: &Params,
+    coef: &Coefficients,
+    histogram: Option<&Histogram>,
+) -> Vec3A {
+    let m = material as usize;
+    let mut f = spring_force;
     if let Some(h) = histogram {
-        f += histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, pos[i]);
+        f += histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, x);
     }
     f += params.gravity_m_s2 * coef.mass[m];
-    f -= vel[i] * params.drag_n_s_per_m;
+    f -= v * params.drag_n_s_per_m;
     f * coef.inv_mass[m]
 }
 
@@ -169,22 +194,24 @@ pub fn cut_springs(
     if !params.cutting && melt.1 == 0 {
         return 0;
     }
-    let w = table.width;
+    let g = table.width * NeighborTable::GROUP;
+    let n = pos.len();
     let rest = &table.rest_m;
     table
         .partner
-        .par_chunks_mut(w * CHUNK)
+        .par_chunks_mut(g)
         .enumerate()
-        .map(|(c, rows)| {
+        .with_min_len(CHUNK / NeighborTable::GROUP)
+        .map(|(group, slots)| {
             let mut cuts = 0u64;
-            for (k, row) in rows.chunks_mut(w).enumerate() {
-                let i = c * CHUNK + k;
+            let first = group * NeighborTable::GROUP;
+            for i in first..(first + NeighborTable::GROUP).min(n) {
                 cuts += springs::cut_row(
                     i,
                     pos,
                     material,
-                    row,
-                    &rest[i * w..(i + 1) * w],
+                    slots,
+                    &rest[group * g..(group + 1) * g],
                     coef,
                     params.cutting,
                     melt,

@@ -7,13 +7,32 @@
 
 use glam::Vec3A;
 
-use crate::body::NO_PARTNER;
-use crate::sim::params::Coefficients;
+use crate::body::{NO_PARTNER, NeighborTable};
+
+const GROUP: usize = NeighborTable::GROUP;
+use crate::sim::params::{Coefficients, PairCoef};
 
 /// Springs shorter than this (m) exert no force: their direction is undefined.
-const MIN_LENGTH_M: f32 = 1e-9;
+pub const MIN_LENGTH_M: f32 = 1e-9;
 
-/// The spring force on bead `i` from its row (`partner`, `rest_m`), N.
+/// The force of one spring on its bead i, N: `d` = x_j - x_i (of length `len`),
+/// `dv` = v_j - v_i. Hooke along the spring plus a dashpot on the speed along it.
+#[inline(always)]
+pub fn spring_term(d: Vec3A, len: f32, dv: Vec3A, rest_m: f32, c: PairCoef) -> Vec3A {
+    let inv = 1.0 / len;
+    let magnitude = c.stiffness * (len - rest_m) + c.damping * (dv.dot(d) * inv);
+    d * (magnitude * inv)
+}
+
+/// Whether a spring of length `len` and rest length `rest_m` has a strain |d|/L0 - 1 above
+/// `threshold`, written without a division.
+#[inline(always)]
+pub fn over_strained(len: f32, rest_m: f32, threshold: f32) -> bool {
+    len > rest_m * (1.0 + threshold)
+}
+
+/// The spring force on bead `i`, N. `partner` and `rest_m` are the slots of bead `i`'s
+/// group (see [`NeighborTable`]); the bead's own slots are every `GROUP`-th from its lane.
 #[inline]
 pub fn spring_force(
     i: usize,
@@ -28,20 +47,19 @@ pub fn spring_force(
     let vi = vel[i];
     let pair = &coef.pair[material[i] as usize];
     let mut f = Vec3A::ZERO;
-    for (&j, &rest) in partner.iter().zip(rest_m) {
+    let lane = i % GROUP;
+    let slots = partner.iter().skip(lane).step_by(GROUP);
+    for (&j, &rest) in slots.zip(rest_m.iter().skip(lane).step_by(GROUP)) {
         if j == NO_PARTNER {
             continue;
         }
         let j = j as usize;
         let d = pos[j] - xi;
-        let len = d.length();
+        let len = d.length_squared().sqrt();
         if len <= MIN_LENGTH_M {
             continue;
         }
-        let n = d / len;
-        let c = pair[material[j] as usize];
-        let magnitude = c.stiffness * (len - rest) + c.damping * (vel[j] - vi).dot(n);
-        f += n * magnitude;
+        f += spring_term(d, len, vel[j] - vi, rest, pair[material[j] as usize]);
     }
     f
 }
@@ -67,8 +85,9 @@ pub fn melt_cut_threshold(params: &crate::sim::Params) -> u32 {
     (p.clamp(0.0, 1.0) * u32::MAX as f64) as u32
 }
 
-/// Cuts the springs of bead `i`'s row that are over-strained or melted; returns how many
-/// slots it cut. Only row `i` is written, so rows can be cut in parallel.
+/// Cuts the springs of bead `i` that are over-strained or melted; returns how many slots it
+/// cut. `partner` and `rest_m` are the slots of bead `i`'s group (as in [`spring_force`]);
+/// only bead `i`'s slots are written, so groups can be cut in parallel.
 #[inline]
 #[expect(
     clippy::too_many_arguments,
@@ -87,14 +106,20 @@ pub fn cut_row(
     let xi = pos[i];
     let pair = &coef.pair[material[i] as usize];
     let mut cuts = 0;
-    for (slot, &rest) in partner.iter_mut().zip(rest_m) {
+    let lane = i % GROUP;
+    let slots = partner.iter_mut().skip(lane).step_by(GROUP);
+    for (slot, &rest) in slots.zip(rest_m.iter().skip(lane).step_by(GROUP)) {
         let j = *slot;
         if j == NO_PARTNER {
             continue;
         }
-        let len = (pos[j as usize] - xi).length();
-        let strain = len / rest - 1.0;
-        let over = cutting && strain > pair[material[j as usize] as usize].strain_threshold;
+        let len = (pos[j as usize] - xi).length_squared().sqrt();
+        let over = cutting
+            && over_strained(
+                len,
+                rest,
+                pair[material[j as usize] as usize].strain_threshold,
+            );
         if over || melt_cut(i as u32, j, melt.0, melt.1) {
             *slot = NO_PARTNER;
             cuts += 1;

@@ -1,0 +1,461 @@
+//! The fast CPU path for the two Euler methods: one pass over the beads does what the plain
+//! path does in four (strain cutting, springs + pressure + gravity + drag, the integrator's
+//! update, the obstacles), reading each bead's row of the neighbour table once.
+//!
+//! It calls the same per-spring and per-bead functions as the plain stages, in the same
+//! order, so its result is bit-identical to theirs (tested in `tests/fast_path.rs`). The new
+//! positions go to a second buffer that is swapped in at the end, since every bead must read
+//! its partners' positions from the start of the step.
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::springs::{self, MIN_LENGTH_M, melt_cut, over_strained, spring_term};
+use super::{CHUNK, Histogram, obstacles};
+use crate::body::{NO_PARTNER, NeighborTable};
+use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
+use crate::sim::params::{Coefficients, Params};
+
+/// Buffers the fused step keeps between steps.
+#[derive(Default)]
+pub struct FusedScratch {
+    pos: Vec<Vec3A>,
+    vel: Vec<Vec3A>,
+    private_grids: Vec<Vec<u32>>,
+}
+
+/// Which of the methods the fused step runs.
+pub fn supports(kind: IntegratorKind) -> bool {
+    matches!(
+        kind,
+        IntegratorKind::ExplicitEuler | IntegratorKind::SymplecticEuler
+    )
+}
+
+/// Cuts and gathers one bead's slots (`partner`/`rest_m` are its group's, as in
+/// [`springs::spring_force`]); returns the spring force and the slots cut.
+#[inline(always)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+)]
+fn gather_row<const ONE_MATERIAL: bool>(
+    i: usize,
+    partner: &mut [u32],
+    rest_m: &[f32],
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    coef: &Coefficients,
+    cutting: bool,
+    melt: (u64, u32),
+) -> (Vec3A, u32) {
+    let xi = pos[i];
+    let vi = vel[i];
+    let pair = &coef.pair[material[i] as usize];
+    let mut f = Vec3A::ZERO;
+    let mut cuts = 0;
+    let lane = i % NeighborTable::GROUP;
+    let slots = partner.iter_mut().skip(lane).step_by(NeighborTable::GROUP);
+    for (slot, &rest) in slots.zip(rest_m.iter().skip(lane).step_by(NeighborTable::GROUP)) {
+        let j = *slot;
+        if j == NO_PARTNER {
+            continue;
+        }
+        let ju = j as usize;
+        let d = pos[ju] - xi;
+        let len = d.length_squared().sqrt();
+        let c = if ONE_MATERIAL {
+            pair[0]
+        } else {
+            pair[material[ju] as usize]
+        };
+        // The plain path cuts in its own pass before the force pass; cutting first here
+        // and skipping the spring gives the same springs the same forces.
+        if (cutting && over_strained(len, rest, c.strain_threshold))
+            || melt_cut(i as u32, j, melt.0, melt.1)
+        {
+            *slot = NO_PARTNER;
+            cuts += 1;
+            continue;
+        }
+        if len <= MIN_LENGTH_M {
+            continue;
+        }
+        f += spring_term(d, len, vel[ju] - vi, rest, c);
+    }
+    (f, cuts)
+}
+
+/// One fused step of explicit or symplectic Euler; returns the slots cut (twice the
+/// springs). `one_material` says every bead is material 0 (skips the partner's material).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the step takes the simulation's parts one by one so it can borrow them apart"
+)]
+pub fn fused_euler_step(
+    kind: IntegratorKind,
+    state: &mut State,
+    scratch: &mut FusedScratch,
+    table: &mut NeighborTable,
+    material: &[u8],
+    one_material: bool,
+    params: &Params,
+    coef: &Coefficients,
+    histogram: &mut Histogram,
+    step: u64,
+    times: &mut super::StageTimes,
+) -> u64 {
+    let t0 = std::time::Instant::now();
+    let pressure = params.pressure_n_m > 0.0;
+    if pressure {
+        histogram.update_parallel(&state.pos, params.cell_m, &mut scratch.private_grids);
+    }
+    let t1 = std::time::Instant::now();
+    times.histogram_ms += (t1 - t0).as_secs_f64() * 1e3;
+    let hist = pressure.then_some(&*histogram);
+    let n = state.pos.len();
+    scratch.pos.resize(n, Vec3A::ZERO);
+    scratch.vel.resize(n, Vec3A::ZERO);
+    let w = table.width;
+    let melt = (step, springs::melt_cut_threshold(params));
+    let cutting = params.cutting;
+    let h = params.dt_s;
+    let symplectic = kind == IntegratorKind::SymplecticEuler;
+    let (pos, vel) = (&state.pos[..], &state.vel[..]);
+    let sphere = params.sphere.as_ref();
+    let floor = params.floor.as_ref();
+    const G: usize = NeighborTable::GROUP;
+    let g = w * G;
+    let NeighborTable {
+        partner, rest_m, ..
+    } = table;
+    let cuts = partner
+        .par_chunks_mut(g * (CHUNK / G))
+        .zip(rest_m.par_chunks(g * (CHUNK / G)))
+        .zip(scratch.pos.par_chunks_mut(CHUNK))
+        .zip(scratch.vel.par_chunks_mut(CHUNK))
+        .enumerate()
+        .map(|(c, (((slots, rests), xs), vs))| {
+            let mut cuts = 0u64;
+            for k in (0..xs.len()).step_by(G) {
+                let i0 = c * CHUNK + k;
+                let q = k / G;
+                let group = &mut slots[q * g..(q + 1) * g];
+                let group_rest = &rests[q * g..(q + 1) * g];
+                let beads = (xs.len() - k).min(G);
+                let mut forces = [Vec3A::ZERO; G];
+                if beads == G {
+                    let (f4, cut) = if one_material {
+                        lanes4::gather::<true>(
+                            i0, w, group, group_rest, pos, vel, material, coef, cutting, melt,
+                        )
+                    } else {
+                        lanes4::gather::<false>(
+                            i0, w, group, group_rest, pos, vel, material, coef, cutting, melt,
+                        )
+                    };
+                    forces = f4;
+                    cuts += cut as u64;
+                } else {
+                    for (l, f) in forces.iter_mut().enumerate().take(beads) {
+                        let (fl, cut) = if one_material {
+                            gather_row::<true>(
+                                i0 + l,
+                                group,
+                                group_rest,
+                                pos,
+                                vel,
+                                material,
+                                coef,
+                                cutting,
+                                melt,
+                            )
+                        } else {
+                            gather_row::<false>(
+                                i0 + l,
+                                group,
+                                group_rest,
+                                pos,
+                                vel,
+                                material,
+                                coef,
+                                cutting,
+                                melt,
+                            )
+                        };
+                        *f = fl;
+                        cuts += cut as u64;
+                    }
+                }
+                for (l, &f) in forces.iter().enumerate().take(beads) {
+                    let i = i0 + l;
+                    let a = super::acceleration_from_spring_force(
+                        f,
+                        pos[i],
+                        vel[i],
+                        material[i],
+                        params,
+                        coef,
+                        hist,
+                    );
+                    let (mut x, mut v) = (pos[i], vel[i]);
+                    if symplectic {
+                        symplectic_euler::update(&mut x, &mut v, a, h);
+                    } else {
+                        explicit_euler::update(&mut x, &mut v, a, h);
+                    }
+                    obstacles::resolve(&mut x, &mut v, sphere, floor);
+                    xs[k + l] = x;
+                    vs[k + l] = v;
+                }
+            }
+            cuts
+        })
+        .sum();
+    std::mem::swap(&mut state.pos, &mut scratch.pos);
+    std::mem::swap(&mut state.vel, &mut scratch.vel);
+    times.springs_ms += t1.elapsed().as_secs_f64() * 1e3;
+    cuts
+}
+
+/// Four beads' rows gathered at once, one bead per SSE lane. Each lane does exactly the
+/// scalar operations of [`gather_row`] in the same order (IEEE add, mul, div and sqrt are
+/// exact per lane), so the forces are bit-identical to the scalar path's.
+#[cfg(target_arch = "x86_64")]
+mod lanes4 {
+    use glam::Vec3A;
+    use safe_arch::*;
+
+    use crate::body::NO_PARTNER;
+    use crate::sim::cpu::springs::{MIN_LENGTH_M, melt_cut};
+    use crate::sim::params::Coefficients;
+
+    type V3 = [m128; 3];
+
+    #[inline(always)]
+    fn reg(v: Vec3A) -> m128 {
+        m128(v.into())
+    }
+
+    #[inline(always)]
+    fn transpose(a: Vec3A, b: Vec3A, c: Vec3A, d: Vec3A) -> V3 {
+        let (a, b, c, d) = (reg(a), reg(b), reg(c), reg(d));
+        let ab_lo = unpack_low_m128(a, b); // a0 b0 a1 b1
+        let cd_lo = unpack_low_m128(c, d); // c0 d0 c1 d1
+        let ab_hi = unpack_high_m128(a, b); // a2 b2 a3 b3
+        let cd_hi = unpack_high_m128(c, d); // c2 d2 c3 d3
+        [
+            move_low_high_m128(ab_lo, cd_lo),
+            move_high_low_m128(cd_lo, ab_lo),
+            move_low_high_m128(ab_hi, cd_hi),
+        ]
+    }
+
+    #[inline(always)]
+    fn untranspose([x, y, z]: V3) -> [Vec3A; 4] {
+        let zero = zeroed_m128();
+        let xy_lo = unpack_low_m128(x, y); // x0 y0 x1 y1
+        let z0_lo = unpack_low_m128(z, zero); // z0 0 z1 0
+        let xy_hi = unpack_high_m128(x, y);
+        let z0_hi = unpack_high_m128(z, zero);
+        [
+            Vec3A::from(move_low_high_m128(xy_lo, z0_lo).0),
+            Vec3A::from(move_high_low_m128(z0_lo, xy_lo).0),
+            Vec3A::from(move_low_high_m128(xy_hi, z0_hi).0),
+            Vec3A::from(move_high_low_m128(z0_hi, xy_hi).0),
+        ]
+    }
+
+    #[inline(always)]
+    fn dot(a: &V3, b: &V3) -> m128 {
+        // (x*x + y*y) + z*z: the order of glam's Vec3A::dot.
+        add_m128(
+            add_m128(mul_m128(a[0], b[0]), mul_m128(a[1], b[1])),
+            mul_m128(a[2], b[2]),
+        )
+    }
+
+    #[inline(always)]
+    fn sub(a: &V3, b: &V3) -> V3 {
+        [
+            sub_m128(a[0], b[0]),
+            sub_m128(a[1], b[1]),
+            sub_m128(a[2], b[2]),
+        ]
+    }
+
+    /// Spring forces on the group of beads i0..i0+4 (its `w` slots each, interleaved, in
+    /// `rows`/`rests`) and the slots cut.
+    #[inline(always)]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+    )]
+    pub fn gather<const ONE_MATERIAL: bool>(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        coef: &Coefficients,
+        cutting: bool,
+        melt: (u64, u32),
+    ) -> ([Vec3A; 4], u32) {
+        let xi = transpose(pos[i0], pos[i0 + 1], pos[i0 + 2], pos[i0 + 3]);
+        let vi = transpose(vel[i0], vel[i0 + 1], vel[i0 + 2], vel[i0 + 3]);
+        let mi = [0, 1, 2, 3].map(|k| material[i0 + k] as usize);
+        let mut f = [zeroed_m128(); 3];
+        let one = set_splat_m128(1.0);
+        let min_len = set_splat_m128(MIN_LENGTH_M);
+        let uniform = coef.pair[0][0];
+        let (mut k, mut c, mut thr) = (
+            set_splat_m128(uniform.stiffness),
+            set_splat_m128(uniform.damping),
+            set_splat_m128(uniform.strain_threshold),
+        );
+        let mut cuts = 0;
+        for s in 0..w {
+            let at = s * 4;
+            let j = [rows[at], rows[at + 1], rows[at + 2], rows[at + 3]];
+            let mut present = 0i32;
+            for (l, &jl) in j.iter().enumerate() {
+                present |= ((jl != NO_PARTNER) as i32) << l;
+            }
+            if present == 0 {
+                continue;
+            }
+            // An empty slot reads the bead itself (d = 0) and is masked out below.
+            let jj: [usize; 4] = [0, 1, 2, 3].map(|l| {
+                if j[l] == NO_PARTNER {
+                    i0 + l
+                } else {
+                    j[l] as usize
+                }
+            });
+            let xj = transpose(pos[jj[0]], pos[jj[1]], pos[jj[2]], pos[jj[3]]);
+            let vj = transpose(vel[jj[0]], vel[jj[1]], vel[jj[2]], vel[jj[3]]);
+            let rest =
+                load_unaligned_m128(&[rests[at], rests[at + 1], rests[at + 2], rests[at + 3]]);
+            if !ONE_MATERIAL {
+                let pc = [0, 1, 2, 3].map(|l| coef.pair[mi[l]][material[jj[l]] as usize]);
+                k = set_m128(
+                    pc[3].stiffness,
+                    pc[2].stiffness,
+                    pc[1].stiffness,
+                    pc[0].stiffness,
+                );
+                c = set_m128(pc[3].damping, pc[2].damping, pc[1].damping, pc[0].damping);
+                thr = set_m128(
+                    pc[3].strain_threshold,
+                    pc[2].strain_threshold,
+                    pc[1].strain_threshold,
+                    pc[0].strain_threshold,
+                );
+            }
+            let d = sub(&xj, &xi);
+            let len = sqrt_m128(dot(&d, &d));
+            let mut cut = if cutting {
+                move_mask_m128(cmp_gt_mask_m128(len, mul_m128(rest, add_m128(one, thr))))
+            } else {
+                0
+            };
+            if melt.1 != 0 {
+                for (l, &jl) in j.iter().enumerate() {
+                    if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
+                        cut |= 1 << l;
+                    }
+                }
+            }
+            cut &= present;
+            if cut != 0 {
+                for l in 0..4 {
+                    if cut & (1 << l) != 0 {
+                        rows[at + l] = NO_PARTNER;
+                        cuts += 1;
+                    }
+                }
+            }
+            // Lanes that add a force: present, not cut, and `!(len <= min)`, which is what
+            // the scalar path's `if len <= MIN_LENGTH_M { continue }` keeps.
+            let long_enough = cmp_nle_mask_m128(len, min_len);
+            let live_bits = present & !cut & move_mask_m128(long_enough);
+            if live_bits == 0 {
+                continue;
+            }
+            let live = if live_bits == 0xF {
+                long_enough
+            } else {
+                let bit = |l: i32| {
+                    if live_bits & (1 << l) != 0 {
+                        f32::from_bits(u32::MAX)
+                    } else {
+                        0.0
+                    }
+                };
+                set_m128(bit(3), bit(2), bit(1), bit(0))
+            };
+            let inv = div_m128(one, len);
+            let dv = sub(&vj, &vi);
+            let magnitude = add_m128(
+                mul_m128(k, sub_m128(len, rest)),
+                mul_m128(c, mul_m128(dot(&dv, &d), inv)),
+            );
+            let scale = mul_m128(magnitude, inv);
+            for a in 0..3 {
+                let added = add_m128(f[a], mul_m128(d[a], scale));
+                // Blend, not add-zero: keeps a lane's -0.0 exactly as the scalar path would.
+                f[a] = bitor_m128(bitand_m128(live, added), bitandnot_m128(live, f[a]));
+            }
+        }
+        (untranspose(f), cuts)
+    }
+}
+
+/// Elsewhere the four lanes are four scalar gathers (the same result).
+#[cfg(not(target_arch = "x86_64"))]
+mod lanes4 {
+    use glam::Vec3A;
+
+    use crate::sim::params::Coefficients;
+
+    #[inline(always)]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+    )]
+    pub fn gather<const ONE_MATERIAL: bool>(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        coef: &Coefficients,
+        cutting: bool,
+        melt: (u64, u32),
+    ) -> ([Vec3A; 4], u32) {
+        let mut out = [Vec3A::ZERO; 4];
+        let mut cuts = 0;
+        let _ = w;
+        for (l, f) in out.iter_mut().enumerate() {
+            let (fl, c) = super::gather_row::<ONE_MATERIAL>(
+                i0 + l,
+                rows,
+                rests,
+                pos,
+                vel,
+                material,
+                coef,
+                cutting,
+                melt,
+            );
+            *f = fl;
+            cuts += c;
+        }
+        (out, cuts)
+    }
+}

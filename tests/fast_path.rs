@@ -1,0 +1,63 @@
+//! The fused fast path against the plain stages: the same state, bit for bit.
+
+use glam::Vec3A;
+use springbead::body;
+use springbead::scene::registry;
+use springbead::sim::{IntegratorKind, Params, Simulation};
+
+fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params, &[Vec3A])) {
+    let mut scene = registry::scene(scene_name).expect("scene");
+    scene.beads = beads;
+    let b = body::build(&scene).expect("builds");
+    let mut p = Params::from_scene(&scene, &b);
+    tweak(&mut p, &b.positions);
+    for kind in [
+        IntegratorKind::ExplicitEuler,
+        IntegratorKind::SymplecticEuler,
+    ] {
+        let mut plain = Simulation::new(&b, p, kind).expect("valid");
+        plain.fused = false;
+        let mut fused = Simulation::new(&b, p, kind).expect("valid");
+        assert!(fused.fused);
+        for s in 0..steps {
+            plain.step();
+            fused.step();
+            let differ = (0..plain.beads())
+                .filter(|&i| {
+                    plain.state.pos[i] != fused.state.pos[i]
+                        || plain.state.vel[i] != fused.state.vel[i]
+                })
+                .count();
+            let worst = (0..plain.beads())
+                .map(|i| {
+                    (plain.state.pos[i] - fused.state.pos[i])
+                        .abs()
+                        .max_element()
+                })
+                .fold(0.0f32, f32::max);
+            assert_eq!(
+                differ, 0,
+                "{scene_name} {kind}: {differ} beads differ at step {s} (worst {worst:e} m)"
+            );
+        }
+        assert_eq!(plain.state, fused.state);
+        assert_eq!(plain.table, fused.table);
+        assert_eq!(plain.springs_cut, fused.springs_cut);
+        assert!(plain.finite());
+    }
+}
+
+#[test]
+fn fused_equals_plain_on_the_bunny_poked_by_the_sphere() {
+    // 1000 steps with the sphere driven in, so strain cutting happens on both paths.
+    compare("bunny", 6000, 1000, |p, pos| {
+        let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
+        let s = p.sphere.as_mut().expect("sphere");
+        s.velocity_m_per_s = (centre - s.center_m).normalize() * 1.0;
+    });
+}
+
+#[test]
+fn fused_equals_plain_on_the_egg_with_two_materials_and_melting() {
+    compare("egg", 6000, 1000, |p, _| p.melt_rate_per_s = 0.5);
+}
