@@ -10,7 +10,7 @@ use glam::Vec3A;
 
 use springbead::body;
 use springbead::scene::{BodyDesc, Scene, ShapeDesc, registry};
-use springbead::sim::{IntegratorKind, Params, Simulation};
+use springbead::sim::{IntegratorKind, Simulation};
 
 #[derive(Parser)]
 #[command(
@@ -48,6 +48,23 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Error against cost of every integrator over a ladder of time steps, on analytic
+    /// cases and the poked bunny (accuracy.csv, accuracy.png).
+    Accuracy {
+        #[arg(long)]
+        out: PathBuf,
+        /// Fewer steps, smaller bodies, shorter runs (for CI).
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Measured against predicted critical time step over stiffness and connections
+    /// (stability.csv, stability.png).
+    Stability {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        quick: bool,
+    },
     /// Milliseconds per full step and per stage at several bead counts (speed.csv).
     Speed {
         #[arg(long)]
@@ -110,6 +127,10 @@ struct SimArgs {
     /// Fraction of alive springs cut per second by melting.
     #[arg(long)]
     melt_rate: Option<f32>,
+    /// Pick the cheapest integrator and time step whose positions stay within this relative
+    /// error (RMS over the body size) of a reference run on this scene.
+    #[arg(long)]
+    tolerance: Option<f32>,
     #[arg(long)]
     json: bool,
 }
@@ -177,6 +198,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Bench { which }) => match which {
+            BenchCommand::Accuracy { out, quick } => {
+                let cfg = springbead::bench::accuracy::AccuracyConfig { quick };
+                let rows = springbead::bench::accuracy::run(cfg, |l| log::info!("{l}"));
+                springbead::bench::accuracy::write_outputs(&rows, &out)?;
+                log::info!("wrote {}/accuracy.csv and accuracy.png", out.display());
+                Ok(())
+            }
+            BenchCommand::Stability { out, quick } => {
+                let rows = springbead::bench::stability::run(quick, |l| log::info!("{l}"));
+                springbead::bench::stability::write_outputs(&rows, &out)?;
+                log::info!("wrote {}/stability.csv and stability.png", out.display());
+                Ok(())
+            }
             BenchCommand::Speed {
                 out,
                 sizes,
@@ -269,9 +303,15 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
         built.table.alive(),
         built.report.build_ms
     );
-    let mut params = Params::from_scene(&scene, &built);
+    let kind = args.integrator.unwrap_or(scene.solver.integrator);
+    let mut sim = Simulation::for_scene(&scene, &built, kind)?;
+    let mut params = sim.params;
     if let Some(dt) = args.dt {
         params.dt_s = dt;
+        if let Some(c) = &mut sim.dt_choice {
+            c.dt_s = dt;
+            c.source = "command line";
+        }
     }
     if let Some(rate) = args.melt_rate {
         params.melt_rate_per_s = rate;
@@ -285,8 +325,42 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
         let dir = (centre - sphere.center_m).normalize_or_zero();
         sphere.velocity_m_per_s = dir * speed;
     }
-    let kind = args.integrator.unwrap_or(scene.solver.integrator);
-    let mut sim = Simulation::new(&built, params, kind)?;
+    sim.set_params(params)?;
+    if let Some(tol) = args.tolerance.or(scene.solver.tolerance) {
+        if !(tol.is_finite() && (1e-6..=1.0).contains(&tol)) {
+            bail!("--tolerance {tol}: out of range (allowed: 1e-6 to 1)");
+        }
+        let Some((kind, dt, error, cost)) =
+            springbead::bench::accuracy::choose_for_tolerance(&built, sim.params, tol as f64)
+        else {
+            bail!("--tolerance {tol}: no integrator and time step tried on this scene meets it");
+        };
+        log::info!(
+            "tolerance {tol}: chose {kind} at dt = {dt:e} s (measured error {error:.2e}, {cost:.0} ms per simulated s)"
+        );
+        let mut p = sim.params;
+        p.dt_s = dt as f32;
+        sim.set_integrator(kind);
+        sim.set_params(p)?;
+        let bound = sim.stability_bound(springbead::sim::stability::AUTO_DT_ITERATIONS);
+        if let Some(c) = &mut sim.dt_choice {
+            c.dt_s = dt as f32;
+            c.source = "tolerance";
+            c.critical_dt_s = bound.critical_dt(kind);
+        }
+    }
+    let kind = sim.integrator();
+    log::info!(
+        "{}: dt = {:e} s ({}), predicted critical dt {}",
+        kind,
+        sim.params.dt_s,
+        sim.dt_choice.map_or("given", |c| c.source),
+        sim.dt_choice
+            .and_then(|c| c.critical_dt_s)
+            .map_or("none (unconditionally stable)".to_string(), |c| format!(
+                "{c:e} s"
+            ))
+    );
     let report_every = (args.steps / 10).max(1);
     for s in 0..args.steps {
         sim.step();
@@ -316,6 +390,7 @@ fn demo() -> anyhow::Result<()> {
         backend: "cpu".into(),
         sphere_push: Some(0.6),
         melt_rate: None,
+        tolerance: None,
         json: false,
     };
     let s = simulate(&args)?;

@@ -76,7 +76,7 @@ fn sim_json_has_every_field_and_the_sphere_push_cuts() {
         "--beads",
         "4000",
         "--steps",
-        "1500",
+        "3000",
         "--integrator",
         "symplectic-euler",
         "--sphere-push",
@@ -103,7 +103,7 @@ fn sim_json_has_every_field_and_the_sphere_push_cuts() {
     ] {
         assert!(v.get(f).is_some(), "missing {f}: {out}");
     }
-    assert_eq!(v["steps"], 1500);
+    assert_eq!(v["steps"], 3000);
     assert_eq!(v["backend"], "cpu");
     assert_eq!(v["integrator"], "symplectic-euler");
     assert_eq!(v["finite"], true);
@@ -146,7 +146,10 @@ fn bad_scene_files_name_file_field_and_range() {
     let p = temp("unknown.toml", &format!("{bunny}\nwobble = 3\n"));
     let ps = p.display().to_string();
     assert_rejected(&["build", "--scene", &ps], &["unknown.toml", "wobble"]);
-    let p = temp("dt.toml", &bunny.replace("dt_s = 0.0004", "dt_s = 5.0"));
+    let p = temp(
+        "dt.toml",
+        &bunny.replace("[solver]\n", "[solver]\ndt_s = 5.0\n"),
+    );
     let ps = p.display().to_string();
     assert_rejected(
         &["sim", "--scene", &ps, "--steps", "1"],

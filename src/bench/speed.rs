@@ -6,10 +6,7 @@
 //! `plain` (one pass per stage, each the twin of a shader) and `fused` (one pass for cut,
 //! springs, pressure, integration and obstacles, which the `springs` column then holds).
 
-use std::io::Write as _;
 use std::path::Path;
-
-use anyhow::Context as _;
 
 use crate::scene::registry;
 use crate::sim::{IntegratorKind, Params, Simulation, cpu::StageTimes};
@@ -137,19 +134,12 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
 
 /// Writes `speed.csv` into `dir` (through a temporary file, renamed when complete).
 pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let path = dir.join("speed.csv");
-    let tmp = dir.join(".speed.csv.tmp");
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?,
-    );
-    writeln!(
-        f,
+    let mut lines = vec![
         "backend,path,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step"
-    )?;
-    for r in rows {
-        writeln!(
-            f,
+            .to_string(),
+    ];
+    lines.extend(rows.iter().map(|r| {
+        format!(
             "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.2}",
             r.backend,
             r.path,
@@ -161,9 +151,7 @@ pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::Pat
             r.ms_min,
             r.ms_max,
             r.ns_per_bead_step()
-        )?;
-    }
-    f.into_inner()?.sync_all()?;
-    std::fs::rename(&tmp, &path)?;
-    Ok(path)
+        )
+    }));
+    super::write_atomic(dir, "speed.csv", &lines)
 }

@@ -178,7 +178,14 @@ fn default_friction() -> f32 {
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverDesc {
-    pub dt_s: f32,
+    /// Time step, s. Absent: chosen from the scene's stability bound (`dt_safety` of the
+    /// integrator's predicted critical step).
+    pub dt_s: Option<f32>,
+    /// Fraction of the predicted critical step the automatic time step takes.
+    pub dt_safety: f32,
+    /// With a tolerance (relative error of positions, see README), the solver picks the
+    /// cheapest integrator and time step that meet it on this scene.
+    pub tolerance: Option<f32>,
     pub integrator: crate::sim::IntegratorKind,
     pub gravity_m_s2: [f32; 3],
     /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell.
@@ -197,7 +204,9 @@ impl Default for SolverDesc {
     fn default() -> Self {
         let p = crate::sim::Params::default();
         Self {
-            dt_s: p.dt_s,
+            dt_s: None,
+            dt_safety: 0.5,
+            tolerance: None,
             integrator: crate::sim::IntegratorKind::ExplicitEuler,
             gravity_m_s2: p.gravity_m_s2.to_array(),
             pressure_n_m: p.pressure_n_m,
@@ -352,7 +361,13 @@ impl Scene {
             v.range("floor.friction", fl.friction, 0.0, 10.0)?;
         }
         let s = &self.solver;
-        v.range("solver.dt_s", s.dt_s, 1e-7, 0.1)?;
+        if let Some(dt) = s.dt_s {
+            v.range("solver.dt_s", dt, 1e-7, 0.1)?;
+        }
+        v.range("solver.dt_safety", s.dt_safety, 0.01, 1.0)?;
+        if let Some(t) = s.tolerance {
+            v.range("solver.tolerance", t, 1e-6, 1.0)?;
+        }
         for c in 0..3 {
             v.range(
                 &format!("solver.gravity_m_s2[{c}]"),

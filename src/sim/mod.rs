@@ -5,10 +5,12 @@
 //! gradient, then springs + pressure + gravity + drag per bead), the obstacles, and the
 //! sphere's motion.
 
+pub mod blowup_guard;
 pub mod cpu;
 pub mod grid;
 pub mod integrators;
 pub mod params;
+pub mod stability;
 
 use std::time::Instant;
 
@@ -20,6 +22,44 @@ pub use integrators::{ForceField, Integrator, IntegratorKind, State};
 pub use params::{Coefficients, FloorObstacle, MaterialParams, ParamError, Params, SphereObstacle};
 
 use crate::body::{Body, NO_PARTNER, NeighborTable};
+
+/// Σ f(i) for i in 0..n, summed in fixed chunks in parallel and the chunk sums added in
+/// order, so the result does not depend on how the work was scheduled.
+fn det_sum<T: Send + Sync + Copy + AddPair>(n: usize, zero: T, f: impl Fn(usize) -> T + Sync) -> T {
+    let parts: Vec<T> = (0..n.div_ceil(cpu::CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            (c * cpu::CHUNK..((c + 1) * cpu::CHUNK).min(n)).fold(zero, |a, i| a.add_pair(f(i)))
+        })
+        .collect();
+    parts.into_iter().fold(zero, AddPair::add_pair)
+}
+
+/// Addition for the sums of [`det_sum`] (numbers and tuples of them).
+trait AddPair {
+    fn add_pair(self, other: Self) -> Self;
+}
+
+impl AddPair for f64 {
+    fn add_pair(self, other: Self) -> Self {
+        self + other
+    }
+}
+
+impl AddPair for (glam::DVec3, f64) {
+    fn add_pair(self, other: Self) -> Self {
+        (self.0 + other.0, self.1 + other.1)
+    }
+}
+
+/// Why a simulation could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error("{origin}: {message}")]
+    Unstable { origin: String, message: String },
+}
 
 /// One running simulation on the CPU.
 pub struct Simulation {
@@ -44,6 +84,10 @@ pub struct Simulation {
     fused_scratch: cpu::fused_step::FusedScratch,
     /// Every bead is material 0, so the springs need not look up their partner's material.
     one_material: bool,
+    /// Restores the last good state and halves dt when a step goes wrong.
+    pub guard: blowup_guard::BlowupGuard,
+    /// How the time step was chosen, when [`Simulation::for_scene`] chose it.
+    pub dt_choice: Option<stability::DtChoice>,
 }
 
 impl Simulation {
@@ -73,7 +117,51 @@ impl Simulation {
             fused: true,
             fused_scratch: Default::default(),
             one_material: body.material.iter().all(|&m| m == 0),
+            guard: blowup_guard::BlowupGuard::new(blowup_guard::energy_scale(
+                &body.positions,
+                body.material
+                    .iter()
+                    .map(|&m| params.materials[m as usize].mass_kg as f64)
+                    .sum(),
+                params.gravity_m_s2,
+            )),
+            dt_choice: None,
         })
+    }
+
+    /// A simulation of a built scene with the scene's parameters; without a `dt_s` in the
+    /// scene the time step comes from the scene's stability bound ([`stability::auto_dt`]).
+    pub fn for_scene(
+        scene: &crate::scene::Scene,
+        body: &Body,
+        integrator: IntegratorKind,
+    ) -> Result<Self, SimError> {
+        let params = Params::from_scene(scene, body);
+        let mut sim = Self::new(body, params, integrator)?;
+        let bound = sim.stability_bound(stability::AUTO_DT_ITERATIONS);
+        let choice = match scene.solver.dt_s {
+            Some(dt) => stability::DtChoice {
+                dt_s: dt,
+                source: "scene",
+                critical_dt_s: bound.critical_dt(integrator),
+                omega_max_rad_s: bound.omega_max_rad_s,
+            },
+            None => stability::auto_dt(&bound, integrator, scene.solver.dt_safety).map_err(
+                |message| SimError::Unstable {
+                    origin: scene.origin.clone(),
+                    message,
+                },
+            )?,
+        };
+        sim.params.dt_s = choice.dt_s;
+        sim.initial.2.dt_s = choice.dt_s;
+        sim.dt_choice = Some(choice);
+        Ok(sim)
+    }
+
+    /// Substeps of the current time step that fill `frame_s` seconds of simulated time.
+    pub fn substeps_per_frame(&self, frame_s: f32) -> u32 {
+        ((frame_s / self.params.dt_s).ceil() as u32).max(1)
     }
 
     pub fn beads(&self) -> usize {
@@ -108,6 +196,7 @@ impl Simulation {
         self.steps = 0;
         self.springs_cut = 0;
         self.times = cpu::StageTimes::default();
+        self.guard.snapshot = None;
         self.integrator.invalidate();
     }
 
@@ -138,6 +227,67 @@ impl Simulation {
         }
         self.time_s += p.dt_s as f64;
         self.steps += 1;
+        if self.guard.enabled {
+            self.check_step();
+        }
+    }
+
+    /// The blow-up guard's check after a step: restore and halve dt, or maybe snapshot.
+    fn check_step(&mut self) {
+        let coef = Coefficients::new(&self.params);
+        let material = &self.material;
+        let (ke, vmax, finite) = self
+            .guard
+            .measure(&self.state, |i| coef.mass[material[i] as usize]);
+        let p = self.params;
+        if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
+            let Some(snap) = self.guard.snapshot.clone() else {
+                // Nothing good to go back to: start over from the initial state.
+                let dt = self.params.dt_s * 0.5;
+                self.reset();
+                self.params.dt_s = dt;
+                self.guard.restores += 1;
+                log::warn!(
+                    "blow-up guard: step went wrong before any snapshot; restarted with dt = {dt:e} s"
+                );
+                return;
+            };
+            self.state.clone_from(&snap.state);
+            self.table.clone_from(&snap.table);
+            self.time_s = snap.time_s;
+            self.steps = snap.steps;
+            self.springs_cut = snap.springs_cut;
+            self.params.sphere = snap.sphere;
+            self.params.dt_s *= 0.5;
+            self.guard.restores += 1;
+            self.integrator.invalidate();
+            log::warn!(
+                "blow-up guard: restored the state of step {} and halved dt to {:e} s",
+                snap.steps,
+                self.params.dt_s
+            );
+        } else if self.steps % self.guard.every == 1 || self.guard.snapshot.is_none() {
+            // Snapshots reuse their buffers, so a warm simulation does not allocate here.
+            let snap = self
+                .guard
+                .snapshot
+                .get_or_insert_with(|| blowup_guard::Snapshot {
+                    state: State::default(),
+                    table: self.table.clone(),
+                    time_s: 0.0,
+                    steps: 0,
+                    springs_cut: 0,
+                    sphere: None,
+                    kinetic_energy: 0.0,
+                });
+            snap.state.clone_from(&self.state);
+            snap.table.clone_from(&self.table);
+            snap.time_s = self.time_s;
+            snap.steps = self.steps;
+            snap.springs_cut = self.springs_cut;
+            snap.sphere = self.params.sphere;
+            snap.kinetic_energy = ke;
+        }
     }
 
     /// One step as separate stages, each the twin of a GPU shader.
@@ -160,6 +310,7 @@ impl Simulation {
         let t1 = Instant::now();
         self.times.cut_ms += (t1 - t0).as_secs_f64() * 1e3;
         let before = self.times;
+        self.integrator.configure(&p);
         let mut forces = cpu::CpuForces {
             histogram: &mut self.histogram,
             times: &mut self.times,
@@ -182,11 +333,43 @@ impl Simulation {
         self.times.obstacles_ms += t2.elapsed().as_secs_f64() * 1e3;
     }
 
+    /// The stiffest mode of the springs as they are now (power iteration, `iterations` steps).
+    pub fn stability_bound(&self, iterations: u32) -> stability::StabilityBound {
+        let coef = Coefficients::new(&self.params);
+        let mass: Vec<f32> = self
+            .material
+            .iter()
+            .map(|&m| coef.mass[m as usize])
+            .collect();
+        let net = integrators::Network {
+            table: &self.table,
+            material: &self.material,
+            coef: &coef,
+        };
+        stability::StabilityBound::estimate(
+            net,
+            &self.state.pos,
+            &mass,
+            self.params.drag_n_s_per_m,
+            iterations,
+        )
+    }
+
     /// Runs `n` steps.
     pub fn run(&mut self, n: u64) {
-        for _ in 0..n {
-            self.step();
-        }
+        self.run_with(n, |_, _| {});
+    }
+
+    /// Runs `n` steps, calling `each(step, self)` after each. The loop runs on a thread of the
+    /// parallel pool, so a small body's stages run there inline instead of waking the pool
+    /// for every stage of every step.
+    pub fn run_with(&mut self, n: u64, mut each: impl FnMut(u64, &Simulation) + Send) {
+        rayon::scope(|_| {
+            for s in 1..=n {
+                self.step();
+                each(s, self);
+            }
+        });
     }
 
     /// Wall-clock milliseconds per step so far.
@@ -201,51 +384,40 @@ impl Simulation {
     /// Total kinetic energy, J.
     pub fn kinetic_energy(&self) -> f64 {
         let coef = Coefficients::new(&self.params);
-        self.state
-            .vel
-            .par_iter()
-            .zip(self.material.par_iter())
-            .map(|(v, &m)| 0.5 * coef.mass[m as usize] as f64 * v.length_squared() as f64)
-            .sum()
+        let (vel, material) = (&self.state.vel, &self.material);
+        det_sum(self.beads(), 0.0, |i| {
+            0.5 * coef.mass[material[i] as usize] as f64 * vel[i].length_squared() as f64
+        })
     }
 
     /// Elastic energy stored in the alive springs, J.
     pub fn spring_energy(&self) -> f64 {
         let coef = Coefficients::new(&self.params);
-        let pos = &self.state.pos;
-        (0..self.beads())
-            .into_par_iter()
-            .map(|i| {
-                let mut e = 0.0f64;
-                for slot in self.table.row(i) {
-                    let j = self.table.partner[slot];
-                    // Each spring is in two rows; count it from its lower end.
-                    if j == NO_PARTNER || (j as usize) < i {
-                        continue;
-                    }
-                    let c =
-                        coef.pair[self.material[i] as usize][self.material[j as usize] as usize];
-                    let stretch = (pos[j as usize] - pos[i]).length() - self.table.rest_m[slot];
-                    e += 0.5 * c.stiffness as f64 * (stretch as f64).powi(2);
+        let (pos, table, material) = (&self.state.pos, &self.table, &self.material);
+        det_sum(self.beads(), 0.0, |i| {
+            let mut e = 0.0f64;
+            for slot in table.row(i) {
+                let j = table.partner[slot];
+                // Each spring is in two rows; count it from its lower end.
+                if j == NO_PARTNER || (j as usize) < i {
+                    continue;
                 }
-                e
-            })
-            .sum()
+                let c = coef.pair[material[i] as usize][material[j as usize] as usize];
+                let stretch = (pos[j as usize] - pos[i]).length() - table.rest_m[slot];
+                e += 0.5 * c.stiffness as f64 * (stretch as f64).powi(2);
+            }
+            e
+        })
     }
 
     /// Mass-weighted centre of the beads, m.
     pub fn centroid(&self) -> [f64; 3] {
         let coef = Coefficients::new(&self.params);
-        let (sum, mass) = self
-            .state
-            .pos
-            .par_iter()
-            .zip(self.material.par_iter())
-            .map(|(p, &m)| {
-                let w = coef.mass[m as usize] as f64;
-                (p.as_dvec3() * w, w)
-            })
-            .reduce(|| (glam::DVec3::ZERO, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        let (pos, material) = (&self.state.pos, &self.material);
+        let (sum, mass) = det_sum(self.beads(), (glam::DVec3::ZERO, 0.0), |i| {
+            let w = coef.mass[material[i] as usize] as f64;
+            (pos[i].as_dvec3() * w, w)
+        });
         (sum / mass.max(f64::MIN_POSITIVE)).to_array()
     }
 
@@ -277,6 +449,10 @@ impl Simulation {
             backend: "cpu".into(),
             integrator: self.integrator().name().into(),
             dt: self.params.dt_s as f64,
+            dt_source: self.dt_choice.map_or("given", |c| c.source).into(),
+            dt_critical: self.dt_choice.and_then(|c| c.critical_dt_s),
+            omega_max: self.dt_choice.map(|c| c.omega_max_rad_s),
+            guard_restores: self.guard.restores,
         }
     }
 }
@@ -298,4 +474,12 @@ pub struct Summary {
     pub backend: String,
     pub integrator: String,
     pub dt: f64,
+    /// How dt was chosen: `scene`, `auto`, `command line`, `tolerance` or `given`.
+    pub dt_source: String,
+    /// The integrator's predicted critical time step, s (null: no bound or not estimated).
+    pub dt_critical: Option<f64>,
+    /// The stiffest spring mode, rad/s (null: not estimated).
+    pub omega_max: Option<f64>,
+    /// Times the blow-up guard restored a good state and halved dt.
+    pub guard_restores: u32,
 }

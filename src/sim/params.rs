@@ -72,6 +72,10 @@ pub struct Params {
     pub floor: Option<FloorObstacle>,
     /// Material parameters by material index. Default: all [`MaterialParams::default`].
     pub materials: [MaterialParams; MAX_MATERIALS],
+    /// Conjugate-gradient iterations implicit Euler may spend per step. Default 8.
+    pub cg_iterations: u32,
+    /// Substeps of one constraint iteration per XPBD step. Default 4.
+    pub xpbd_substeps: u32,
 }
 
 impl Default for Params {
@@ -87,6 +91,8 @@ impl Default for Params {
             sphere: None,
             floor: None,
             materials: [MaterialParams::default(); MAX_MATERIALS],
+            cg_iterations: 8,
+            xpbd_substeps: 4,
         }
     }
 }
@@ -126,7 +132,7 @@ impl Params {
             };
         }
         Self {
-            dt_s: s.dt_s,
+            dt_s: s.dt_s.unwrap_or(Self::default().dt_s),
             gravity_m_s2: Vec3A::from(s.gravity_m_s2),
             pressure_n_m: s.pressure_n_m,
             cell_m: s.cell_spacings * body.spacing_m,
@@ -143,6 +149,7 @@ impl Params {
                 friction: f.friction,
             }),
             materials,
+            ..Self::default()
         }
     }
 
@@ -193,6 +200,8 @@ impl Params {
             check("floor.height_m", f.height_m, -1e4, 1e4)?;
             check("floor.friction", f.friction, 0.0, 10.0)?;
         }
+        check("cg_iterations", self.cg_iterations as f32, 1.0, 1000.0)?;
+        check("xpbd_substeps", self.xpbd_substeps as f32, 1.0, 1000.0)?;
         Ok(())
     }
 }

@@ -178,6 +178,51 @@ impl ForceField for CpuForces<'_> {
             });
         self.times.springs_ms += t.elapsed().as_secs_f64() * 1e3;
     }
+
+    fn external_accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
+        let pressure = self.params.pressure_n_m > 0.0;
+        if pressure {
+            let t = std::time::Instant::now();
+            self.histogram.update(pos, self.params.cell_m);
+            self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+        }
+        let histogram = pressure.then_some(&*self.histogram);
+        let (material, params, coef) = (self.material, self.params, self.coef);
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, a) in chunk.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    *a = acceleration_from_spring_force(
+                        Vec3A::ZERO,
+                        pos[i],
+                        vel[i],
+                        material[i],
+                        params,
+                        coef,
+                        histogram,
+                    );
+                }
+            });
+    }
+
+    fn masses(&self, out: &mut [f32]) {
+        for (m, &mat) in out.iter_mut().zip(self.material) {
+            *m = self.coef.mass[mat as usize];
+        }
+    }
+
+    fn drag_n_s_per_m(&self) -> f32 {
+        self.params.drag_n_s_per_m
+    }
+
+    fn network(&self) -> Option<super::integrators::Network<'_>> {
+        Some(super::integrators::Network {
+            table: self.table,
+            material: self.material,
+            coef: self.coef,
+        })
+    }
 }
 
 /// Cuts over-strained and melted springs on both ends; returns the slots cut (twice the

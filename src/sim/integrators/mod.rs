@@ -6,11 +6,17 @@
 //! default methods, which keeps existing integrators untouched.
 
 pub mod explicit_euler;
+pub mod implicit_euler;
+pub mod rk4;
 pub mod symplectic_euler;
 pub mod velocity_verlet;
+pub mod xpbd;
 
 use glam::Vec3A;
 use serde::{Deserialize, Serialize};
+
+use crate::body::NeighborTable;
+use crate::sim::params::Coefficients;
 
 /// Positions and velocities of every bead, struct of arrays (16-byte padded vectors, like
 /// the WGSL `vec4<f32>` storage buffers).
@@ -20,10 +26,29 @@ pub struct State {
     pub vel: Vec<Vec3A>,
 }
 
+/// The springs of the model, for methods that treat them as more than forces (the implicit
+/// Jacobian, XPBD's constraints).
+#[derive(Clone, Copy)]
+pub struct Network<'a> {
+    pub table: &'a NeighborTable,
+    pub material: &'a [u8],
+    pub coef: &'a Coefficients,
+}
+
 /// The model, as an integrator sees it.
 pub trait ForceField {
     /// Acceleration of every bead (m/s²) at the given positions and velocities.
     fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]);
+    /// Acceleration from everything but the springs (gravity, pressure, drag), m/s².
+    fn external_accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]);
+    /// Mass of every bead, kg.
+    fn masses(&self, out: &mut [f32]);
+    /// The drag coefficient of every bead (Rouse's ζ), N·s/m.
+    fn drag_n_s_per_m(&self) -> f32;
+    /// The spring network, where the model has one.
+    fn network(&self) -> Option<Network<'_>> {
+        None
+    }
 }
 
 /// One time-stepping method.
@@ -33,6 +58,8 @@ pub trait Integrator: Send + Sync {
     fn step(&mut self, state: &mut State, forces: &mut dyn ForceField, dt_s: f32);
     /// Forgets anything cached from earlier steps (the state or the model changed under it).
     fn invalidate(&mut self) {}
+    /// Takes the method's own settings (CG budget, substeps) from the parameters.
+    fn configure(&mut self, _params: &crate::sim::Params) {}
 }
 
 /// The integrators by name, as the CLI and scene files spell them.
@@ -46,6 +73,14 @@ pub enum IntegratorKind {
     SymplecticEuler,
     /// Velocity Verlet (kick-drift-kick), second order.
     VelocityVerlet,
+    /// Classic fourth-order Runge-Kutta.
+    Rk4,
+    /// Backward Euler, linearised once per step and solved by conjugate gradients on the
+    /// spring Jacobian (Baraff and Witkin 1998).
+    ImplicitEuler,
+    /// Extended position-based dynamics (Macklin et al. 2016): springs as compliant
+    /// distance constraints, several substeps of one iteration each (Macklin et al. 2019).
+    Xpbd,
 }
 
 impl IntegratorKind {
@@ -53,6 +88,9 @@ impl IntegratorKind {
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
+        IntegratorKind::Rk4,
+        IntegratorKind::ImplicitEuler,
+        IntegratorKind::Xpbd,
     ];
 
     pub fn name(self) -> &'static str {
@@ -60,6 +98,9 @@ impl IntegratorKind {
             IntegratorKind::ExplicitEuler => "explicit-euler",
             IntegratorKind::SymplecticEuler => "symplectic-euler",
             IntegratorKind::VelocityVerlet => "velocity-verlet",
+            IntegratorKind::Rk4 => "rk4",
+            IntegratorKind::ImplicitEuler => "implicit-euler",
+            IntegratorKind::Xpbd => "xpbd",
         }
     }
 
@@ -71,6 +112,9 @@ impl IntegratorKind {
                 Box::new(symplectic_euler::SymplecticEuler::new(beads))
             }
             IntegratorKind::VelocityVerlet => Box::new(velocity_verlet::VelocityVerlet::new(beads)),
+            IntegratorKind::Rk4 => Box::new(rk4::Rk4::new(beads)),
+            IntegratorKind::ImplicitEuler => Box::new(implicit_euler::ImplicitEuler::new(beads)),
+            IntegratorKind::Xpbd => Box::new(xpbd::Xpbd::new(beads)),
         }
     }
 }

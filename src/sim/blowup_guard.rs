@@ -1,0 +1,111 @@
+//! The blow-up guard: a cheap check after every step that restores the last good state and
+//! halves the time step when a step went wrong, so NaN never leaves the solver.
+//!
+//! A step is bad when a position or velocity is not finite, when a bead moved more than one
+//! histogram cell in one step (no stable run of this model does), or when the kinetic energy
+//! exceeds four times the energy of the last good snapshot plus the scene's energy scale
+//! (its mass times the potential drop across the body and a 1 m/s poke). Good states are
+//! snapshotted every [`BlowupGuard::every`] steps.
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::integrators::State;
+use super::params::SphereObstacle;
+use crate::body::NeighborTable;
+use crate::sim::cpu::CHUNK;
+
+/// A state the guard can go back to.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    pub state: State,
+    pub table: NeighborTable,
+    pub time_s: f64,
+    pub steps: u64,
+    pub springs_cut: u64,
+    pub sphere: Option<SphereObstacle>,
+    pub kinetic_energy: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct BlowupGuard {
+    /// Check every step and restore on a bad one. Default on.
+    pub enabled: bool,
+    /// Steps between snapshots of a good state. Default 64.
+    pub every: u64,
+    /// Times the guard restored a snapshot and halved dt.
+    pub restores: u32,
+    /// Energy scale of the scene, J (see the module docs).
+    pub energy_scale_j: f64,
+    pub snapshot: Option<Snapshot>,
+    partial: Vec<(f64, f32, bool)>,
+}
+
+impl BlowupGuard {
+    pub fn new(energy_scale_j: f64) -> Self {
+        Self {
+            enabled: true,
+            every: 64,
+            restores: 0,
+            energy_scale_j,
+            snapshot: None,
+            partial: Vec::new(),
+        }
+    }
+
+    /// Kinetic energy (J), largest speed (m/s) and whether every value is finite, summed
+    /// in fixed chunks so the result does not depend on scheduling.
+    pub fn measure(
+        &mut self,
+        state: &State,
+        mass_of: impl Fn(usize) -> f32 + Sync,
+    ) -> (f64, f32, bool) {
+        self.partial
+            .resize(state.vel.len().div_ceil(CHUNK), (0.0, 0.0, true));
+        self.partial
+            .par_iter_mut()
+            .zip(state.vel.par_chunks(CHUNK).zip(state.pos.par_chunks(CHUNK)))
+            .enumerate()
+            .for_each(|(c, (out, (vs, xs)))| {
+                let mut e = 0.0f64;
+                let mut vmax2 = 0.0f32;
+                let mut finite = true;
+                for (k, (v, x)) in vs.iter().zip(xs).enumerate() {
+                    let v2 = v.length_squared();
+                    finite &= v.is_finite() && x.is_finite();
+                    vmax2 = vmax2.max(v2);
+                    e += 0.5 * mass_of(c * CHUNK + k) as f64 * v2 as f64;
+                }
+                *out = (e, vmax2, finite);
+            });
+        self.partial.iter().fold((0.0, 0.0f32, true), |a, p| {
+            (a.0 + p.0, a.1.max(p.1.sqrt()), a.2 && p.2)
+        })
+    }
+
+    /// Whether a step with these measurements went wrong.
+    pub fn is_bad(
+        &self,
+        kinetic_energy: f64,
+        max_speed: f32,
+        finite: bool,
+        dt_s: f32,
+        cell_m: f32,
+    ) -> bool {
+        let reference = self.snapshot.as_ref().map_or(0.0, |s| s.kinetic_energy);
+        !finite
+            || max_speed * dt_s > cell_m
+            || kinetic_energy > 4.0 * (reference + self.energy_scale_j)
+    }
+}
+
+/// The energy scale of a body: mass × (g × extent + (1 m/s)²).
+pub fn energy_scale(pos: &[Vec3A], total_mass_kg: f64, gravity: Vec3A) -> f64 {
+    let (lo, hi) = super::grid::bounds(pos);
+    let extent = if lo.x <= hi.x {
+        (hi - lo).max_element() as f64
+    } else {
+        0.0
+    };
+    total_mass_kg * (gravity.length() as f64 * extent + 1.0)
+}

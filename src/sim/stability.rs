@@ -1,0 +1,309 @@
+//! Where each integrator stops being stable on a scene, predicted from the linearised
+//! spring system.
+//!
+//! The stiffest mode of the springs is found by power iteration on M^-½ K M^-½ (K the spring
+//! stiffness at the current positions, the transverse part clamped at zero as in
+//! `implicit_euler`); its κ = ω_max² and its damping γ (the dashpots' Rayleigh quotient on
+//! the same mode, plus drag/m) define a test equation x'' = -κ x - γ x'. Each integrator's
+//! one-step map on that equation is built from the same update rules its file implements, and
+//! the critical step is where the map's spectral radius crosses 1 (found by bisection). In
+//! closed form this gives, for explicit Euler, h < γ/κ (and h(2γ/κ - h) < 4/κ when heavily
+//! damped); for symplectic Euler and velocity Verlet h < 2/ω undamped; for RK4 h < 2.83/ω;
+//! implicit Euler and XPBD have no bound.
+
+use glam::{DMat3, Vec3A};
+use rand::{Rng as _, SeedableRng as _};
+
+use super::integrators::implicit_euler::{apply_stiffness, det_dot};
+use super::integrators::{IntegratorKind, Network};
+use crate::body::NO_PARTNER;
+use crate::sim::cpu::CHUNK;
+
+/// The stiffest linear mode of a spring network.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct StabilityBound {
+    /// ω_max, rad/s.
+    pub omega_max_rad_s: f64,
+    /// Damping rate γ of that mode, 1/s.
+    pub gamma_per_s: f64,
+    /// Power iterations used.
+    pub iterations: u32,
+}
+
+impl StabilityBound {
+    /// Estimates the bound of the network at positions `pos` with bead masses `mass`.
+    pub fn estimate(
+        net: Network<'_>,
+        pos: &[Vec3A],
+        mass: &[f32],
+        drag: f32,
+        iterations: u32,
+    ) -> Self {
+        let n = pos.len();
+        let inv_sqrt_m: Vec<f32> = mass.iter().map(|m| 1.0 / m.sqrt()).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+        let mut y: Vec<Vec3A> = (0..n)
+            .map(|_| {
+                Vec3A::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                )
+            })
+            .collect();
+        let mut q = vec![Vec3A::ZERO; n];
+        let mut ky = vec![Vec3A::ZERO; n];
+        let mut partial = Vec::new();
+        let mut lambda = 0.0;
+        // Operator L y = -M^-½ K M^-½ y (positive semi-definite).
+        let apply = |y: &[Vec3A], q: &mut Vec<Vec3A>, out: &mut Vec<Vec3A>| {
+            for ((qi, yi), s) in q.iter_mut().zip(y).zip(&inv_sqrt_m) {
+                *qi = *yi * *s;
+            }
+            apply_stiffness(net, pos, q, out);
+            for (o, s) in out.iter_mut().zip(&inv_sqrt_m) {
+                *o *= -*s;
+            }
+        };
+        for _ in 0..iterations {
+            let norm = det_dot(&y, &y, &mut partial).sqrt() as f32;
+            if norm == 0.0 {
+                break;
+            }
+            y.iter_mut().for_each(|v| *v /= norm);
+            apply(&y, &mut q, &mut ky);
+            lambda = det_dot(&y, &ky, &mut partial);
+            std::mem::swap(&mut y, &mut ky);
+        }
+        let norm = det_dot(&y, &y, &mut partial).sqrt() as f32;
+        if norm > 0.0 {
+            y.iter_mut().for_each(|v| *v /= norm);
+        }
+        // The dashpots' damping on the same mode.
+        for ((qi, yi), s) in q.iter_mut().zip(&y).zip(&inv_sqrt_m) {
+            *qi = *yi * *s;
+        }
+        apply_dashpots(net, pos, &q, &mut ky);
+        for (o, s) in ky.iter_mut().zip(&inv_sqrt_m) {
+            *o *= -*s;
+        }
+        let gamma_springs = det_dot(&y, &ky, &mut partial);
+        let mean_inv_mass =
+            inv_sqrt_m.iter().map(|s| (*s as f64).powi(2)).sum::<f64>() / n.max(1) as f64;
+        Self {
+            omega_max_rad_s: lambda.max(0.0).sqrt(),
+            gamma_per_s: gamma_springs.max(0.0) + drag as f64 * mean_inv_mass,
+            iterations,
+        }
+    }
+
+    /// The predicted critical time step of `kind`, s; None where the method has no bound.
+    pub fn critical_dt(&self, kind: IntegratorKind) -> Option<f64> {
+        critical_dt(kind, self.omega_max_rad_s.powi(2), self.gamma_per_s)
+    }
+}
+
+/// out_i = Σ c nnᵀ (q_j - q_i): the dashpots' ∂f/∂v applied to q.
+fn apply_dashpots(net: Network<'_>, pos: &[Vec3A], q: &[Vec3A], out: &mut [Vec3A]) {
+    use rayon::prelude::*;
+    let t = net.table;
+    out.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let pair = &net.coef.pair[net.material[i] as usize];
+                let mut acc = Vec3A::ZERO;
+                for slot in t.row(i) {
+                    let j = t.partner[slot];
+                    if j == NO_PARTNER {
+                        continue;
+                    }
+                    let d = pos[j as usize] - pos[i];
+                    let l = d.length();
+                    if l <= 1e-9 {
+                        continue;
+                    }
+                    let n = d / l;
+                    acc += n
+                        * (n.dot(q[j as usize] - q[i])
+                            * pair[net.material[j as usize] as usize].damping);
+                }
+                *o = acc;
+            }
+        });
+}
+
+/// One step of `kind` on x'' = -κx - γx' as a 3×3 matrix on (x, v, a_cached).
+pub fn step_matrix(kind: IntegratorKind, kappa: f64, gamma: f64, h: f64) -> Option<DMat3> {
+    let acc = |x: f64, v: f64| -kappa * x - gamma * v;
+    let map = |s: [f64; 3]| -> [f64; 3] {
+        let [x, v, a] = s;
+        match kind {
+            IntegratorKind::ExplicitEuler => [x + h * v, v + h * acc(x, v), 0.0],
+            IntegratorKind::SymplecticEuler => {
+                let v1 = v + h * acc(x, v);
+                [x + h * v1, v1, 0.0]
+            }
+            IntegratorKind::VelocityVerlet => {
+                let vh = v + 0.5 * h * a;
+                let x1 = x + h * vh;
+                let a1 = acc(x1, vh + 0.5 * h * a);
+                [x1, vh + 0.5 * h * a1, a1]
+            }
+            IntegratorKind::Rk4 => {
+                let f = |x: f64, v: f64| (v, acc(x, v));
+                let (k1x, k1v) = f(x, v);
+                let (k2x, k2v) = f(x + 0.5 * h * k1x, v + 0.5 * h * k1v);
+                let (k3x, k3v) = f(x + 0.5 * h * k2x, v + 0.5 * h * k2v);
+                let (k4x, k4v) = f(x + h * k3x, v + h * k3v);
+                [
+                    x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+                    v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+                    0.0,
+                ]
+            }
+            IntegratorKind::ImplicitEuler | IntegratorKind::Xpbd => [x, v, a],
+        }
+    };
+    if matches!(kind, IntegratorKind::ImplicitEuler | IntegratorKind::Xpbd) {
+        return None;
+    }
+    let cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]].map(map);
+    Some(DMat3::from_cols_array_2d(&cols))
+}
+
+/// Spectral radius of a 3×3 matrix: the largest |root| of its characteristic polynomial
+/// λ³ - tr λ² + m2 λ - det (one real root by bisection, then the quadratic that remains).
+pub fn spectral_radius(m: DMat3) -> f64 {
+    let c = m.to_cols_array_2d();
+    let e = |r: usize, k: usize| c[k][r];
+    let tr = e(0, 0) + e(1, 1) + e(2, 2);
+    let minors = e(0, 0) * e(1, 1) - e(0, 1) * e(1, 0) + e(0, 0) * e(2, 2) - e(0, 2) * e(2, 0)
+        + e(1, 1) * e(2, 2)
+        - e(1, 2) * e(2, 1);
+    let det = m.determinant();
+    let (a2, a1, a0) = (-tr, minors, -det);
+    let p = |x: f64| ((x + a2) * x + a1) * x + a0;
+    let bound = 1.0 + a2.abs().max(a1.abs()).max(a0.abs());
+    let (mut lo, mut hi) = (-bound, bound);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if p(mid) <= 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let r = 0.5 * (lo + hi);
+    let (b1, b0) = (a2 + r, a1 + r * (a2 + r));
+    let disc = b1 * b1 - 4.0 * b0;
+    let quad = if disc >= 0.0 {
+        let s = disc.sqrt();
+        ((-b1 + s) * 0.5).abs().max(((-b1 - s) * 0.5).abs())
+    } else {
+        b0.max(0.0).sqrt()
+    };
+    r.abs().max(quad)
+}
+
+/// The largest h for which `kind` is stable on x'' = -κx - γx', by bisection; None where the
+/// method has no bound, Some(0) where no step is stable. A radius up to 1 + 1e-6 counts as
+/// stable: the double root at 1 that every method has as h → 0 is only resolved to about the
+/// square root of the rounding error.
+pub fn critical_dt(kind: IntegratorKind, kappa: f64, gamma: f64) -> Option<f64> {
+    let stable =
+        |h: f64| step_matrix(kind, kappa, gamma, h).map(|m| spectral_radius(m) <= 1.0 + 1e-6);
+    stable(1.0)?;
+    let omega = kappa.max(1e-30).sqrt();
+    let mut lo = 0.0f64;
+    let mut hi = 10.0 / omega + 10.0 / gamma.max(1e-30);
+    hi = hi.min(1e3);
+    if stable(hi) == Some(true) {
+        return Some(hi);
+    }
+    if stable(1e-12 / omega.max(1.0)) != Some(true) {
+        return Some(0.0);
+    }
+    lo = lo.max(1e-12 / omega.max(1.0));
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if stable(mid) == Some(true) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn undamped_bounds_match_the_textbook() {
+        let w = 100.0f64;
+        let k = w * w;
+        let se = critical_dt(IntegratorKind::SymplecticEuler, k, 0.0).unwrap_or(0.0);
+        let vv = critical_dt(IntegratorKind::VelocityVerlet, k, 0.0).unwrap_or(0.0);
+        let rk = critical_dt(IntegratorKind::Rk4, k, 0.0).unwrap_or(0.0);
+        assert!((se * w - 2.0).abs() < 1e-3, "{}", se * w);
+        assert!((vv * w - 2.0).abs() < 1e-3, "{}", vv * w);
+        assert!((rk * w - 2.0 * 2f64.sqrt()).abs() < 1e-2, "{}", rk * w);
+        // Explicit Euler is unstable at any step on an undamped mode: its radius
+        // sqrt(1 + (ωh)²) stays within the 1e-6 tolerance only for ωh < 1.4e-3.
+        let ee0 = critical_dt(IntegratorKind::ExplicitEuler, k, 0.0).unwrap_or(1.0);
+        assert!(ee0 * w < 2e-3, "{}", ee0 * w);
+        // With damping γ (light), explicit Euler needs h < γ/κ.
+        let gamma = 10.0;
+        let ee = critical_dt(IntegratorKind::ExplicitEuler, k, gamma).unwrap_or(0.0);
+        assert!((ee / (gamma / k) - 1.0).abs() < 1e-3, "{ee}");
+        assert_eq!(critical_dt(IntegratorKind::ImplicitEuler, k, 0.0), None);
+        assert_eq!(critical_dt(IntegratorKind::Xpbd, k, 0.0), None);
+    }
+}
+
+/// How the time step of a run was chosen.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct DtChoice {
+    pub dt_s: f32,
+    /// `scene`, `command line`, `auto` or `tolerance`.
+    pub source: &'static str,
+    /// The integrator's predicted critical step, s (None: no bound).
+    pub critical_dt_s: Option<f64>,
+    pub omega_max_rad_s: f64,
+}
+
+/// Power iterations for the automatic time step: the estimate of ω_max settles to 0.1 % by
+/// about 100 iterations on the bunny (measured), and the safety factor covers the rest.
+pub const AUTO_DT_ITERATIONS: u32 = 100;
+
+/// The automatic time step of `kind`: `safety` × its predicted critical step; methods without
+/// a bound take symplectic Euler's critical step (their limit is accuracy, not stability).
+pub fn auto_dt(
+    bound: &StabilityBound,
+    kind: IntegratorKind,
+    safety: f32,
+) -> Result<DtChoice, String> {
+    let critical = bound.critical_dt(kind);
+    let dt = match critical {
+        Some(c) if c <= 0.0 || bound.omega_max_rad_s * c < 1e-2 => {
+            return Err(format!(
+                "{kind} is unstable at any time step on this scene (its stiffest mode, ω = {:.0} rad/s, is too weakly damped): choose another integrator or add spring damping",
+                bound.omega_max_rad_s
+            ));
+        }
+        Some(c) => c * safety as f64,
+        None => bound
+            .critical_dt(IntegratorKind::SymplecticEuler)
+            .unwrap_or(1e-3)
+            .max(1e-7),
+    };
+    Ok(DtChoice {
+        dt_s: (dt as f32).clamp(1e-7, 0.1),
+        source: "auto",
+        critical_dt_s: critical,
+        omega_max_rad_s: bound.omega_max_rad_s,
+    })
+}
