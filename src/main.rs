@@ -10,6 +10,7 @@ use glam::Vec3A;
 
 use springbead::body;
 use springbead::scene::{BodyDesc, Scene, ShapeDesc, registry};
+use springbead::sim::gpu::{GpuContext, GpuSolver};
 use springbead::sim::{IntegratorKind, Simulation};
 
 #[derive(Parser)]
@@ -86,6 +87,13 @@ enum BenchCommand {
     },
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    Cpu,
+    Gpu,
+    Auto,
+}
+
 #[derive(Args, Clone)]
 struct BodyArgs {
     /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
@@ -118,9 +126,9 @@ struct SimArgs {
     /// Time step in seconds; default: the scene's.
     #[arg(long)]
     dt: Option<f32>,
-    /// Where the model runs. Only `cpu` exists in this build.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
+    /// Where the model runs: `cpu`, `gpu`, or `auto` (the GPU when an adapter exists).
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
     #[arg(long)]
     sphere_push: Option<f32>,
@@ -139,7 +147,25 @@ fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
         .format_timestamp(None)
         .init();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            // clap's report is several lines; bad input gets one.
+            let text = e.render().to_string();
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| {
+                    !l.is_empty()
+                        && !l.starts_with("For more information")
+                        && !l.starts_with("Usage:")
+                })
+                .collect();
+            eprintln!("springbead: {}", line.join("; "));
+            return ExitCode::from(2);
+        }
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -289,12 +315,6 @@ fn load_scene(args: &BodyArgs) -> anyhow::Result<Scene> {
 }
 
 fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
-    if args.backend != "cpu" {
-        bail!(
-            "--backend {:?}: only `cpu` is built into this version of springbead",
-            args.backend
-        );
-    }
     let scene = load_scene(&args.body)?;
     let built = body::build(&scene)?;
     log::info!(
@@ -361,14 +381,44 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
                 "{c:e} s"
             ))
     );
-    let report_every = (args.steps / 10).max(1);
-    for s in 0..args.steps {
-        sim.step();
-        if (s + 1) % report_every == 0 {
-            log::debug!("step {} of {}", s + 1, args.steps);
-        }
+    let gpu = match args.backend {
+        Backend::Cpu => None,
+        Backend::Gpu => Some(GpuContext::new()?),
+        Backend::Auto => match GpuContext::new() {
+            Ok(ctx) => Some(ctx),
+            Err(e) => {
+                log::warn!("--backend auto: {e}; simulating on the CPU");
+                None
+            }
+        },
+    };
+    let Some(ctx) = gpu else {
+        sim.run(args.steps);
+        return Ok(sim.summary());
+    };
+    log::info!(
+        "simulating on the GPU: {} ({}, {})",
+        ctx.adapter.name,
+        ctx.adapter.backend,
+        ctx.adapter.device_type
+    );
+    let mut solver = GpuSolver::new(std::sync::Arc::new(ctx), &sim)?;
+    let t = std::time::Instant::now();
+    // Several steps per submission; nothing is read back until the end.
+    let per_submission = 200;
+    let mut left = args.steps;
+    while left > 0 {
+        let n = left.min(per_submission);
+        solver.run(n)?;
+        left -= n;
     }
-    Ok(sim.summary())
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    solver.download_into(&mut sim)?;
+    let mut summary = sim.summary();
+    summary.backend = "gpu".into();
+    summary.ms_per_step = ms / args.steps.max(1) as f64;
+    summary.adapter = Some(solver.adapter().clone());
+    Ok(summary)
 }
 
 /// What `springbead` alone does in this version: the bunny demo, headless.
@@ -387,7 +437,7 @@ fn demo() -> anyhow::Result<()> {
         steps: 2500,
         integrator: None,
         dt: None,
-        backend: "cpu".into(),
+        backend: Backend::Cpu,
         sphere_push: Some(0.6),
         melt_rate: None,
         tolerance: None,

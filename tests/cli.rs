@@ -204,9 +204,9 @@ fn bad_meshes_and_parameters_are_rejected() {
             "--steps",
             "1",
             "--backend",
-            "gpu",
+            "tpu",
         ],
-        &["backend"],
+        &["--backend", "cpu, gpu, auto"],
     );
     assert_rejected(
         &["build", "--scene", "nosuch"],

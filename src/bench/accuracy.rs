@@ -440,11 +440,10 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
     let ref_dt = bound.critical_dt(IntegratorKind::Rk4).unwrap_or(1e-4) / 20.0;
     let (reference, _, _) = bunny::run(&body, p, IntegratorKind::Rk4, ref_dt, horizon);
     let size = bunny::size(&body);
-    let (k_safe, _) = (k, g);
     for &kind in IntegratorKind::ALL {
         // The smallest fractions of the bound cost minutes at 20k beads and add nothing the
         // analytic cases do not show.
-        let base = ladder(kind, k_safe, g, quick);
+        let base = ladder(kind, k, g, quick);
         let smallest = base.iter().copied().fold(f64::MAX, f64::min);
         for dt in base.into_iter().filter(|dt| quick || *dt >= 4.0 * smallest) {
             let (pos, ms, stable) = bunny::run(&body, p, kind, dt, horizon);

@@ -108,7 +108,7 @@ pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> Vec<StabilityRow> {
     let (beads, steps, stiffnesses, connections): (u32, u64, &[f32], &[u32]) = if quick {
         (1_000, 1_500, &[1500.0], &[8, 20])
     } else {
-        (3_000, 3_000, &[500.0, 1500.0, 4500.0], &[8, 20])
+        (2_000, 2_000, &[500.0, 1500.0, 4500.0], &[8, 20])
     };
     let mut rows = Vec::new();
     for &k in stiffnesses {

@@ -22,40 +22,56 @@ pub struct GridSpec {
     pub dims: [u32; 3],
     /// 1 / `cell_m`, so locating a bead multiplies instead of divides.
     pub inv_cell_m: f32,
-    /// `dims - 2` per axis: a bead's lower corner must lie below it.
+    /// `dims - 2` per axis (kept for debugging views of the grid).
     upper: Vec3A,
 }
 
 impl GridSpec {
-    /// The grid covering beads in `[lo, hi]`, aligned to multiples of the cell size so a
-    /// bead's weights do not depend on where the other beads are.
-    pub fn covering(lo: Vec3A, hi: Vec3A, cell_m: f32) -> Self {
-        let clo = (lo / cell_m).floor();
-        let chi = (hi / cell_m).floor();
+    /// The grid covering beads whose cells (`floor(p / cell)`, see [`cell_bounds`]) lie in
+    /// `[lo, hi]`, aligned to multiples of the cell size so a bead's weights do not depend
+    /// on where the other beads are, and shrunk around the middle to at most `max_cells`.
+    /// Keep in sync with `grid_finish` in `shaders/grid.wgsl`.
+    pub fn covering_cells(lo: [i32; 3], hi: [i32; 3], cell_m: f32, max_cells: usize) -> Self {
         let mut first = [0i32; 3];
         let mut dims = [0u32; 3];
+        let empty = (0..3).any(|a| lo[a] > hi[a]);
         for a in 0..3 {
-            let (l, h) = (
-                clo[a].clamp(-1e6, 1e6) as i32,
-                chi[a].clamp(-1e6, 1e6) as i32,
-            );
+            let (l, h) = if empty { (0, 0) } else { (lo[a], hi[a]) };
             first[a] = l - PAD;
             dims[a] = (h - l + 1 + 2 * PAD).max(1) as u32;
         }
-        // Shrink around the middle, axis by axis, until the grid fits its budget.
-        while dims.iter().map(|&d| d as usize).product::<usize>() > MAX_CELLS {
+        // Shrink around the middle, the longest axis first (the last one on ties), until the
+        // grid fits its budget.
+        while dims.iter().map(|&d| d as usize).product::<usize>() > max_cells {
             let a = (0..3).max_by_key(|&a| dims[a]).unwrap_or(0);
             let cut = dims[a] / 4;
             first[a] += (cut / 2) as i32;
             dims[a] -= cut;
         }
         Self {
-            origin_m: Vec3A::new(first[0] as f32, first[1] as f32, first[2] as f32) * cell_m,
+            origin_m: Vec3A::new(
+                first[0] as f32 * cell_m,
+                first[1] as f32 * cell_m,
+                first[2] as f32 * cell_m,
+            ),
             cell_m,
             dims,
             inv_cell_m: 1.0 / cell_m,
             upper: Vec3A::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - Vec3A::splat(2.0),
         }
+    }
+
+    /// The grid covering the box `[lo, hi]` (m).
+    pub fn covering(lo: Vec3A, hi: Vec3A, cell_m: f32) -> Self {
+        let inv = 1.0 / cell_m;
+        let cell = |v: Vec3A| {
+            (v * inv)
+                .floor()
+                .clamp(Vec3A::splat(-1e6), Vec3A::splat(1e6))
+                .as_ivec3()
+                .to_array()
+        };
+        Self::covering_cells(cell(lo), cell(hi), cell_m, MAX_CELLS)
     }
 
     /// Index steps between neighbouring cells along x, y, z.
@@ -80,24 +96,58 @@ impl GridSpec {
         (z as usize * self.dims[1] as usize + y as usize) * self.dims[0] as usize + x as usize
     }
 
-    /// The index of the lower of the 8 cells a bead at `p` touches and its fractional
-    /// offset in cells, or None when the bead is not inside the grid's interior (the 8 cells
-    /// and their central-difference neighbours must all exist). Cell centres are the sample
-    /// points. Keep in sync with `locate` in `shaders/histogram_splat.wgsl`.
+    /// The index of the lower of the 8 cells a bead at `p` touches, its offsets in 1/64 of
+    /// a cell (for the splat) and in cells (for sampling), or None when the bead is not in the
+    /// grid's interior (the 8 cells and their central-difference neighbours must all exist).
+    /// Cell centres are the sample points. The cell and the 1/64 offsets come from integers
+    /// (u × 64 is exact), so no rounding, fused or not, can move a bead across a boundary
+    /// differently on the GPU. Keep in sync with `locate` in `shaders/common.wgsl`.
     #[inline]
-    pub fn locate(&self, p: Vec3A) -> Option<(usize, Vec3A)> {
-        let u = (p - self.origin_m) * self.inv_cell_m - Vec3A::splat(0.5);
+    pub fn locate(&self, p: Vec3A) -> Option<(usize, glam::UVec3, Vec3A)> {
+        let u = (p - self.origin_m) * self.inv_cell_m;
         // Written so that NaN fails it.
-        if !(u.cmpge(Vec3A::ONE).all() && u.cmplt(self.upper).all()) {
+        if !(u.cmplt(Vec3A::splat(1e6)).all() && u.cmpgt(Vec3A::splat(-1e6)).all()) {
             return None;
         }
-        // u >= 1, so truncation is the floor. (Signed conversions: the unsigned ones are not
-        // single instructions on x86-64.)
-        let c = u.as_ivec3();
+        let vi = (u * 64.0).floor().as_ivec3() - glam::IVec3::splat(32);
+        let c = vi >> 6i32;
+        let dims = glam::IVec3::new(
+            self.dims[0] as i32,
+            self.dims[1] as i32,
+            self.dims[2] as i32,
+        );
+        if !(c.cmpge(glam::IVec3::ONE).all() && c.cmplt(dims - 2).all()) {
+            return None;
+        }
         let [_, sy, sz] = self.strides();
         let index = c.x as usize + c.y as usize * sy + c.z as usize * sz;
-        Some((index, u - c.as_vec3a()))
+        let q = (vi & 63).as_uvec3();
+        Some((index, q, (u - Vec3A::splat(0.5)) - c.as_vec3a()))
     }
+}
+
+/// The cells (`floor(p / cell)`) that the beads reach, lo and hi per axis; non-finite and
+/// absurd positions are left out. Keep in sync with `bounds_beads` in `shaders/grid.wgsl`.
+pub fn cell_bounds(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) {
+    use rayon::prelude::*;
+    let fold = |(lo, hi): (glam::IVec3, glam::IVec3), p: &Vec3A| {
+        let c = *p * inv_cell;
+        if c.cmplt(Vec3A::splat(1e6)).all() && c.cmpgt(Vec3A::splat(-1e6)).all() {
+            let cell = c.floor().as_ivec3();
+            (lo.min(cell), hi.max(cell))
+        } else {
+            (lo, hi)
+        }
+    };
+    let empty = (glam::IVec3::MAX, glam::IVec3::MIN);
+    let (lo, hi) = if pos.len() < 65_536 {
+        pos.iter().fold(empty, fold)
+    } else {
+        pos.par_chunks(4096)
+            .map(|c| c.iter().fold(empty, fold))
+            .reduce(|| empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
+    };
+    (lo.to_array(), hi.to_array())
 }
 
 /// Bounds of the beads (lo, hi). Non-finite positions are skipped.

@@ -7,6 +7,7 @@
 
 pub mod blowup_guard;
 pub mod cpu;
+pub mod gpu;
 pub mod grid;
 pub mod integrators;
 pub mod params;
@@ -333,6 +334,12 @@ impl Simulation {
         self.times.obstacles_ms += t2.elapsed().as_secs_f64() * 1e3;
     }
 
+    /// The histogram grid the solver would use for beads at `pos`.
+    pub fn histogram_grid_for(&self, pos: &[Vec3A]) -> grid::GridSpec {
+        let (lo, hi) = grid::cell_bounds(pos, 1.0 / self.params.cell_m);
+        grid::GridSpec::covering_cells(lo, hi, self.params.cell_m, grid::MAX_CELLS)
+    }
+
     /// The stiffest mode of the springs as they are now (power iteration, `iterations` steps).
     pub fn stability_bound(&self, iterations: u32) -> stability::StabilityBound {
         let coef = Coefficients::new(&self.params);
@@ -453,6 +460,7 @@ impl Simulation {
             dt_critical: self.dt_choice.and_then(|c| c.critical_dt_s),
             omega_max: self.dt_choice.map(|c| c.omega_max_rad_s),
             guard_restores: self.guard.restores,
+            adapter: None,
         }
     }
 }
@@ -482,4 +490,7 @@ pub struct Summary {
     pub omega_max: Option<f64>,
     /// Times the blow-up guard restored a good state and halved dt.
     pub guard_restores: u32,
+    /// The GPU adapter that simulated (absent on the CPU).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<gpu::AdapterDesc>,
 }

@@ -9,7 +9,7 @@ use crate::sim::grid::GridSpec;
 /// -k_p ∇ρ at `p`; zero outside the grid.
 #[inline]
 pub fn pressure_force(grid: &GridSpec, gradient: &[Vec3A], pressure_n_m: f32, p: Vec3A) -> Vec3A {
-    let Some((base, f)) = grid.locate(p) else {
+    let Some((base, _, f)) = grid.locate(p) else {
         return Vec3A::ZERO;
     };
     let o = grid.corner_offsets();

@@ -13,11 +13,7 @@ use crate::sim::grid::{GridSpec, SPLAT_AXIS};
 /// [`GridSpec::corner_offsets`]) a bead at `p` adds, or None outside the grid.
 #[inline]
 pub fn splat_weights(grid: &GridSpec, p: Vec3A) -> Option<(usize, [u32; 8])> {
-    let (base, f) = grid.locate(p)?;
-    let q = (f * SPLAT_AXIS as f32)
-        .as_ivec3()
-        .min(glam::IVec3::splat(SPLAT_AXIS as i32))
-        .as_uvec3();
+    let (base, q, _) = grid.locate(p)?;
     let (x, y, z) = (
         [SPLAT_AXIS - q.x, q.x],
         [SPLAT_AXIS - q.y, q.y],

@@ -48,8 +48,8 @@ impl Default for Histogram {
 impl Histogram {
     /// Stages histogram_clear, histogram_splat and histogram_gradient on the beads at `pos`.
     pub fn update(&mut self, pos: &[Vec3A], cell_m: f32) {
-        let (lo, hi) = grid::bounds(pos);
-        self.grid = GridSpec::covering(lo, hi, cell_m);
+        let (lo, hi) = grid::cell_bounds(pos, 1.0 / cell_m);
+        self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_clear(&self.grid, &mut self.counts);
         histogram_splat(&self.grid, pos, &mut self.counts);
         histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
@@ -58,8 +58,8 @@ impl Histogram {
     /// The same histogram as [`Histogram::update`], splatted by several threads into
     /// private grids that are then added (integer sums, so the result is identical).
     pub fn update_parallel(&mut self, pos: &[Vec3A], cell_m: f32, private: &mut Vec<Vec<u32>>) {
-        let (lo, hi) = grid::bounds(pos);
-        self.grid = GridSpec::covering(lo, hi, cell_m);
+        let (lo, hi) = grid::cell_bounds(pos, 1.0 / cell_m);
+        self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_splat::histogram_splat_parallel(&self.grid, pos, &mut self.counts, private);
         histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
     }

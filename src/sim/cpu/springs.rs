@@ -64,19 +64,28 @@ pub fn spring_force(
     f
 }
 
+/// lowbias32 (Wellons), a 32-bit integer hash (WGSL has no 64-bit integers).
+#[inline]
+pub fn hash32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^= x >> 16;
+    x
+}
+
 /// Whether the melt control cuts the spring i-j at step `step`: a hash of the unordered
-/// pair and the step, so both ends draw the same number.
+/// pair and the step, so both ends draw the same number. Keep in sync with `melt_cut` in
+/// `shaders/common.wgsl`.
 #[inline]
 pub fn melt_cut(i: u32, j: u32, step: u64, threshold: u32) -> bool {
     if threshold == 0 {
         return false;
     }
-    let (a, b) = (i.min(j) as u64, i.max(j) as u64);
-    let mut z = (a << 32 | b) ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    ((z >> 32) as u32) < threshold
+    let (a, b) = (i.min(j), i.max(j));
+    let (lo, hi) = (step as u32, (step >> 32) as u32);
+    hash32(a ^ hash32(b ^ hash32(lo ^ hash32(hi.wrapping_add(0x9e37_79b9))))) < threshold
 }
 
 /// The melt threshold for `melt_cut`: melt rate × dt as a fraction of 2³².

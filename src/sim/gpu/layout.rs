@@ -1,0 +1,69 @@
+//! One `#[repr(C)]` struct per WGSL struct of `shaders/common.wgsl`; keep in sync with it.
+//! `tests/shaders.rs` checks their sizes and field offsets against naga's layout.
+
+use bytemuck::{Pod, Zeroable};
+
+/// Keep in sync with `Pair` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Pair {
+    pub stiffness: f32,
+    pub damping: f32,
+    pub strain_threshold: f32,
+    pub _pad: f32,
+}
+
+/// Keep in sync with `SimParams` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct SimParams {
+    pub gravity: [f32; 4],
+    pub sphere_velocity: [f32; 4],
+    pub beads: u32,
+    pub width: u32,
+    pub capacity: u32,
+    pub flags: u32,
+    pub dt: f32,
+    pub pressure: f32,
+    pub drag: f32,
+    pub cell: f32,
+    pub inv_cell: f32,
+    pub floor_height: f32,
+    pub floor_friction: f32,
+    pub melt_threshold: u32,
+    pub max_cells: u32,
+    pub gradient_scale: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub mass: [f32; 4],
+    pub inv_mass: [f32; 4],
+    pub pairs: [Pair; 16],
+}
+
+/// Keep in sync with `Clock` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Clock {
+    pub step_lo: u32,
+    pub step_hi: u32,
+    pub springs_cut: u32,
+    pub cuts_this_step: u32,
+    pub sphere_center: [f32; 4],
+}
+
+/// Keep in sync with `Grid` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Grid {
+    pub origin: [f32; 4],
+    pub dims: [u32; 4],
+    pub first: [i32; 4],
+}
+
+pub const FLAG_CUTTING: u32 = 1;
+pub const FLAG_SPHERE: u32 = 2;
+pub const FLAG_FLOOR: u32 = 4;
+pub const FLAG_PRESSURE: u32 = 8;
+
+/// Threads per workgroup of the per-bead and per-cell stages (WORKGROUP in common.wgsl).
+pub const WORKGROUP: u32 = 64;

@@ -1,0 +1,164 @@
+//! The GPU backend against its CPU twin (on lavapipe in CI). Without any adapter these tests
+//! say so loudly and pass, except under CI (the `CI` variable set), where they must not skip.
+
+use std::sync::Arc;
+
+use glam::Vec3A;
+use springbead::body::{self, Body, NO_PARTNER};
+use springbead::scene::registry;
+use springbead::sim::cpu::Histogram;
+use springbead::sim::gpu::{GpuContext, GpuSolver};
+use springbead::sim::{IntegratorKind, Params, Simulation};
+
+fn gpu() -> Option<Arc<GpuContext>> {
+    match GpuContext::new() {
+        Ok(ctx) => {
+            eprintln!(
+                "GPU tests on {} ({}, {})",
+                ctx.adapter.name, ctx.adapter.backend, ctx.adapter.device_type
+            );
+            Some(Arc::new(ctx))
+        }
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI must have a GPU adapter (lavapipe): {e}"
+            );
+            eprintln!(
+                "\n*** SKIPPED: no GPU adapter ({e}); GPU parity is NOT tested on this machine ***\n"
+            );
+            None
+        }
+    }
+}
+
+fn bunny(beads: u32) -> (Body, Params) {
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.beads = beads;
+    let b = body::build(&scene).expect("builds");
+    let mut p = Params::from_scene(&scene, &b);
+    p.dt_s = 3.5e-4;
+    (b, p)
+}
+
+fn size(b: &Body) -> f32 {
+    let (lo, hi) = springbead::sim::grid::bounds(&b.positions);
+    (hi - lo).max_element()
+}
+
+#[test]
+fn gpu_histogram_is_bit_identical_to_the_cpu_one() {
+    let Some(ctx) = gpu() else { return };
+    let (b, p) = bunny(20_000);
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let mut solver = GpuSolver::new(ctx, &sim).expect("GPU solver");
+    solver.run_histogram().expect("histogram");
+    let (grid, counts) = solver.download_histogram().expect("readback");
+    let mut h = Histogram::default();
+    h.update(&sim.state.pos, p.cell_m);
+    assert_eq!(grid.dims[..3], h.grid.dims[..], "grid dims");
+    assert_eq!(
+        Vec3A::new(grid.origin[0], grid.origin[1], grid.origin[2]),
+        h.grid.origin_m
+    );
+    assert_eq!(counts.len(), h.counts.len());
+    assert!(counts == h.counts, "histogram counts differ");
+}
+
+/// GPU and CPU after `steps` steps: the largest position difference over the body size.
+fn divergence(
+    kind: IntegratorKind,
+    steps: u64,
+    tweak: impl Fn(&mut Params, &Body),
+) -> Option<(f32, Simulation, Simulation)> {
+    let ctx = gpu()?;
+    let (b, mut p) = bunny(5000);
+    tweak(&mut p, &b);
+    let mut cpu = Simulation::new(&b, p, kind).expect("valid");
+    cpu.guard.enabled = false;
+    let mut on_gpu = Simulation::new(&b, p, kind).expect("valid");
+    let mut solver = GpuSolver::new(ctx, &on_gpu).expect("GPU solver");
+    cpu.run(steps);
+    solver.run(steps).expect("GPU steps");
+    solver.download_into(&mut on_gpu).expect("readback");
+    let worst = cpu
+        .state
+        .pos
+        .iter()
+        .zip(&on_gpu.state.pos)
+        .map(|(a, g)| (*a - *g).abs().max_element())
+        .fold(0.0f32, f32::max);
+    Some((worst / size(&b), cpu, on_gpu))
+}
+
+#[test]
+fn gpu_matches_cpu_after_1000_steps_of_each_integrator() {
+    for kind in [
+        IntegratorKind::ExplicitEuler,
+        IntegratorKind::SymplecticEuler,
+        IntegratorKind::VelocityVerlet,
+    ] {
+        let Some((rel, cpu, g)) = divergence(kind, 1000, |_, _| {}) else {
+            return;
+        };
+        // The shaders do the CPU's operations in the CPU's order, but WGSL allows sqrt and
+        // division within 2.5 ulp and may fuse multiply-adds: each step differs by a few ulp,
+        // which 1000 steps of a damped, non-chaotic sag grow to well under 1e-5 of the body.
+        assert!(
+            rel <= 1e-5,
+            "{kind}: GPU and CPU differ by {rel:e} of the body size"
+        );
+        assert!(g.finite() && cpu.finite());
+        assert_eq!(g.steps, 1000);
+    }
+}
+
+#[test]
+fn gpu_cuts_the_same_springs_as_the_cpu() {
+    let push = |p: &mut Params, b: &Body| {
+        let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
+        let s = p.sphere.as_mut().expect("sphere");
+        s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+    };
+    let Some((rel, cpu, g)) = divergence(IntegratorKind::ExplicitEuler, 1200, push) else {
+        return;
+    };
+    assert!(
+        cpu.springs_cut > 50,
+        "the sphere cut only {} springs",
+        cpu.springs_cut
+    );
+    let cut = |s: &Simulation| -> Vec<usize> {
+        s.table
+            .partner
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| **j == NO_PARTNER)
+            .map(|(i, _)| i)
+            .collect()
+    };
+    assert_eq!(
+        g.springs_cut, cpu.springs_cut,
+        "cut counts differ (positions differ by {rel:e})"
+    );
+    assert!(cut(&g) == cut(&cpu), "cut-spring sets differ");
+    assert!(g.table.is_symmetric());
+}
+
+#[test]
+fn two_gpu_runs_are_bit_identical() {
+    let Some(ctx) = gpu() else { return };
+    let (b, p) = bunny(5000);
+    let mut p = p;
+    p.melt_rate_per_s = 1.0;
+    let run = || {
+        let mut sim = Simulation::new(&b, p, IntegratorKind::SymplecticEuler).expect("valid");
+        let mut solver = GpuSolver::new(ctx.clone(), &sim).expect("GPU solver");
+        solver.run(300).expect("steps");
+        solver.download_into(&mut sim).expect("readback");
+        sim
+    };
+    let (a, c) = (run(), run());
+    assert!(a.state == c.state, "two GPU runs differ");
+    assert_eq!(a.table, c.table);
+}
