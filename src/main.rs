@@ -84,6 +84,9 @@ enum BenchCommand {
         /// Integrators, comma separated (default: all).
         #[arg(long, value_delimiter = ',')]
         integrator: Vec<IntegratorKind>,
+        /// Leave the GPU columns out.
+        #[arg(long)]
+        no_gpu: bool,
     },
 }
 
@@ -244,6 +247,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 steps,
                 repeats,
                 integrator,
+                no_gpu,
             } => {
                 let cfg = springbead::bench::speed::SpeedConfig {
                     sizes,
@@ -255,6 +259,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     } else {
                         integrator
                     },
+                    gpu: !no_gpu,
                     ..Default::default()
                 };
                 log::info!(
@@ -264,7 +269,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 );
                 let rows = springbead::bench::speed::run(&cfg, |line| log::info!("{line}"))?;
                 let path = springbead::bench::speed::write_csv(&rows, &out)?;
-                log::info!("wrote {}", path.display());
+                springbead::bench::speed::write_chart(&rows, &out)?;
+                log::info!("wrote {} and speed.png", path.display());
                 Ok(())
             }
         },
@@ -394,7 +400,7 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     };
     let Some(ctx) = gpu else {
         sim.run(args.steps);
-        return Ok(sim.summary());
+        return Ok(sim.summary_with_bound());
     };
     log::info!(
         "simulating on the GPU: {} ({}, {})",
@@ -414,7 +420,7 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     }
     let ms = t.elapsed().as_secs_f64() * 1e3;
     solver.download_into(&mut sim)?;
-    let mut summary = sim.summary();
+    let mut summary = sim.summary_with_bound();
     summary.backend = "gpu".into();
     summary.ms_per_step = ms / args.steps.max(1) as f64;
     summary.adapter = Some(solver.adapter().clone());

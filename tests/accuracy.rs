@@ -38,6 +38,7 @@ fn convergence_orders_on_the_damped_oscillator() {
             })
             .collect();
         let p = order(&points);
+        eprintln!("{kind}: measured order {p:.3} (theory {expected})");
         assert!(
             (p - expected).abs() <= 0.15,
             "{kind}: order {p:.3}, expected {expected} ({points:?})"
@@ -52,6 +53,11 @@ fn harmonic_chain_first_three_modes_within_half_a_percent_at_the_default_dt() {
     for p in 1..=3 {
         let (w, _, stable) = harmonic_chain::measure(scene.solver.integrator, dt, p);
         let err = (w / harmonic_chain::omega(p) - 1.0).abs();
+        eprintln!(
+            "chain mode {p}: {w:.5} rad/s against {:.5} ({:.4} %)",
+            harmonic_chain::omega(p),
+            err * 100.0
+        );
         assert!(
             stable && err < 0.005,
             "mode {p}: {w} rad/s against {} ({:.3} %)",
@@ -68,6 +74,11 @@ fn rouse_relaxation_times_within_two_percent() {
     for p in 1..=3 {
         let (tau, _, stable) = rouse::measure(IntegratorKind::ImplicitEuler, dt, p);
         let err = (tau / rouse::tau(p) - 1.0).abs();
+        eprintln!(
+            "Rouse τ_{p}: {tau:.5} s against {:.5} ({:.3} %)",
+            rouse::tau(p),
+            err * 100.0
+        );
         assert!(
             stable && err < 0.02,
             "τ_{p}: {tau} s against {} ({:.2} %)",
@@ -89,6 +100,7 @@ fn symplectic_euler_critical_dt_on_the_bunny_matches_the_prediction() {
         .expect("symplectic Euler has a bound");
     let measured = measure_critical_dt(&body, p, IntegratorKind::SymplecticEuler, predicted, 4000);
     let ratio = measured / predicted;
+    eprintln!("symplectic Euler on the bunny: measured {measured:e} s, predicted {predicted:e} s");
     assert!(
         (ratio - 1.0).abs() < 0.10,
         "measured {measured:e} s, predicted {predicted:e} s"

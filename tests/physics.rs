@@ -275,11 +275,14 @@ fn melting_cuts_springs_over_time_on_both_ends() {
     p.cutting = false;
     let mut sim = Simulation::new(&b, p, IntegratorKind::SymplecticEuler).expect("valid");
     let alive0 = sim.table.alive() as f64;
-    sim.run(500); // 0.2 s at rate 2/s: about 1 - exp(-0.4) = 33 % cut
+    sim.run(500);
+    // Each spring survives a step with probability 1 - rate × dt, so the cut fraction after
+    // time t is 1 - exp(-rate × t) (the hash draws are uniform; 5 % covers their spread).
+    let expected = 1.0 - (-2.0 * sim.time_s).exp();
     let cut = sim.springs_cut as f64 / alive0;
     assert!(
-        (cut - (1.0 - (-0.4f64).exp())).abs() < 0.05,
-        "cut fraction {cut}"
+        (cut - expected).abs() < 0.05,
+        "cut fraction {cut}, expected {expected}"
     );
     assert!(sim.table.is_symmetric());
 }

@@ -316,13 +316,15 @@ pub mod bunny {
         dt: f64,
         horizon_s: f64,
     ) -> (Vec<Vec3A>, f64, bool) {
+        // A whole number of steps lands exactly on the horizon: runs are compared at the
+        // same time, or the poke's own motion would count as error.
+        let steps = (horizon_s / dt).round().max(1.0) as u64;
         let mut p = p;
-        p.dt_s = dt as f32;
+        p.dt_s = (horizon_s / steps as f64) as f32;
         let Ok(mut sim) = Simulation::new(body, p, kind) else {
             return (Vec::new(), 0.0, false);
         };
         sim.guard.enabled = false;
-        let steps = (horizon_s / dt).round().max(1.0) as u64;
         let ms = timed(&mut sim, steps, |_, _| {});
         let bounded = sim.finite() && sim.summary().max_speed < 100.0;
         (sim.state.pos, ms, bounded)

@@ -7,8 +7,11 @@
 //! springs, pressure, integration and obstacles, which the `springs` column then holds).
 
 use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
 
 use crate::scene::registry;
+use crate::sim::gpu::{GpuContext, GpuSolver};
 use crate::sim::{IntegratorKind, Params, Simulation, cpu::StageTimes};
 
 /// What to measure.
@@ -20,6 +23,8 @@ pub struct SpeedConfig {
     pub repeats: usize,
     pub warmup: u64,
     pub integrators: Vec<IntegratorKind>,
+    /// Time the GPU backend too, when an adapter exists.
+    pub gpu: bool,
 }
 
 impl Default for SpeedConfig {
@@ -31,6 +36,7 @@ impl Default for SpeedConfig {
             repeats: 5,
             warmup: 5,
             integrators: IntegratorKind::ALL.to_vec(),
+            gpu: true,
         }
     }
 }
@@ -71,6 +77,17 @@ const STAGES: [StageColumn; 6] = [
 /// Runs the benchmark; `progress` hears one line per measurement.
 pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<SpeedRow>> {
     let mut rows = Vec::new();
+    let gpu = if cfg.gpu {
+        match GpuContext::new() {
+            Ok(ctx) => Some(Arc::new(ctx)),
+            Err(e) => {
+                progress(&format!("{e}: the GPU columns are left out"));
+                None
+            }
+        }
+    } else {
+        None
+    };
     for &n in &cfg.sizes {
         let mut scene = registry::scene("bunny")?;
         scene.beads = n;
@@ -128,6 +145,62 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                 rows.push(row);
             }
         }
+        if let Some(ctx) = &gpu {
+            for &kind in cfg.integrators.iter().filter(|k| {
+                matches!(
+                    k,
+                    IntegratorKind::ExplicitEuler
+                        | IntegratorKind::SymplecticEuler
+                        | IntegratorKind::VelocityVerlet
+                )
+            }) {
+                let sim = Simulation::new(&body, params, kind)?;
+                let mut solver = GpuSolver::new(ctx.clone(), &sim)?;
+                solver.run(cfg.warmup)?;
+                let mut full = Vec::new();
+                for _ in 0..cfg.repeats.max(1) {
+                    let t = Instant::now();
+                    solver.run(cfg.steps)?;
+                    full.push(t.elapsed().as_secs_f64() * 1e3 / cfg.steps as f64);
+                }
+                let mut stages: Vec<(&'static str, Vec<f64>)> = Vec::new();
+                for _ in 0..cfg.repeats.max(1) {
+                    for (stage, ms) in solver.time_stages(cfg.steps)? {
+                        match stages.iter_mut().find(|(s, _)| *s == stage) {
+                            Some((_, v)) => v.push(ms),
+                            None => stages.push((stage, vec![ms])),
+                        }
+                    }
+                }
+                for (stage, mut ms) in std::iter::once(("step", full)).chain(stages) {
+                    ms.sort_by(f64::total_cmp);
+                    let row = SpeedRow {
+                        backend: "gpu",
+                        path: "gpu",
+                        integrator: kind,
+                        beads: body.report.beads,
+                        connections: cfg.connections,
+                        stage,
+                        ms_median: ms[ms.len() / 2],
+                        ms_min: ms[0],
+                        ms_max: ms[ms.len() - 1],
+                    };
+                    if stage == "step" {
+                        progress(&format!(
+                            "gpu       {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step on {}",
+                            kind.name(),
+                            row.beads,
+                            row.ms_median,
+                            row.ms_min,
+                            row.ms_max,
+                            row.ns_per_bead_step(),
+                            ctx.adapter.name
+                        ));
+                    }
+                    rows.push(row);
+                }
+            }
+        }
     }
     Ok(rows)
 }
@@ -154,4 +227,44 @@ pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::Pat
         )
     }));
     super::write_atomic(dir, "speed.csv", &lines)
+}
+
+/// Draws `speed.png`: ns per bead-step against bead count, log-log, one line per backend,
+/// path and integrator (full steps only).
+pub fn write_chart(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<()> {
+    use super::charts::{Panel, Series, draw, palette};
+    let mut keys: Vec<(&str, &str, IntegratorKind)> = Vec::new();
+    for r in rows.iter().filter(|r| r.stage == "step") {
+        let k = (r.backend, r.path, r.integrator);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    let series = keys
+        .iter()
+        .enumerate()
+        .map(|(i, (backend, path, kind))| Series {
+            name: format!("{backend} {path} {}", kind.name()).replace("gpu gpu", "gpu"),
+            points: rows
+                .iter()
+                .filter(|r| {
+                    r.stage == "step"
+                        && r.backend == *backend
+                        && r.path == *path
+                        && r.integrator == *kind
+                })
+                .map(|r| (r.beads as f64, r.ns_per_bead_step()))
+                .collect(),
+            color: palette(i),
+            joined: true,
+            emphasis: false,
+        })
+        .collect();
+    let panel = Panel {
+        title: "cost of a full step per bead (20 connections)".into(),
+        x_label: "beads".into(),
+        y_label: "ns per bead-step".into(),
+        series,
+    };
+    draw(&dir.join("speed.png"), (1000, 750), 1, &[panel])
 }

@@ -89,6 +89,8 @@ pub struct Simulation {
     pub guard: blowup_guard::BlowupGuard,
     /// How the time step was chosen, when [`Simulation::for_scene`] chose it.
     pub dt_choice: Option<stability::DtChoice>,
+    /// The last stability bound and the alive springs it was estimated for.
+    bound_cache: Option<(stability::StabilityBound, usize)>,
 }
 
 impl Simulation {
@@ -127,6 +129,7 @@ impl Simulation {
                 params.gravity_m_s2,
             )),
             dt_choice: None,
+            bound_cache: None,
         })
     }
 
@@ -139,7 +142,7 @@ impl Simulation {
     ) -> Result<Self, SimError> {
         let params = Params::from_scene(scene, body);
         let mut sim = Self::new(body, params, integrator)?;
-        let bound = sim.stability_bound(stability::AUTO_DT_ITERATIONS);
+        let bound = sim.current_bound();
         let choice = match scene.solver.dt_s {
             Some(dt) => stability::DtChoice {
                 dt_s: dt,
@@ -340,6 +343,21 @@ impl Simulation {
         grid::GridSpec::covering_cells(lo, hi, self.params.cell_m, grid::MAX_CELLS)
     }
 
+    /// The stability bound of the springs as they are, estimated again once the alive springs
+    /// have changed by more than 2 % since the last estimate (cutting softens the body and
+    /// raises the bound; the automatic dt is not raised by it, the viewer shows it).
+    pub fn current_bound(&mut self) -> stability::StabilityBound {
+        let alive = self.table.alive();
+        match self.bound_cache {
+            Some((b, at)) if (alive as f64 - at as f64).abs() <= 0.02 * at as f64 => b,
+            _ => {
+                let b = self.stability_bound(stability::AUTO_DT_ITERATIONS);
+                self.bound_cache = Some((b, alive));
+                b
+            }
+        }
+    }
+
     /// The stiffest mode of the springs as they are now (power iteration, `iterations` steps).
     pub fn stability_bound(&self, iterations: u32) -> stability::StabilityBound {
         let coef = Coefficients::new(&self.params);
@@ -434,6 +452,15 @@ impl Simulation {
             && self.state.vel.par_iter().all(|v| v.is_finite())
     }
 
+    /// The summary with the stability bound of the end state (see [`Simulation::current_bound`]).
+    pub fn summary_with_bound(&mut self) -> Summary {
+        let b = self.current_bound();
+        let mut s = self.summary();
+        s.omega_max_end = Some(b.omega_max_rad_s);
+        s.dt_critical_end = b.critical_dt(self.integrator());
+        s
+    }
+
     /// The JSON summary `springbead sim` prints.
     pub fn summary(&self) -> Summary {
         Summary {
@@ -460,6 +487,8 @@ impl Simulation {
             dt_critical: self.dt_choice.and_then(|c| c.critical_dt_s),
             omega_max: self.dt_choice.map(|c| c.omega_max_rad_s),
             guard_restores: self.guard.restores,
+            omega_max_end: None,
+            dt_critical_end: None,
             adapter: None,
         }
     }
@@ -490,6 +519,10 @@ pub struct Summary {
     pub omega_max: Option<f64>,
     /// Times the blow-up guard restored a good state and halved dt.
     pub guard_restores: u32,
+    /// The stiffest mode and the integrator's critical step at the end of the run, estimated
+    /// again when cutting changed the springs (null: not estimated).
+    pub omega_max_end: Option<f64>,
+    pub dt_critical_end: Option<f64>,
     /// The GPU adapter that simulated (absent on the CPU).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub adapter: Option<gpu::AdapterDesc>,

@@ -666,6 +666,39 @@ impl GpuSolver {
         Ok(())
     }
 
+    /// Wall-clock ms per step of each stage alone (`histogram`, `cut`, `springs`,
+    /// `integrate`, `obstacles`), each run `reps` times in one submission. The stages change
+    /// the state as they run; time a solver that is not used afterwards.
+    pub fn time_stages(&mut self, reps: u64) -> Result<Vec<(&'static str, f64)>, GpuError> {
+        let ctx = self.ctx.clone();
+        let n = self.groups(self.beads);
+        let mut out = Vec::new();
+        for stage in ["histogram", "cut", "springs", "integrate", "obstacles"] {
+            let t = std::time::Instant::now();
+            ctx.scoped("timing a stage", || {
+                let mut encoder = ctx.device.create_command_encoder(&Default::default());
+                {
+                    let mut pass = encoder.begin_compute_pass(&Default::default());
+                    pass.set_bind_group(0, &self.bind_group, &[]);
+                    let p = &self.pipelines;
+                    for _ in 0..reps {
+                        match stage {
+                            "histogram" => self.histogram(&mut pass),
+                            "cut" => self.dispatch(&mut pass, &p.cut, n),
+                            "springs" => self.dispatch(&mut pass, &p.forces, n),
+                            "integrate" => self.dispatch(&mut pass, &p.explicit_euler, n),
+                            _ => self.dispatch(&mut pass, &p.obstacles, n),
+                        }
+                    }
+                }
+                ctx.queue.submit([encoder.finish()]);
+            })?;
+            ctx.wait()?;
+            out.push((stage, t.elapsed().as_secs_f64() * 1e3 / reps.max(1) as f64));
+        }
+        Ok(out)
+    }
+
     /// Runs only the histogram stages (grid, clear, splat, gradient) on the current positions.
     pub fn run_histogram(&mut self) -> Result<(), GpuError> {
         let ctx = self.ctx.clone();
