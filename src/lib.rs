@@ -7,5 +7,6 @@
 
 pub mod bench;
 pub mod body;
+pub mod render;
 pub mod scene;
 pub mod sim;

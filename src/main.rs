@@ -40,6 +40,8 @@ enum Command {
     },
     /// Simulate a body on the CPU and report what happened.
     Sim(SimArgs),
+    /// Render frames headless: PNGs of the slice renderer and stats.csv.
+    Render(RenderArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -114,6 +116,37 @@ struct BodyArgs {
     /// Seed of the builder's random choices.
     #[arg(long)]
     seed: Option<u64>,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    body: BodyArgs,
+    /// Frames to write (the first shows the body as built).
+    #[arg(long, default_value_t = 1)]
+    frames: u32,
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    #[arg(long, default_value_t = 360)]
+    height: u32,
+    /// Slices through the volume.
+    #[arg(long, default_value_t = 128)]
+    slices: u32,
+    /// Opacity scale of the transfer function.
+    #[arg(long, default_value_t = 1.0)]
+    opacity: f32,
+    /// Simulated seconds between frames.
+    #[arg(long, default_value_t = 1.0 / 30.0)]
+    frame_time: f32,
+    /// Where the model runs between frames.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
+    /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
+    #[arg(long)]
+    sphere_push: Option<f32>,
+    /// Output folder (written as DIR.partial, renamed to DIR when complete).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -217,6 +250,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Some(Command::Render(args)) => render(&args),
         Some(Command::Sim(args)) => {
             let summary = simulate(&args)?;
             if args.json {
@@ -427,39 +461,184 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     Ok(summary)
 }
 
-/// What `springbead` alone does in this version: the bunny demo, headless.
+/// What `springbead` alone does in this version: the bunny demo, rendered headless (there is
+/// no window yet); without any GPU adapter, simulated alone.
 fn demo() -> anyhow::Result<()> {
-    log::info!(
-        "no viewer in this version of springbead: running the bunny demo headless (the sphere pushes into the bunny for 1 s of simulated time)"
-    );
-    let args = SimArgs {
-        body: BodyArgs {
-            scene: Some("bunny".into()),
-            mesh: None,
-            beads: None,
-            connections: None,
-            seed: None,
-        },
-        steps: 2500,
-        integrator: None,
-        dt: None,
+    let display =
+        std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
+    let out = PathBuf::from("springbead-demo");
+    if display {
+        log::info!(
+            "this version of springbead has no window yet: rendering the bunny demo headless into {}/",
+            out.display()
+        );
+    } else {
+        log::info!(
+            "no display: rendering the bunny demo headless into {}/",
+            out.display()
+        );
+    }
+    let body = BodyArgs {
+        scene: Some("bunny".into()),
+        mesh: None,
+        beads: None,
+        connections: None,
+        seed: None,
+    };
+    let args = RenderArgs {
+        body: body.clone(),
+        frames: 30,
+        width: 640,
+        height: 360,
+        slices: 96,
+        opacity: 1.0,
+        frame_time: 1.0 / 30.0,
         backend: Backend::Cpu,
         sphere_push: Some(0.6),
-        melt_rate: None,
-        tolerance: None,
-        json: false,
+        out: out.clone(),
     };
-    let s = simulate(&args)?;
-    println!(
-        "bunny: {} beads, {} of {} springs cut after {:.2} s simulated, {:.2} ms per step on {} threads, finite: {}",
-        s.beads,
-        s.springs_cut,
-        s.springs_alive as u64 + s.springs_cut,
-        s.sim_time_s,
-        s.ms_per_step,
-        rayon::current_num_threads(),
-        s.finite
+    match GpuContext::new() {
+        Ok(_) => {
+            render(&args)?;
+            println!(
+                "springbead: wrote {}/frame_00000.png .. frame_00029.png and stats.csv (the sphere pushes into the bunny for 1 s)",
+                out.display()
+            );
+            Ok(())
+        }
+        Err(e) => {
+            log::warn!("{e}: no pictures; simulating the bunny demo without them");
+            let sim = SimArgs {
+                body,
+                steps: 2500,
+                integrator: None,
+                dt: None,
+                backend: Backend::Cpu,
+                sphere_push: Some(0.6),
+                melt_rate: None,
+                tolerance: None,
+                json: false,
+            };
+            let s = simulate(&sim)?;
+            println!("{}", serde_json::to_string(&s)?);
+            Ok(())
+        }
+    }
+}
+
+/// `springbead render`: frames of the slice renderer, headless.
+fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    use springbead::render::{Capture, save_png};
+    for (name, v, lo, hi) in [
+        ("--width", args.width, 16, 8192),
+        ("--height", args.height, 16, 8192),
+        ("--slices", args.slices, 1, 4096),
+    ] {
+        if !(lo..=hi).contains(&v) {
+            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
+        }
+    }
+    if !(args.opacity.is_finite() && (0.01..=100.0).contains(&args.opacity)) {
+        bail!(
+            "--opacity {}: out of range (allowed: 0.01 to 100)",
+            args.opacity
+        );
+    }
+    if !(args.frame_time.is_finite() && args.frame_time > 0.0 && args.frame_time <= 10.0) {
+        bail!(
+            "--frame-time {}: out of range (allowed: above 0 to 10 s)",
+            args.frame_time
+        );
+    }
+    let scene = load_scene(&args.body)?;
+    let built = body::build(&scene)?;
+    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
+    if let Some(speed) = args.sphere_push {
+        let mut p = sim.params;
+        let Some(sphere) = p.sphere.as_mut() else {
+            bail!("--sphere-push: scene `{}` has no sphere", scene.name);
+        };
+        let n = built.positions.len().max(1) as f32;
+        let centre = built.positions.iter().fold(Vec3A::ZERO, |a, p| a + *p) / n;
+        sphere.velocity_m_per_s = (centre - sphere.center_m).normalize_or_zero() * speed;
+        sim.set_params(p)?;
+    }
+    let ctx = std::sync::Arc::new(
+        GpuContext::new().map_err(|e| anyhow::anyhow!("render needs a GPU adapter: {e}"))?,
     );
-    println!("{}", serde_json::to_string(&s)?);
+    log::info!(
+        "rendering on {} ({}, {})",
+        ctx.adapter.name,
+        ctx.adapter.backend,
+        ctx.adapter.device_type
+    );
+    let mut solver = match args.backend {
+        Backend::Cpu => None,
+        _ => Some(GpuSolver::new(ctx.clone(), &sim)?),
+    };
+    let mut capture = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
+    capture.settings.opacity = args.opacity;
+    let partial = args.out.with_extension("partial");
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial)
+            .with_context(|| format!("cannot clear {}", partial.display()))?;
+    }
+    std::fs::create_dir_all(&partial)
+        .with_context(|| format!("cannot create {}", partial.display()))?;
+    let mut stats = vec!["frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,ms_upload,ms_gradient,ms_slices,ms_readback".to_string()];
+    let substeps = sim.substeps_per_frame(args.frame_time) as u64;
+    let bar = indicatif::ProgressBar::new(args.frames as u64);
+    let mut totals = springbead::render::FrameTimes::default();
+    for f in 0..args.frames {
+        let t = std::time::Instant::now();
+        if f > 0 {
+            match &mut solver {
+                Some(s) => {
+                    s.run(substeps)?;
+                    s.download_into(&mut sim)?;
+                }
+                None => sim.run(substeps),
+            }
+        }
+        let ms_sim = t.elapsed().as_secs_f64() * 1e3;
+        let (img, mut times) = capture.frame(&ctx, &sim, built.spacing_m)?;
+        let t = std::time::Instant::now();
+        save_png(&img, &partial.join(format!("frame_{f:05}.png")))?;
+        times.readback_ms += t.elapsed().as_secs_f64() * 1e3;
+        let ms_render = times.upload_ms + times.gradient_ms + times.slices_ms + times.readback_ms;
+        stats.push(format!(
+            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{:.3},{:.3},{:.3},{:.3}",
+            sim.time_s,
+            sim.beads(),
+            sim.springs_cut,
+            times.upload_ms,
+            times.gradient_ms,
+            times.slices_ms,
+            times.readback_ms
+        ));
+        totals.upload_ms += times.upload_ms;
+        totals.gradient_ms += times.gradient_ms;
+        totals.slices_ms += times.slices_ms;
+        totals.readback_ms += times.readback_ms;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    springbead::bench::write_atomic(&partial, "stats.csv", &stats)?;
+    if args.out.exists() {
+        std::fs::remove_dir_all(&args.out)
+            .with_context(|| format!("cannot replace {}", args.out.display()))?;
+    }
+    std::fs::rename(&partial, &args.out)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let n = args.frames.max(1) as f64;
+    log::info!(
+        "wrote {} frames to {}: per frame upload {:.1} ms, gradient {:.1} ms, slices {:.1} ms, readback {:.1} ms",
+        args.frames,
+        args.out.display(),
+        totals.upload_ms / n,
+        totals.gradient_ms / n,
+        totals.slices_ms / n,
+        totals.readback_ms / n
+    );
     Ok(())
 }

@@ -120,3 +120,23 @@ fn pod_structs_match_the_wgsl_layout() {
     );
     check_struct!(m, "Grid", layout::Grid, [origin, dims, first]);
 }
+
+#[test]
+fn render_shaders_parse_and_validate() {
+    let files = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/render"))
+        .expect("shaders/render folder")
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".wgsl"))
+        .count();
+    assert_eq!(files, springbead::render::SHADERS.len());
+    for (name, source) in springbead::render::SHADERS {
+        let m = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("render/{name}.wgsl: {}", e.emit_to_string(source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&m)
+        .unwrap_or_else(|e| panic!("render/{name}.wgsl: {}", e.emit_to_string(source)));
+    }
+}

@@ -1,0 +1,857 @@
+//! The slice-based volume renderer (Tamura et al. 2006): the bead density in a 3D texture,
+//! axis-aligned slices drawn back to front with premultiplied alpha, shaded with the density
+//! gradient as the normal, over the opaque sphere and floor.
+//!
+//! Frame code renders into a `wgpu::TextureView` and never sees a window: the headless
+//! capture here and a window share it.
+
+pub mod camera;
+pub mod volume;
+
+use std::time::Instant;
+
+use glam::{Mat4, Vec3};
+use wgpu::util::DeviceExt as _;
+
+pub use camera::Camera;
+pub use volume::Volume;
+
+use crate::sim::gpu::{GpuContext, GpuError};
+
+/// Colour format of every render target.
+pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Render settings a user tunes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Slices through the volume. Default 128.
+    pub slices: u32,
+    /// Opacity scale of the transfer function. Default 1.
+    pub opacity: f32,
+    /// Direction towards the light. Default (0.4, 1, 0.3).
+    pub light_dir: Vec3,
+    /// Colour of material 0 and of material 1 (linear RGB).
+    pub colors: [Vec3; 2],
+    /// Specular strength. Default 0.35.
+    pub specular: f32,
+    /// Background colour (linear RGB).
+    pub background: Vec3,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            slices: 128,
+            opacity: 1.0,
+            light_dir: Vec3::new(0.4, 1.0, 0.3),
+            colors: [Vec3::new(0.85, 0.62, 0.45), Vec3::new(0.95, 0.6, 0.1)],
+            specular: 0.35,
+            background: Vec3::new(0.06, 0.07, 0.09),
+        }
+    }
+}
+
+/// What is in the picture besides the body.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Solids {
+    pub sphere: Option<(Vec3, f32)>,
+    pub floor: Option<f32>,
+}
+
+/// Milliseconds of one frame's stages.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameTimes {
+    pub upload_ms: f64,
+    pub gradient_ms: f64,
+    pub slices_ms: f64,
+    pub readback_ms: f64,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SliceUniforms {
+    view_proj: [[f32; 4]; 4],
+    box_min: [f32; 4],
+    box_max: [f32; 4],
+    eye: [f32; 4],
+    light: [f32; 4],
+    color0: [f32; 4],
+    color1: [f32; 4],
+    transfer: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SolidUniforms {
+    view_proj: [[f32; 4]; 4],
+    light: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SolidInstance {
+    place: [f32; 4],
+    color: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Vertex {
+    position: [f32; 3],
+    normal: [f32; 3],
+}
+
+/// A unit UV sphere (positions double as normals) followed by a floor quad.
+fn meshes() -> (
+    Vec<Vertex>,
+    Vec<u32>,
+    std::ops::Range<u32>,
+    std::ops::Range<u32>,
+) {
+    let (rings, segments) = (24u32, 48u32);
+    let mut v = Vec::new();
+    let mut idx = Vec::new();
+    for r in 0..=rings {
+        let theta = std::f32::consts::PI * r as f32 / rings as f32;
+        for s in 0..=segments {
+            let phi = 2.0 * std::f32::consts::PI * s as f32 / segments as f32;
+            let p = [
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ];
+            v.push(Vertex {
+                position: p,
+                normal: p,
+            });
+        }
+    }
+    for r in 0..rings {
+        for s in 0..segments {
+            let a = r * (segments + 1) + s;
+            let b = a + segments + 1;
+            idx.extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
+        }
+    }
+    let sphere = 0..idx.len() as u32;
+    let base = v.len() as u32;
+    for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+        v.push(Vertex {
+            position: [x, 0.0, z],
+            normal: [0.0, 1.0, 0.0],
+        });
+    }
+    let start = idx.len() as u32;
+    idx.extend_from_slice(&[base, base + 2, base + 1, base, base + 3, base + 2]);
+    let floor = start..idx.len() as u32;
+    (v, idx, sphere, floor)
+}
+
+/// The frame code: one renderer of one volume, for any target view of its size.
+pub struct VolumeRenderer {
+    width: u32,
+    height: u32,
+    depth: wgpu::TextureView,
+    slice_pipeline: wgpu::RenderPipeline,
+    solid_pipeline: wgpu::RenderPipeline,
+    gradient_pipeline: wgpu::ComputePipeline,
+    slice_uniforms: wgpu::Buffer,
+    solid_uniforms: wgpu::Buffer,
+    instances: wgpu::Buffer,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    sphere_range: std::ops::Range<u32>,
+    floor_range: std::ops::Range<u32>,
+    sampler: wgpu::Sampler,
+    volume: Option<VolumeTextures>,
+    slice_layout: wgpu::BindGroupLayout,
+    gradient_layout: wgpu::BindGroupLayout,
+    solid_bind: wgpu::BindGroup,
+    draw_solids: [bool; 2],
+}
+
+struct VolumeTextures {
+    dims: [u32; 3],
+    density: wgpu::Texture,
+    slice_bind: wgpu::BindGroup,
+    gradient_bind: wgpu::BindGroup,
+}
+
+fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureView {
+    device
+        .create_texture(&wgpu::TextureDescriptor {
+            label: Some("depth"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        })
+        .create_view(&Default::default())
+}
+
+fn shader(device: &wgpu::Device, name: &str, source: &str) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(name),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    })
+}
+
+/// The render shaders, by name (for validation).
+pub const SHADERS: &[(&str, &str)] = &[
+    (
+        "volume_gradient",
+        include_str!("../../shaders/render/volume_gradient.wgsl"),
+    ),
+    ("slices", include_str!("../../shaders/render/slices.wgsl")),
+    ("solids", include_str!("../../shaders/render/solids.wgsl")),
+];
+
+impl VolumeRenderer {
+    /// Frame code for targets of `width` × `height` in [`FORMAT`].
+    pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
+        let d = &ctx.device;
+        ctx.scoped("creating the renderer", || {
+            let tex3 = |binding: u32| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::FRAGMENT | wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+                count: None,
+            };
+            let uniform = |binding: u32, vis: wgpu::ShaderStages| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: vis,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            };
+            let slice_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("slices"),
+                entries: &[
+                    uniform(0, wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT),
+                    tex3(1),
+                    tex3(2),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 3,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                        count: None,
+                    },
+                ],
+            });
+            let gradient_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("volume gradient"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                            view_dimension: wgpu::TextureViewDimension::D3,
+                            multisampled: false,
+                        },
+                        count: None,
+                    },
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 1,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::StorageTexture {
+                            access: wgpu::StorageTextureAccess::WriteOnly,
+                            format: wgpu::TextureFormat::Rgba8Snorm,
+                            view_dimension: wgpu::TextureViewDimension::D3,
+                        },
+                        count: None,
+                    },
+                ],
+            });
+            let solid_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("solids"),
+                entries: &[
+                    uniform(0, wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 1,
+                        visibility: wgpu::ShaderStages::VERTEX,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Storage { read_only: true },
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    },
+                ],
+            });
+            let slices_src = shader(d, "slices", SHADERS[1].1);
+            let solids_src = shader(d, "solids", SHADERS[2].1);
+            let gradient_src = shader(d, "volume_gradient", SHADERS[0].1);
+            let layout = |l: &wgpu::BindGroupLayout| {
+                d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                    label: None,
+                    bind_group_layouts: &[Some(l)],
+                    immediate_size: 0,
+                })
+            };
+            let slice_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("slices"),
+                layout: Some(&layout(&slice_layout)),
+                vertex: wgpu::VertexState {
+                    module: &slices_src,
+                    entry_point: Some("vs_slice"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &slices_src,
+                    entry_point: Some("fs_slice"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH,
+                    depth_write_enabled: Some(false),
+                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            });
+            let solid_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("solids"),
+                layout: Some(&layout(&solid_layout)),
+                vertex: wgpu::VertexState {
+                    module: &solids_src,
+                    entry_point: Some("vs_solid"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+                    })],
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &solids_src,
+                    entry_point: Some("fs_solid"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            });
+            let gradient_pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("volume gradient"),
+                layout: Some(&layout(&gradient_layout)),
+                module: &gradient_src,
+                entry_point: Some("volume_gradient"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            let (verts, idx, sphere_range, floor_range) = meshes();
+            let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("solid vertices"),
+                contents: bytemuck::cast_slice(&verts),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("solid indices"),
+                contents: bytemuck::cast_slice(&idx),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            let uniform_buffer = |label: &str, size: usize| {
+                d.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: size as u64,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            };
+            let slice_uniforms =
+                uniform_buffer("slice uniforms", std::mem::size_of::<SliceUniforms>());
+            let solid_uniforms =
+                uniform_buffer("solid uniforms", std::mem::size_of::<SolidUniforms>());
+            let instances = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("solid instances"),
+                size: 2 * std::mem::size_of::<SolidInstance>() as u64,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let solid_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("solids"),
+                layout: &solid_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: solid_uniforms.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: instances.as_entire_binding(),
+                    },
+                ],
+            });
+            let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("volume"),
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                ..Default::default()
+            });
+            Self {
+                width,
+                height,
+                depth: depth_view(d, width, height),
+                slice_pipeline,
+                solid_pipeline,
+                gradient_pipeline,
+                slice_uniforms,
+                solid_uniforms,
+                instances,
+                vertices,
+                indices,
+                sphere_range,
+                floor_range,
+                sampler,
+                volume: None,
+                slice_layout,
+                gradient_layout,
+                solid_bind,
+                draw_solids: [false; 2],
+            }
+        })
+    }
+
+    /// New target size (a minimised window is 0 × 0: nothing to do until it returns).
+    pub fn resize(&mut self, ctx: &GpuContext, width: u32, height: u32) {
+        if width == 0 || height == 0 || (width, height) == (self.width, self.height) {
+            return;
+        }
+        self.width = width;
+        self.height = height;
+        self.depth = depth_view(&ctx.device, width, height);
+    }
+
+    /// Uploads the volume, the camera and the solids for the next frame.
+    pub fn update(
+        &mut self,
+        ctx: &GpuContext,
+        volume: &Volume,
+        camera: &Camera,
+        solids: &Solids,
+        settings: &RenderSettings,
+    ) {
+        let d = &ctx.device;
+        if self.volume.as_ref().map(|v| v.dims) != Some(volume.dims) {
+            let size = wgpu::Extent3d {
+                width: volume.dims[0],
+                height: volume.dims[1],
+                depth_or_array_layers: volume.dims[2],
+            };
+            let make = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+                d.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D3,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+            };
+            let density = make(
+                "density",
+                wgpu::TextureFormat::Rgba8Unorm,
+                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            );
+            let normals = make(
+                "normals",
+                wgpu::TextureFormat::Rgba8Snorm,
+                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+            );
+            let dv = density.create_view(&Default::default());
+            let nv = normals.create_view(&Default::default());
+            let slice_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("slices"),
+                layout: &self.slice_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: self.slice_uniforms.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&dv),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&nv),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::Sampler(&self.sampler),
+                    },
+                ],
+            });
+            let gradient_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("volume gradient"),
+                layout: &self.gradient_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: wgpu::BindingResource::TextureView(&dv),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&nv),
+                    },
+                ],
+            });
+            self.volume = Some(VolumeTextures {
+                dims: volume.dims,
+                density,
+                slice_bind,
+                gradient_bind,
+            });
+        }
+        if let Some(v) = &self.volume {
+            ctx.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &v.density,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                &volume.texels,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(4 * volume.dims[0]),
+                    rows_per_image: Some(volume.dims[1]),
+                },
+                wgpu::Extent3d {
+                    width: volume.dims[0],
+                    height: volume.dims[1],
+                    depth_or_array_layers: volume.dims[2],
+                },
+            );
+        }
+        let aspect = self.width as f32 / self.height.max(1) as f32;
+        let view_proj: Mat4 = camera.view_proj(aspect);
+        let eye = camera.eye();
+        let dir = (volume.box_center() - eye).normalize_or_zero();
+        let axis = (0..3)
+            .max_by(|&a, &b| dir[a].abs().total_cmp(&dir[b].abs()))
+            .unwrap_or(2);
+        // Viewed along +axis, the far end is the high coordinate: draw from high to low.
+        let from_high = dir[axis] > 0.0;
+        let su = SliceUniforms {
+            view_proj: view_proj.to_cols_array_2d(),
+            box_min: volume
+                .box_min
+                .extend(settings.slices.max(1) as f32)
+                .to_array(),
+            box_max: volume.box_max.extend(axis as f32).to_array(),
+            eye: eye.extend(if from_high { 1.0 } else { 0.0 }).to_array(),
+            light: settings.light_dir.extend(settings.opacity).to_array(),
+            color0: settings.colors[0].extend(1.0).to_array(),
+            color1: settings.colors[1].extend(1.0).to_array(),
+            transfer: [volume.solid_level, settings.specular, 24.0, 0.0],
+        };
+        ctx.queue
+            .write_buffer(&self.slice_uniforms, 0, bytemuck::bytes_of(&su));
+        let sol = SolidUniforms {
+            view_proj: view_proj.to_cols_array_2d(),
+            light: settings.light_dir.extend(0.0).to_array(),
+        };
+        ctx.queue
+            .write_buffer(&self.solid_uniforms, 0, bytemuck::bytes_of(&sol));
+        let sphere = solids.sphere.map_or(
+            SolidInstance {
+                place: [0.0; 4],
+                color: [0.0; 4],
+            },
+            |(c, r)| SolidInstance {
+                place: c.extend(r).to_array(),
+                color: [0.55, 0.6, 0.7, 1.0],
+            },
+        );
+        let floor = SolidInstance {
+            place: Vec3::new(0.0, solids.floor.unwrap_or(0.0), 0.0)
+                .extend(6.0)
+                .to_array(),
+            color: [0.42, 0.44, 0.47, 1.0],
+        };
+        ctx.queue
+            .write_buffer(&self.instances, 0, bytemuck::cast_slice(&[sphere, floor]));
+        self.draw_solids = [solids.sphere.is_some(), solids.floor.is_some()];
+    }
+
+    /// Renders the frame into `target` (a view of a [`FORMAT`] texture of the renderer's
+    /// size); returns the gradient and slice times (each stage waits for the GPU).
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        target: &wgpu::TextureView,
+        settings: &RenderSettings,
+    ) -> Result<FrameTimes, GpuError> {
+        let mut times = FrameTimes::default();
+        let Some(v) = &self.volume else {
+            return Ok(times);
+        };
+        let t = Instant::now();
+        ctx.scoped("volume gradient", || {
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.gradient_pipeline);
+                pass.set_bind_group(0, &v.gradient_bind, &[]);
+                pass.dispatch_workgroups(
+                    v.dims[0].div_ceil(4),
+                    v.dims[1].div_ceil(4),
+                    v.dims[2].div_ceil(4),
+                );
+            }
+            ctx.queue.submit([enc.finish()]);
+        })?;
+        ctx.wait()?;
+        times.gradient_ms = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        ctx.scoped("drawing the slices", || {
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            {
+                let bg = settings.background;
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("frame"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: target,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color {
+                                r: bg.x as f64,
+                                g: bg.y as f64,
+                                b: bg.z as f64,
+                                a: 1.0,
+                            }),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &self.depth,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(1.0),
+                            store: wgpu::StoreOp::Store,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&self.solid_pipeline);
+                pass.set_bind_group(0, &self.solid_bind, &[]);
+                pass.set_vertex_buffer(0, self.vertices.slice(..));
+                pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+                if self.draw_solids[0] {
+                    pass.draw_indexed(self.sphere_range.clone(), 0, 0..1);
+                }
+                if self.draw_solids[1] {
+                    pass.draw_indexed(self.floor_range.clone(), 0, 1..2);
+                }
+                pass.set_pipeline(&self.slice_pipeline);
+                pass.set_bind_group(0, &v.slice_bind, &[]);
+                pass.draw(0..6, 0..settings.slices.max(1));
+            }
+            ctx.queue.submit([enc.finish()]);
+        })?;
+        ctx.wait()?;
+        times.slices_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok(times)
+    }
+}
+
+/// An offscreen colour target and its readback, for headless frames and tests.
+pub struct Offscreen {
+    pub width: u32,
+    pub height: u32,
+    texture: wgpu::Texture,
+    pub view: wgpu::TextureView,
+}
+
+impl Offscreen {
+    pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Self {
+        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("offscreen"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let view = texture.create_view(&Default::default());
+        Self {
+            width,
+            height,
+            texture,
+            view,
+        }
+    }
+
+    /// The target's pixels, RGBA8 (sRGB), top row first.
+    pub fn read(&self, ctx: &GpuContext) -> Result<image::RgbaImage, GpuError> {
+        let row = (4 * self.width).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let size = row as u64 * self.height as u64;
+        let buffer = ctx.scoped("reading the frame", || {
+            let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("frame readback"),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            enc.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &buffer,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(self.height),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: self.width,
+                    height: self.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+            ctx.queue.submit([enc.finish()]);
+            buffer
+        })?;
+        let bytes = ctx.map_read(&buffer)?;
+        let mut img = image::RgbaImage::new(self.width, self.height);
+        for y in 0..self.height {
+            let start = (y * row) as usize;
+            let line = &bytes[start..start + 4 * self.width as usize];
+            for x in 0..self.width {
+                let p = &line[4 * x as usize..4 * x as usize + 4];
+                img.put_pixel(x, y, image::Rgba([p[0], p[1], p[2], 255]));
+            }
+        }
+        Ok(img)
+    }
+}
+
+/// Writes a PNG under a temporary name and renames it when complete.
+pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let tmp = path.with_extension("tmp.png");
+    img.save(&tmp)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// One scene's frames into an offscreen target: the renderer, the target, the camera and the
+/// settings, as `springbead render` and the tests use them.
+pub struct Capture {
+    pub renderer: VolumeRenderer,
+    pub target: Offscreen,
+    pub camera: Camera,
+    pub settings: RenderSettings,
+}
+
+impl Capture {
+    pub fn new(
+        ctx: &GpuContext,
+        scene: &crate::scene::Scene,
+        width: u32,
+        height: u32,
+        slices: u32,
+    ) -> Result<Self, GpuError> {
+        let color =
+            |i: usize| Vec3::from(scene.materials.get(i).unwrap_or(&scene.materials[0]).color);
+        Ok(Self {
+            renderer: VolumeRenderer::new(ctx, width, height)?,
+            target: Offscreen::new(ctx, width, height),
+            camera: Camera::from(&scene.camera),
+            settings: RenderSettings {
+                slices,
+                colors: [color(0), color(1)],
+                ..Default::default()
+            },
+        })
+    }
+
+    /// Renders the simulation as it is now (`spacing_m`: the body's bead spacing, the cell
+    /// of the volume) and reads the picture back.
+    pub fn frame(
+        &mut self,
+        ctx: &GpuContext,
+        sim: &crate::sim::Simulation,
+        spacing_m: f32,
+    ) -> Result<(image::RgbaImage, FrameTimes), GpuError> {
+        let t = Instant::now();
+        let volume = Volume::from_beads(&sim.state.pos, &sim.material, spacing_m, 1.0);
+        let solids = Solids {
+            sphere: sim
+                .params
+                .sphere
+                .map(|s| (Vec3::from(s.center_m), s.radius_m)),
+            floor: sim.params.floor.map(|f| f.height_m),
+        };
+        self.renderer
+            .update(ctx, &volume, &self.camera, &solids, &self.settings);
+        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut times = self
+            .renderer
+            .render(ctx, &self.target.view, &self.settings)?;
+        times.upload_ms = upload_ms;
+        let t = Instant::now();
+        let img = self.target.read(ctx)?;
+        times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok((img, times))
+    }
+}

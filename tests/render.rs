@@ -1,0 +1,194 @@
+//! The slice renderer: small image snapshots scored by mean absolute error, and a property
+//! that needs no reference (the silhouette sits where the camera puts the beads).
+//!
+//! References live in `tests/snapshots/` with the adapter that made each; new and diff
+//! images go to `tests/snapshots/new/` (ignored by git); `UPDATE_SNAPSHOTS=1` rewrites the
+//! references. Like the GPU tests these need an adapter and must not skip under CI.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use springbead::body;
+use springbead::render::{Capture, save_png};
+use springbead::scene::registry;
+use springbead::sim::gpu::GpuContext;
+use springbead::sim::{IntegratorKind, Simulation};
+
+const WIDTH: u32 = 320;
+const HEIGHT: u32 = 180;
+const SLICES: u32 = 64;
+/// Mean absolute error per channel (0..255) a frame may have against its reference.
+/// lavapipe renders the same frame to the byte every time; other adapters filter and blend
+/// a little differently, which costs well under one level on average. Moving the camera by
+/// 8 degrees or halving the opacity costs several levels (tested below).
+const TOLERANCE: f64 = 1.0;
+
+fn gpu() -> Option<Arc<GpuContext>> {
+    match GpuContext::new() {
+        Ok(ctx) => Some(Arc::new(ctx)),
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI must have a GPU adapter (lavapipe): {e}"
+            );
+            eprintln!(
+                "\n*** SKIPPED: no GPU adapter ({e}); the renderer is NOT tested on this machine ***\n"
+            );
+            None
+        }
+    }
+}
+
+fn snapshots() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/snapshots"))
+}
+
+fn mae(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let sum: u64 = a
+        .pixels()
+        .zip(b.pixels())
+        .map(|(p, q)| {
+            (0..3)
+                .map(|c| (p[c] as i32 - q[c] as i32).unsigned_abs() as u64)
+                .sum::<u64>()
+        })
+        .sum();
+    sum as f64 / (3.0 * a.width() as f64 * a.height() as f64)
+}
+
+/// A frame of a built-in scene as built (step 0), with `tweak` applied to the capture.
+fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::RgbaImage {
+    let scene = registry::scene(scene).expect("scene");
+    let b = body::build(&scene).expect("builds");
+    let sim = Simulation::new(
+        &b,
+        springbead::sim::Params::from_scene(&scene, &b),
+        IntegratorKind::ExplicitEuler,
+    )
+    .expect("valid");
+    let mut cap = Capture::new(ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    tweak(&mut cap);
+    cap.frame(ctx, &sim, b.spacing_m).expect("frame").0
+}
+
+fn check_snapshot(ctx: &GpuContext, name: &str, img: &image::RgbaImage) {
+    let reference = snapshots().join(format!("{name}.png"));
+    let record = snapshots().join(format!("{name}.adapter.txt"));
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() || !reference.exists() {
+        assert!(
+            std::env::var_os("UPDATE_SNAPSHOTS").is_some(),
+            "no reference {}: run with UPDATE_SNAPSHOTS=1 to make it",
+            reference.display()
+        );
+        save_png(img, &reference).expect("write reference");
+        std::fs::write(
+            &record,
+            format!(
+                "{} ({}, {})\n",
+                ctx.adapter.name, ctx.adapter.backend, ctx.adapter.device_type
+            ),
+        )
+        .expect("write record");
+        return;
+    }
+    let want = image::open(&reference).expect("reference PNG").to_rgba8();
+    let err = mae(img, &want);
+    if err > TOLERANCE {
+        let new = snapshots().join("new");
+        std::fs::create_dir_all(&new).expect("new folder");
+        save_png(img, &new.join(format!("{name}.png"))).expect("write new");
+        let diff = image::RgbaImage::from_fn(img.width(), img.height(), |x, y| {
+            let (p, q) = (img.get_pixel(x, y), want.get_pixel(x, y));
+            let d = |c: usize| ((p[c] as i32 - q[c] as i32).unsigned_abs() * 4).min(255) as u8;
+            image::Rgba([d(0), d(1), d(2), 255])
+        });
+        save_png(&diff, &new.join(format!("{name}.diff.png"))).expect("write diff");
+    }
+    let made_by = std::fs::read_to_string(&record).unwrap_or_default();
+    assert!(
+        err <= TOLERANCE,
+        "{name}: mean error {err:.3} > {TOLERANCE} against the reference (made on {}); see tests/snapshots/new/",
+        made_by.trim()
+    );
+}
+
+#[test]
+fn snapshots_of_the_bunny_at_rest_and_the_egg() {
+    let Some(ctx) = gpu() else { return };
+    check_snapshot(&ctx, "bunny_rest", &frame(&ctx, "bunny", |_| {}));
+    check_snapshot(&ctx, "egg", &frame(&ctx, "egg", |_| {}));
+}
+
+#[test]
+fn a_changed_camera_or_transfer_function_fails_the_snapshot() {
+    let Some(ctx) = gpu() else { return };
+    let base = frame(&ctx, "bunny", |_| {});
+    let turned = frame(&ctx, "bunny", |c| c.camera.yaw_deg += 8.0);
+    let fainter = frame(&ctx, "bunny", |c| c.settings.opacity *= 0.25);
+    let recoloured = frame(&ctx, "bunny", |c| c.settings.colors[0] *= 0.8);
+    for (what, img) in [
+        ("camera", &turned),
+        ("opacity", &fainter),
+        ("colour", &recoloured),
+    ] {
+        let err = mae(&base, img);
+        assert!(
+            err > TOLERANCE,
+            "changing the {what} moved the image by only {err:.3}"
+        );
+    }
+}
+
+#[test]
+fn the_silhouette_sits_where_the_camera_projects_the_beads() {
+    let Some(ctx) = gpu() else { return };
+    let scene = registry::scene("bunny").expect("scene");
+    let b = body::build(&scene).expect("builds");
+    let mut p = springbead::sim::Params::from_scene(&scene, &b);
+    p.sphere = None;
+    p.floor = None;
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let mut cap = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    let (img, _) = cap.frame(&ctx, &sim, b.spacing_m).expect("frame");
+    let bg = cap.settings.background;
+    let bg8 = [bg.x, bg.y, bg.z].map(|c| {
+        // sRGB encoding of the linear clear colour.
+        let s = if c <= 0.0031308 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        (s * 255.0).round() as i32
+    });
+    let (mut lo, mut hi) = ((u32::MAX, u32::MAX), (0u32, 0u32));
+    for (x, y, p) in img.enumerate_pixels() {
+        if (0..3).any(|c| (p[c] as i32 - bg8[c]).abs() > 8) {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
+    }
+    assert!(hi.0 > lo.0 && hi.1 > lo.1, "nothing was drawn");
+    let (mut plo, mut phi) = ((f32::MAX, f32::MAX), (f32::MIN, f32::MIN));
+    for x in &b.positions {
+        let (u, v) = cap
+            .camera
+            .project(glam::Vec3::from(*x), WIDTH, HEIGHT)
+            .expect("in front of the camera");
+        plo = (plo.0.min(u), plo.1.min(v));
+        phi = (phi.0.max(u), phi.1.max(v));
+    }
+    // The density reaches about one bead spacing past the outermost beads (cloud-in-cell),
+    // and a spacing is about 2 pixels here: the boxes agree to 4 pixels.
+    for (got, want) in [
+        (lo.0 as f32, plo.0),
+        (lo.1 as f32, plo.1),
+        (hi.0 as f32, phi.0),
+        (hi.1 as f32, phi.1),
+    ] {
+        assert!(
+            (got - want).abs() <= 4.0,
+            "silhouette box {lo:?}..{hi:?} against projected beads {plo:?}..{phi:?}"
+        );
+    }
+}
