@@ -15,17 +15,7 @@ fn bunny(beads: u32) -> (springbead::scene::Scene, Body) {
     (scene, b)
 }
 
-/// Parameters with springs alone: no gravity, pressure, drag, floor, sphere or cutting.
-fn springs_only(mut p: Params) -> Params {
-    p.gravity_m_s2 = Vec3A::ZERO;
-    p.pressure_n_m = 0.0;
-    p.drag_n_s_per_m = 0.0;
-    p.floor = None;
-    p.sphere = None;
-    p.cutting = false;
-    p.melt_rate_per_s = 0.0;
-    p
-}
+use springbead::bench::accuracy::springs_only;
 
 #[test]
 fn histogram_sums_to_the_bead_count_in_any_order() {
@@ -164,61 +154,19 @@ fn a_single_damped_spring_follows_its_closed_form() {
     }
 }
 
-/// A free chain's normal modes: omega_p = 2 sqrt(k/m) sin(p pi / 2N).
+/// A free chain's normal modes: omega_p = 2 sqrt(k/m) sin(p pi / 2N), with the chain scene's
+/// own integrator and time step.
 #[test]
 fn free_harmonic_chain_modes_match_within_one_percent() {
+    use springbead::bench::accuracy::harmonic_chain;
     let scene = registry::scene("chain").expect("chain");
-    let b = body::build(&scene).expect("builds");
-    let params = Params::from_scene(&scene, &b);
-    let n = b.positions.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &c| b.positions[a].x.total_cmp(&b.positions[c].x));
-    let (k, m) = (
-        scene.materials[0].stiffness_n_per_m as f64,
-        scene.materials[0].mass_kg as f64,
-    );
-    for p in 1..=3usize {
-        let shape: Vec<f64> = (0..n)
-            .map(|q| (p as f64 * std::f64::consts::PI * (q as f64 + 0.5) / n as f64).cos())
-            .collect();
-        let expected =
-            2.0 * (k / m).sqrt() * (p as f64 * std::f64::consts::PI / (2.0 * n as f64)).sin();
-        let mut sim = Simulation::new(&b, params, IntegratorKind::VelocityVerlet).expect("valid");
-        let amp = 0.002f32;
-        for (q, &i) in order.iter().enumerate() {
-            sim.state.pos[i].x += amp * shape[q] as f32;
-        }
-        let modal = |s: &Simulation| -> f64 {
-            order
-                .iter()
-                .enumerate()
-                .map(|(q, &i)| (s.state.pos[i].x - b.positions[i].x) as f64 * shape[q])
-                .sum()
-        };
-        let dt = params.dt_s as f64;
-        let period = 2.0 * std::f64::consts::PI / expected;
-        let steps = (2.5 * period / dt) as u64;
-        let mut crossings = Vec::new();
-        let mut prev = modal(&sim);
-        for s in 1..=steps {
-            sim.step();
-            let q = modal(&sim);
-            if prev.signum() != q.signum() && q != 0.0 {
-                // Linear interpolation of the zero crossing.
-                crossings.push((s as f64 - 1.0 + prev / (prev - q)) * dt);
-            }
-            prev = q;
-        }
-        assert!(
-            crossings.len() >= 4,
-            "mode {p}: {} crossings",
-            crossings.len()
-        );
-        let measured = std::f64::consts::PI * (crossings.len() - 1) as f64
-            / (crossings[crossings.len() - 1] - crossings[0]);
+    let dt = scene.solver.dt_s.expect("the chain scene sets its dt") as f64;
+    for p in 1..=3 {
+        let (measured, _, stable) = harmonic_chain::measure(scene.solver.integrator, dt, p);
+        let expected = harmonic_chain::omega(p);
         let err = (measured / expected - 1.0).abs();
         assert!(
-            err < 0.01,
+            stable && err < 0.01,
             "mode {p}: {measured} rad/s, expected {expected} ({:.3} %)",
             err * 100.0
         );

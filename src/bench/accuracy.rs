@@ -76,6 +76,49 @@ fn timed(sim: &mut Simulation, steps: u64, each: impl FnMut(u64, &Simulation) + 
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// A straight chain displaced along its axis in the shape of normal mode p of a free chain,
+/// u_q = A cos(p π (q + ½) / N), and the projection that reads the mode back.
+pub struct ChainMode {
+    order: Vec<usize>,
+    shape: Vec<f64>,
+    norm: f64,
+}
+
+impl ChainMode {
+    /// A simulation of `body` (guard off) started in mode `p` with amplitude `amp` (m).
+    pub fn start(
+        body: &Body,
+        params: Params,
+        kind: IntegratorKind,
+        p: u32,
+        amp: f32,
+    ) -> Option<(Simulation, Self)> {
+        let mut sim = Simulation::new(body, params, kind).ok()?;
+        sim.guard.enabled = false;
+        let n = body.positions.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| body.positions[a].x.total_cmp(&body.positions[b].x));
+        let shape: Vec<f64> = (0..n)
+            .map(|q| (p as f64 * PI * (q as f64 + 0.5) / n as f64).cos())
+            .collect();
+        for (q, &i) in order.iter().enumerate() {
+            sim.state.pos[i].x += amp * shape[q] as f32;
+        }
+        let norm = shape.iter().map(|s| s * s).sum();
+        Some((sim, Self { order, shape, norm }))
+    }
+
+    /// The mode's coordinate (m) in the simulation's current state.
+    pub fn coordinate(&self, sim: &Simulation, body: &Body) -> f64 {
+        self.order
+            .iter()
+            .enumerate()
+            .map(|(q, &i)| (sim.state.pos[i].x - body.positions[i].x) as f64 * self.shape[q])
+            .sum::<f64>()
+            / self.norm
+    }
+}
+
 /// The damped oscillator: two beads joined by one spring, stretched by u0 and let go.
 pub mod oscillator {
     use super::*;
@@ -160,29 +203,11 @@ pub mod harmonic_chain {
         };
         let (body, mut params) = chain_body(N, 0.05, material);
         params.dt_s = dt as f32;
-        let Ok(mut sim) = Simulation::new(&body, params, kind) else {
+        let amp = 0.002f32;
+        let Some((mut sim, mode)) = ChainMode::start(&body, params, kind, p, amp) else {
             return (f64::NAN, 0.0, false);
         };
-        sim.guard.enabled = false;
-        let n = body.positions.len();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| body.positions[a].x.total_cmp(&body.positions[b].x));
-        let shape: Vec<f64> = (0..n)
-            .map(|q| (p as f64 * PI * (q as f64 + 0.5) / n as f64).cos())
-            .collect();
-        let amp = 0.002f32;
-        for (q, &i) in order.iter().enumerate() {
-            sim.state.pos[i].x += amp * shape[q] as f32;
-        }
-        let norm: f64 = shape.iter().map(|s| s * s).sum();
-        let modal = |s: &Simulation| -> f64 {
-            order
-                .iter()
-                .enumerate()
-                .map(|(q, &i)| (s.state.pos[i].x - body.positions[i].x) as f64 * shape[q])
-                .sum::<f64>()
-                / norm
-        };
+        let modal = |s: &Simulation| mode.coordinate(s, &body);
         let steps = ((2.5 * 2.0 * PI / omega(p)) / dt).ceil() as u64;
         let mut crossings = Vec::new();
         let mut prev = modal(&sim);
@@ -233,29 +258,11 @@ pub mod rouse {
         let (body, mut params) = chain_body(N, 0.05, material);
         params.dt_s = dt as f32;
         params.drag_n_s_per_m = ZETA;
-        let Ok(mut sim) = Simulation::new(&body, params, kind) else {
+        let amp = 0.004f32;
+        let Some((mut sim, mode)) = ChainMode::start(&body, params, kind, p, amp) else {
             return (f64::NAN, 0.0, false);
         };
-        sim.guard.enabled = false;
-        let n = body.positions.len();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| body.positions[a].x.total_cmp(&body.positions[b].x));
-        let shape: Vec<f64> = (0..n)
-            .map(|q| (p as f64 * PI * (q as f64 + 0.5) / n as f64).cos())
-            .collect();
-        let amp = 0.004f32;
-        for (q, &i) in order.iter().enumerate() {
-            sim.state.pos[i].x += amp * shape[q] as f32;
-        }
-        let norm: f64 = shape.iter().map(|s| s * s).sum();
-        let modal = |s: &Simulation| -> f64 {
-            order
-                .iter()
-                .enumerate()
-                .map(|(q, &i)| (s.state.pos[i].x - body.positions[i].x) as f64 * shape[q])
-                .sum::<f64>()
-                / norm
-        };
+        let modal = |s: &Simulation| mode.coordinate(s, &body);
         let tau = tau(p);
         let steps = ((1.5 * tau) / dt).ceil() as u64;
         let (mut sx, mut sy, mut sxx, mut sxy, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0);
