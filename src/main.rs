@@ -576,6 +576,10 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         Backend::Cpu => None,
         _ => Some(GpuSolver::new(ctx.clone(), &sim)?),
     };
+    let gpu_volume = match &solver {
+        Some(s) => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
+        None => None,
+    };
     let mut capture = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
     capture.settings.opacity = args.opacity;
     let partial = args.out.with_extension("partial");
@@ -593,15 +597,21 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         let t = std::time::Instant::now();
         if f > 0 {
             match &mut solver {
-                Some(s) => {
-                    s.run(substeps)?;
-                    s.download_into(&mut sim)?;
-                }
+                Some(s) => s.run(substeps)?,
                 None => sim.run(substeps),
             }
         }
         let ms_sim = t.elapsed().as_secs_f64() * 1e3;
-        let (img, mut times) = capture.frame(&ctx, &sim, built.spacing_m)?;
+        // When the GPU simulates, its positions go to the picture without leaving the GPU.
+        let (img, mut times) = match (&solver, &gpu_volume) {
+            (Some(s), Some(v)) => {
+                let clock = s.download_clock()?;
+                sim.time_s = s.time_s;
+                sim.springs_cut = clock.springs_cut as u64 / 2;
+                capture.frame_gpu(&ctx, s, v, built.spacing_m)?
+            }
+            _ => capture.frame(&ctx, &sim, built.spacing_m)?,
+        };
         let t = std::time::Instant::now();
         save_png(&img, &partial.join(format!("frame_{f:05}.png")))?;
         times.readback_ms += t.elapsed().as_secs_f64() * 1e3;

@@ -192,3 +192,49 @@ fn the_silhouette_sits_where_the_camera_projects_the_beads() {
         );
     }
 }
+
+#[test]
+fn the_gpu_made_volume_renders_like_the_cpu_one_on_the_same_grid() {
+    use springbead::render::{Solids, Volume, gpu_volume::GpuVolume};
+    use springbead::sim::gpu::GpuSolver;
+    let Some(ctx) = gpu() else { return };
+    let scene = registry::scene("egg").expect("scene");
+    let b = body::build(&scene).expect("builds");
+    let p = springbead::sim::Params::from_scene(&scene, &b);
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let solver = GpuSolver::new(ctx.clone(), &sim).expect("GPU solver");
+    let volume = GpuVolume::new(&ctx, &solver).expect("GPU volume");
+    let mut gpu_cap = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    let (from_gpu, _) = gpu_cap
+        .frame_gpu(&ctx, &solver, &volume, b.spacing_m)
+        .expect("frame");
+    // The CPU's volume on the same cells (the simulation's histogram cells).
+    let mut cpu_cap = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    let per_cell = (p.cell_m / b.spacing_m).powi(3);
+    let v = Volume::from_beads(&sim.state.pos, &sim.material, p.cell_m, per_cell);
+    let solids = Solids {
+        sphere: p.sphere.map(|s| (glam::Vec3::from(s.center_m), s.radius_m)),
+        floor: p.floor.map(|f| f.height_m),
+    };
+    cpu_cap
+        .renderer
+        .update(&ctx, &v, &cpu_cap.camera, &solids, &cpu_cap.settings);
+    cpu_cap
+        .renderer
+        .render(&ctx, &cpu_cap.target.view, &cpu_cap.settings)
+        .expect("render");
+    let from_cpu = cpu_cap.target.read(&ctx).expect("read");
+    // The GPU quantises cloud-in-cell weights to 1/64 of a cell, the CPU does not: a level or
+    // so on a few texels, well under one level on average in the picture.
+    let err = mae(&from_gpu, &from_cpu);
+    assert!(
+        err < 0.5,
+        "GPU-made and CPU-made volumes render {err:.3} apart"
+    );
+    // And it shows the egg at all.
+    let blank = mae(
+        &from_gpu,
+        &frame(&ctx, "egg", |c| c.settings.opacity = 1e-6),
+    );
+    assert!(blank > 2.0, "the GPU volume drew nothing ({blank:.3})");
+}

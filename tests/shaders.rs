@@ -129,7 +129,13 @@ fn render_shaders_parse_and_validate() {
         .filter(|e| e.file_name().to_string_lossy().ends_with(".wgsl"))
         .count();
     assert_eq!(files, springbead::render::SHADERS.len());
-    for (name, source) in springbead::render::SHADERS {
+    for (name, source, common) in springbead::render::SHADERS {
+        let full = if *common {
+            format!("{}\n{source}", springbead::sim::gpu::COMMON)
+        } else {
+            source.to_string()
+        };
+        let source = &full;
         let m = naga::front::wgsl::parse_str(source)
             .unwrap_or_else(|e| panic!("render/{name}.wgsl: {}", e.emit_to_string(source)));
         naga::valid::Validator::new(

@@ -9,11 +9,12 @@ struct SliceUniforms {
     box_max: vec4<f32>,
     // xyz: camera position, w: 1 to draw slices from high to low coordinate along the axis.
     eye: vec4<f32>,
-    // xyz: direction towards the light, w: opacity scale.
+    // xyz: direction towards the light, w: opacity scale of material 0.
     light: vec4<f32>,
     color0: vec4<f32>,
     color1: vec4<f32>,
-    // x: density at which a voxel reads as solid, y: specular strength, z: shininess.
+    // x: density at which a voxel reads as solid, y: specular strength, z: shininess,
+    // w: opacity scale of material 1.
     transfer: vec4<f32>,
 }
 
@@ -67,8 +68,10 @@ fn fs_slice(in: VsOut) -> @location(0) vec4<f32> {
     }
     let slices = u.box_min.w;
     // Opacity of one slice so that the stack's total is independent of the slice count.
-    let alpha = 1.0 - exp(-u.light.w * rho * 64.0 / slices);
-    let base = mix(u.color0.rgb, u.color1.rgb, clamp(d.g, 0.0, 1.0));
+    let share = clamp(d.g, 0.0, 1.0);
+    let opacity = mix(u.light.w, u.transfer.w, share);
+    let alpha = 1.0 - exp(-opacity * rho * 64.0 / slices);
+    let base = mix(u.color0.rgb, u.color1.rgb, share);
     let nrm = textureSample(normals, linear, in.uvw);
     let n = normalize(nrm.xyz + vec3<f32>(0.0, 1e-4, 0.0));
     let l = normalize(u.light.xyz);

@@ -6,6 +6,7 @@
 //! capture here and a window share it.
 
 pub mod camera;
+pub mod gpu_volume;
 pub mod volume;
 
 use std::time::Instant;
@@ -29,6 +30,9 @@ pub struct RenderSettings {
     pub slices: u32,
     /// Opacity scale of the transfer function. Default 1.
     pub opacity: f32,
+    /// Opacity of each material relative to `opacity` (the transfer function per material).
+    /// Default [1, 1].
+    pub material_opacity: [f32; 2],
     /// Direction towards the light. Default (0.4, 1, 0.3).
     pub light_dir: Vec3,
     /// Colour of material 0 and of material 1 (linear RGB).
@@ -44,6 +48,7 @@ impl Default for RenderSettings {
         Self {
             slices: 128,
             opacity: 1.0,
+            material_opacity: [1.0; 2],
             light_dir: Vec3::new(0.4, 1.0, 0.3),
             colors: [Vec3::new(0.85, 0.62, 0.45), Vec3::new(0.95, 0.6, 0.1)],
             specular: 0.35,
@@ -169,6 +174,8 @@ pub struct VolumeRenderer {
     gradient_layout: wgpu::BindGroupLayout,
     solid_bind: wgpu::BindGroup,
     draw_solids: [bool; 2],
+    /// The current volume's box (m) and surface level.
+    volume_box: (Vec3, Vec3, f32),
 }
 
 struct VolumeTextures {
@@ -204,14 +211,28 @@ fn shader(device: &wgpu::Device, name: &str, source: &str) -> wgpu::ShaderModule
     })
 }
 
-/// The render shaders, by name (for validation).
-pub const SHADERS: &[(&str, &str)] = &[
+/// The render shaders: name, source, and whether it is compiled after `common.wgsl`.
+pub const SHADERS: &[(&str, &str, bool)] = &[
     (
         "volume_gradient",
         include_str!("../../shaders/render/volume_gradient.wgsl"),
+        false,
     ),
-    ("slices", include_str!("../../shaders/render/slices.wgsl")),
-    ("solids", include_str!("../../shaders/render/solids.wgsl")),
+    (
+        "slices",
+        include_str!("../../shaders/render/slices.wgsl"),
+        false,
+    ),
+    (
+        "solids",
+        include_str!("../../shaders/render/solids.wgsl"),
+        false,
+    ),
+    (
+        "render_volume",
+        include_str!("../../shaders/render/render_volume.wgsl"),
+        true,
+    ),
 ];
 
 impl VolumeRenderer {
@@ -447,6 +468,7 @@ impl VolumeRenderer {
                 gradient_layout,
                 solid_bind,
                 draw_solids: [false; 2],
+                volume_box: (Vec3::ZERO, Vec3::ONE, 0.2),
             }
         })
     }
@@ -461,21 +483,14 @@ impl VolumeRenderer {
         self.depth = depth_view(&ctx.device, width, height);
     }
 
-    /// Uploads the volume, the camera and the solids for the next frame.
-    pub fn update(
-        &mut self,
-        ctx: &GpuContext,
-        volume: &Volume,
-        camera: &Camera,
-        solids: &Solids,
-        settings: &RenderSettings,
-    ) {
+    /// Makes the volume textures for `dims` cells (when they changed).
+    fn ensure_textures(&mut self, ctx: &GpuContext, dims: [u32; 3]) {
         let d = &ctx.device;
-        if self.volume.as_ref().map(|v| v.dims) != Some(volume.dims) {
+        if self.volume.as_ref().map(|v| v.dims) != Some(dims) {
             let size = wgpu::Extent3d {
-                width: volume.dims[0],
-                height: volume.dims[1],
-                depth_or_array_layers: volume.dims[2],
+                width: dims[0],
+                height: dims[1],
+                depth_or_array_layers: dims[2],
             };
             let make = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
                 d.create_texture(&wgpu::TextureDescriptor {
@@ -492,7 +507,9 @@ impl VolumeRenderer {
             let density = make(
                 "density",
                 wgpu::TextureFormat::Rgba8Unorm,
-                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::COPY_DST
+                    | wgpu::TextureUsages::STORAGE_BINDING,
             );
             let normals = make(
                 "normals",
@@ -538,12 +555,18 @@ impl VolumeRenderer {
                 ],
             });
             self.volume = Some(VolumeTextures {
-                dims: volume.dims,
+                dims,
                 density,
                 slice_bind,
                 gradient_bind,
             });
         }
+    }
+
+    /// Uploads a volume made on the CPU.
+    pub fn upload_volume(&mut self, ctx: &GpuContext, volume: &Volume) {
+        self.ensure_textures(ctx, volume.dims);
+        self.volume_box = (volume.box_min, volume.box_max, volume.solid_level);
         if let Some(v) = &self.volume {
             ctx.queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
@@ -565,10 +588,52 @@ impl VolumeRenderer {
                 },
             );
         }
+    }
+
+    /// The density texture for a volume of `dims` cells spanning `box_min..box_max` that
+    /// the GPU writes itself (RGBA8: density over its range, second-material share).
+    pub fn gpu_volume_target(
+        &mut self,
+        ctx: &GpuContext,
+        dims: [u32; 3],
+        box_min: Vec3,
+        box_max: Vec3,
+        solid_level: f32,
+    ) -> Option<wgpu::TextureView> {
+        self.ensure_textures(ctx, dims);
+        self.volume_box = (box_min, box_max, solid_level);
+        self.volume
+            .as_ref()
+            .map(|v| v.density.create_view(&Default::default()))
+    }
+
+    /// Uploads the volume, the camera and the solids for the next frame.
+    pub fn update(
+        &mut self,
+        ctx: &GpuContext,
+        volume: &Volume,
+        camera: &Camera,
+        solids: &Solids,
+        settings: &RenderSettings,
+    ) {
+        self.upload_volume(ctx, volume);
+        self.update_view(ctx, camera, solids, settings);
+    }
+
+    /// The camera, the solids and the settings for the next frame.
+    pub fn update_view(
+        &mut self,
+        ctx: &GpuContext,
+        camera: &Camera,
+        solids: &Solids,
+        settings: &RenderSettings,
+    ) {
+        let (box_min, box_max, solid_level) = self.volume_box;
+        let center = (box_min + box_max) * 0.5;
         let aspect = self.width as f32 / self.height.max(1) as f32;
         let view_proj: Mat4 = camera.view_proj(aspect);
         let eye = camera.eye();
-        let dir = (volume.box_center() - eye).normalize_or_zero();
+        let dir = (center - eye).normalize_or_zero();
         let axis = (0..3)
             .max_by(|&a, &b| dir[a].abs().total_cmp(&dir[b].abs()))
             .unwrap_or(2);
@@ -576,16 +641,21 @@ impl VolumeRenderer {
         let from_high = dir[axis] > 0.0;
         let su = SliceUniforms {
             view_proj: view_proj.to_cols_array_2d(),
-            box_min: volume
-                .box_min
-                .extend(settings.slices.max(1) as f32)
-                .to_array(),
-            box_max: volume.box_max.extend(axis as f32).to_array(),
+            box_min: box_min.extend(settings.slices.max(1) as f32).to_array(),
+            box_max: box_max.extend(axis as f32).to_array(),
             eye: eye.extend(if from_high { 1.0 } else { 0.0 }).to_array(),
-            light: settings.light_dir.extend(settings.opacity).to_array(),
+            light: settings
+                .light_dir
+                .extend(settings.opacity * settings.material_opacity[0])
+                .to_array(),
             color0: settings.colors[0].extend(1.0).to_array(),
             color1: settings.colors[1].extend(1.0).to_array(),
-            transfer: [volume.solid_level, settings.specular, 24.0, 0.0],
+            transfer: [
+                solid_level,
+                settings.specular,
+                24.0,
+                settings.opacity * settings.material_opacity[1],
+            ],
         };
         ctx.queue
             .write_buffer(&self.slice_uniforms, 0, bytemuck::bytes_of(&su));
@@ -844,6 +914,40 @@ impl Capture {
         };
         self.renderer
             .update(ctx, &volume, &self.camera, &solids, &self.settings);
+        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut times = self
+            .renderer
+            .render(ctx, &self.target.view, &self.settings)?;
+        times.upload_ms = upload_ms;
+        let t = Instant::now();
+        let img = self.target.read(ctx)?;
+        times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok((img, times))
+    }
+}
+
+impl Capture {
+    /// Renders what the GPU simulates, its volume made on the GPU from the GPU backend's
+    /// positions and grid (see [`gpu_volume`]); only the grid and the clock are read back.
+    pub fn frame_gpu(
+        &mut self,
+        ctx: &GpuContext,
+        solver: &crate::sim::gpu::GpuSolver,
+        volume: &gpu_volume::GpuVolume,
+        spacing_m: f32,
+    ) -> Result<(image::RgbaImage, FrameTimes), GpuError> {
+        let t = Instant::now();
+        volume.build(ctx, solver, &mut self.renderer, spacing_m)?;
+        let clock = solver.download_clock()?;
+        let p = solver.params();
+        let solids = Solids {
+            sphere: p
+                .sphere
+                .map(|s| (Vec3::from_slice(&clock.sphere_center[..3]), s.radius_m)),
+            floor: p.floor.map(|f| f.height_m),
+        };
+        self.renderer
+            .update_view(ctx, &self.camera, &solids, &self.settings);
         let upload_ms = t.elapsed().as_secs_f64() * 1e3;
         let mut times = self
             .renderer

@@ -15,7 +15,9 @@ pub struct Volume {
 }
 
 /// Beads per cell that the texture's full range stands for, in units of the rest density.
-const RANGE: f32 = 2.5;
+pub const RANGE: f32 = 2.5;
+/// The texture value that reads as the body's surface: half the rest density.
+pub const SOLID_LEVEL: f32 = 0.5 / RANGE;
 
 impl Volume {
     /// The volume of beads at `pos` (material ids in `material`) on cells of `cell_m`, for a
@@ -82,7 +84,7 @@ impl Volume {
             box_max: Vec3::from(origin)
                 + Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) * cell_m,
             texels,
-            solid_level: 0.5 / RANGE,
+            solid_level: SOLID_LEVEL,
         }
     }
 

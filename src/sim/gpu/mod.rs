@@ -561,6 +561,49 @@ impl GpuSolver {
         })
     }
 
+    /// The buffers the renderer reads when the GPU simulates: parameters, grid, positions,
+    /// materials.
+    pub fn render_inputs(&self) -> [&wgpu::Buffer; 4] {
+        [
+            &self.buffers.params,
+            &self.buffers.grid,
+            &self.buffers.pos,
+            &self.buffers.material,
+        ]
+    }
+
+    /// Cells the GPU grid may hold.
+    pub fn capacity(&self) -> u32 {
+        self.capacity
+    }
+
+    pub fn beads(&self) -> u32 {
+        self.beads
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Computes the grid of the current positions on the GPU and reads it back (48 bytes).
+    pub fn refresh_grid(&self) -> Result<Grid, GpuError> {
+        let ctx = &self.ctx;
+        ctx.scoped("computing the grid", || {
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_bind_group(0, &self.bind_group, &[]);
+                let p = &self.pipelines;
+                self.dispatch(&mut pass, &p.bounds_reset, 1);
+                self.dispatch(&mut pass, &p.bounds_beads, self.groups(self.beads));
+                self.dispatch(&mut pass, &p.grid_finish, 1);
+            }
+            ctx.queue.submit([encoder.finish()]);
+        })?;
+        let bytes = self.read(&self.buffers.grid, std::mem::size_of::<Grid>() as u64)?;
+        Ok(*bytemuck::from_bytes(&bytes))
+    }
+
     pub fn adapter(&self) -> &AdapterDesc {
         &self.ctx.adapter
     }
