@@ -22,8 +22,6 @@ pub struct GridSpec {
     pub dims: [u32; 3],
     /// 1 / `cell_m`, so locating a bead multiplies instead of divides.
     pub inv_cell_m: f32,
-    /// `dims - 2` per axis (kept for debugging views of the grid).
-    upper: Vec3A,
 }
 
 impl GridSpec {
@@ -57,7 +55,6 @@ impl GridSpec {
             cell_m,
             dims,
             inv_cell_m: 1.0 / cell_m,
-            upper: Vec3A::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - Vec3A::splat(2.0),
         }
     }
 
