@@ -93,6 +93,18 @@ fn locate(p: vec3<f32>, grid: Grid, inv_cell: f32) -> Located {
     return out;
 }
 
+// Corner k (0..8) of a located bead's cloud-in-cell stencil: (cell, integer weight); the
+// 8 weights add up to SPLAT_AXIS^3. See splat_weights in src/sim/cpu/histogram_splat.rs.
+fn splat_corner(l: Located, k: u32, dims: vec4<u32>) -> vec2<u32> {
+    let dx = k & 1u;
+    let dy = (k >> 1u) & 1u;
+    let dz = (k >> 2u) & 1u;
+    let wx = select(SPLAT_AXIS - l.q.x, l.q.x, dx == 1u);
+    let wy = select(SPLAT_AXIS - l.q.y, l.q.y, dy == 1u);
+    let wz = select(SPLAT_AXIS - l.q.z, l.q.z, dz == 1u);
+    return vec2<u32>(l.base + dx + dy * dims.x + dz * dims.x * dims.y, wx * (wy * wz));
+}
+
 // lowbias32 (Wellons): the melt hash, identical to springs::hash32.
 fn hash32(x0: u32) -> u32 {
     var x = x0;

@@ -17,16 +17,8 @@ fn histogram_splat(@builtin(global_invocation_id) id: vec3<u32>) {
     if !l.inside {
         return;
     }
-    let wx = array<u32, 2>(SPLAT_AXIS - l.q.x, l.q.x);
-    let wy = array<u32, 2>(SPLAT_AXIS - l.q.y, l.q.y);
-    let wz = array<u32, 2>(SPLAT_AXIS - l.q.z, l.q.z);
-    let sy = g.dims.x;
-    let sz = g.dims.x * g.dims.y;
     for (var k = 0u; k < 8u; k++) {
-        let dx = k & 1u;
-        let dy = (k >> 1u) & 1u;
-        let dz = (k >> 2u) & 1u;
-        let cell = l.base + dx + dy * sy + dz * sz;
-        atomicAdd(&counts[cell], wx[dx] * (wy[dy] * wz[dz]));
+        let c = splat_corner(l, k, g.dims);
+        atomicAdd(&counts[c.x], c.y);
     }
 }

@@ -36,19 +36,12 @@ fn volume_splat(@builtin(global_invocation_id) id: vec3<u32>) {
     if !l.inside {
         return;
     }
-    let wx = array<u32, 2>(SPLAT_AXIS - l.q.x, l.q.x);
-    let wy = array<u32, 2>(SPLAT_AXIS - l.q.y, l.q.y);
-    let wz = array<u32, 2>(SPLAT_AXIS - l.q.z, l.q.z);
     let second = material[i] >= 1u;
     for (var k = 0u; k < 8u; k++) {
-        let dx = k & 1u;
-        let dy = (k >> 1u) & 1u;
-        let dz = (k >> 2u) & 1u;
-        let cell = l.base + dx + dy * g.dims.x + dz * g.dims.x * g.dims.y;
-        let w = wx[dx] * (wy[dy] * wz[dz]);
-        atomicAdd(&accum[2u * cell], w);
+        let c = splat_corner(l, k, g.dims);
+        atomicAdd(&accum[2u * c.x], c.y);
         if second {
-            atomicAdd(&accum[2u * cell + 1u], w);
+            atomicAdd(&accum[2u * c.x + 1u], c.y);
         }
     }
 }

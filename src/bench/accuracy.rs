@@ -28,6 +28,28 @@ pub struct AccuracyRow {
     pub stable: bool,
 }
 
+impl AccuracyRow {
+    /// A CPU row; a measure that came out non-finite counts as error 1 and unstable.
+    pub fn measured(
+        case: &'static str,
+        integrator: IntegratorKind,
+        dt: f64,
+        error: f64,
+        cost_ms_per_sim_s: f64,
+        stable: bool,
+    ) -> Self {
+        Self {
+            case,
+            integrator,
+            backend: "cpu",
+            dt,
+            error: if error.is_finite() { error } else { 1.0 },
+            cost_ms_per_sim_s,
+            stable: stable && error.is_finite(),
+        }
+    }
+}
+
 /// How much to measure.
 #[derive(Clone, Copy, Debug)]
 pub struct AccuracyConfig {
@@ -388,15 +410,14 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
     for &kind in IntegratorKind::ALL {
         for dt in ladder(kind, k, g, quick) {
             let (error, cost, stable) = oscillator::run(kind, dt);
-            rows.push(AccuracyRow {
-                case: "oscillator",
-                integrator: kind,
-                backend: "cpu",
+            rows.push(AccuracyRow::measured(
+                "oscillator",
+                kind,
                 dt,
                 error,
-                cost_ms_per_sim_s: cost,
+                cost,
                 stable,
-            });
+            ));
         }
     }
     progress("oscillator done");
@@ -406,15 +427,9 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
         for dt in ladder(kind, k, 0.0, quick) {
             let (w, cost, stable) = harmonic_chain::measure(kind, dt, 1);
             let error = (w / harmonic_chain::omega(1) - 1.0).abs();
-            rows.push(AccuracyRow {
-                case: "chain",
-                integrator: kind,
-                backend: "cpu",
-                dt,
-                error: if error.is_finite() { error } else { 1.0 },
-                cost_ms_per_sim_s: cost,
-                stable: stable && error.is_finite(),
-            });
+            rows.push(AccuracyRow::measured(
+                "chain", kind, dt, error, cost, stable,
+            ));
         }
     }
     progress("chain done");
@@ -425,15 +440,9 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
         for dt in ladder(kind, k, g, quick) {
             let (tau, cost, stable) = rouse::measure(kind, dt, 1);
             let error = (tau / rouse::tau(1) - 1.0).abs();
-            rows.push(AccuracyRow {
-                case: "rouse",
-                integrator: kind,
-                backend: "cpu",
-                dt,
-                error: if error.is_finite() { error } else { 1.0 },
-                cost_ms_per_sim_s: cost,
-                stable: stable && error.is_finite(),
-            });
+            rows.push(AccuracyRow::measured(
+                "rouse", kind, dt, error, cost, stable,
+            ));
         }
     }
     progress("rouse done");
@@ -457,15 +466,14 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
         for dt in base.into_iter().filter(|dt| quick || *dt >= 4.0 * smallest) {
             let (pos, ms, stable) = bunny::run(&body, p, kind, dt, horizon);
             let error = bunny::relative_error(&pos, &reference, size);
-            rows.push(AccuracyRow {
-                case: "bunny",
-                integrator: kind,
-                backend: "cpu",
+            rows.push(AccuracyRow::measured(
+                "bunny",
+                kind,
                 dt,
-                error: if error.is_finite() { error } else { 1.0 },
-                cost_ms_per_sim_s: ms / horizon,
-                stable: stable && error.is_finite(),
-            });
+                error,
+                ms / horizon,
+                stable,
+            ));
         }
         progress(&format!("bunny {kind} done"));
     }

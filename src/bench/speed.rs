@@ -57,6 +57,43 @@ pub struct SpeedRow {
 }
 
 impl SpeedRow {
+    /// The row of a stage's per-step samples (ms): their median, min and max.
+    pub fn from_samples(
+        backend: &'static str,
+        path: &'static str,
+        integrator: IntegratorKind,
+        beads: usize,
+        connections: u32,
+        stage: &'static str,
+        mut ms: Vec<f64>,
+    ) -> Self {
+        ms.sort_by(f64::total_cmp);
+        Self {
+            backend,
+            path,
+            integrator,
+            beads,
+            connections,
+            stage,
+            ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
+            ms_min: ms.first().copied().unwrap_or(f64::NAN),
+            ms_max: ms.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+
+    /// One line for the log.
+    pub fn summary(&self) -> String {
+        format!(
+            "{:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step",
+            self.integrator.name(),
+            self.beads,
+            self.ms_median,
+            self.ms_min,
+            self.ms_max,
+            self.ns_per_bead_step()
+        )
+    }
+
     pub fn ns_per_bead_step(&self) -> f64 {
         self.ms_median * 1e6 / self.beads as f64
     }
@@ -118,29 +155,18 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                 per_run.push(sim.times);
             }
             for (stage, pick) in STAGES {
-                let mut ms: Vec<f64> = per_run.iter().map(|t| pick(t) / cfg.steps as f64).collect();
-                ms.sort_by(f64::total_cmp);
-                let row = SpeedRow {
-                    backend: "cpu",
+                let ms: Vec<f64> = per_run.iter().map(|t| pick(t) / cfg.steps as f64).collect();
+                let row = SpeedRow::from_samples(
+                    "cpu",
                     path,
-                    integrator: kind,
-                    beads: body.report.beads,
-                    connections: cfg.connections,
+                    kind,
+                    body.report.beads,
+                    cfg.connections,
                     stage,
-                    ms_median: ms[ms.len() / 2],
-                    ms_min: ms[0],
-                    ms_max: ms[ms.len() - 1],
-                };
+                    ms,
+                );
                 if stage == "step" {
-                    progress(&format!(
-                        "cpu {path:<5} {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step",
-                        kind.name(),
-                        row.beads,
-                        row.ms_median,
-                        row.ms_min,
-                        row.ms_max,
-                        row.ns_per_bead_step()
-                    ));
+                    progress(&format!("cpu {path:<5} {}", row.summary()));
                 }
                 rows.push(row);
             }
@@ -172,28 +198,20 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                         }
                     }
                 }
-                for (stage, mut ms) in std::iter::once(("step", full)).chain(stages) {
-                    ms.sort_by(f64::total_cmp);
-                    let row = SpeedRow {
-                        backend: "gpu",
-                        path: "gpu",
-                        integrator: kind,
-                        beads: body.report.beads,
-                        connections: cfg.connections,
+                for (stage, ms) in std::iter::once(("step", full)).chain(stages) {
+                    let row = SpeedRow::from_samples(
+                        "gpu",
+                        "gpu",
+                        kind,
+                        body.report.beads,
+                        cfg.connections,
                         stage,
-                        ms_median: ms[ms.len() / 2],
-                        ms_min: ms[0],
-                        ms_max: ms[ms.len() - 1],
-                    };
+                        ms,
+                    );
                     if stage == "step" {
                         progress(&format!(
-                            "gpu       {:<17} N={:<8} {:8.3} ms/step (min {:.3}, max {:.3}), {:.1} ns/bead-step on {}",
-                            kind.name(),
-                            row.beads,
-                            row.ms_median,
-                            row.ms_min,
-                            row.ms_max,
-                            row.ns_per_bead_step(),
+                            "gpu       {} on {}",
+                            row.summary(),
                             ctx.adapter.name
                         ));
                     }

@@ -914,7 +914,17 @@ impl Capture {
         };
         self.renderer
             .update(ctx, &volume, &self.camera, &solids, &self.settings);
-        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+        self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
+    }
+}
+
+impl Capture {
+    /// Draws the prepared frame and reads it back; `upload_ms` is what preparing it took.
+    fn draw_and_read(
+        &self,
+        ctx: &GpuContext,
+        upload_ms: f64,
+    ) -> Result<(image::RgbaImage, FrameTimes), GpuError> {
         let mut times = self
             .renderer
             .render(ctx, &self.target.view, &self.settings)?;
@@ -924,9 +934,7 @@ impl Capture {
         times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
         Ok((img, times))
     }
-}
 
-impl Capture {
     /// Renders what the GPU simulates, its volume made on the GPU from the GPU backend's
     /// positions and grid (see [`gpu_volume`]); only the grid and the clock are read back.
     pub fn frame_gpu(
@@ -948,14 +956,6 @@ impl Capture {
         };
         self.renderer
             .update_view(ctx, &self.camera, &solids, &self.settings);
-        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
-        let mut times = self
-            .renderer
-            .render(ctx, &self.target.view, &self.settings)?;
-        times.upload_ms = upload_ms;
-        let t = Instant::now();
-        let img = self.target.read(ctx)?;
-        times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
-        Ok((img, times))
+        self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
     }
 }

@@ -14,10 +14,9 @@
 use glam::{DMat3, Vec3A};
 use rand::{Rng as _, SeedableRng as _};
 
-use super::integrators::implicit_euler::{apply_stiffness, det_dot};
+use super::integrators::implicit_euler::det_dot;
+use super::integrators::spring_jacobian::{apply_dashpots, apply_stiffness};
 use super::integrators::{IntegratorKind, Network};
-use crate::body::NO_PARTNER;
-use crate::sim::cpu::CHUNK;
 
 /// The stiffest linear mode of a spring network.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -101,37 +100,6 @@ impl StabilityBound {
     pub fn critical_dt(&self, kind: IntegratorKind) -> Option<f64> {
         critical_dt(kind, self.omega_max_rad_s.powi(2), self.gamma_per_s)
     }
-}
-
-/// out_i = Σ c nnᵀ (q_j - q_i): the dashpots' ∂f/∂v applied to q.
-fn apply_dashpots(net: Network<'_>, pos: &[Vec3A], q: &[Vec3A], out: &mut [Vec3A]) {
-    use rayon::prelude::*;
-    let t = net.table;
-    out.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let pair = &net.coef.pair[net.material[i] as usize];
-                let mut acc = Vec3A::ZERO;
-                for slot in t.row(i) {
-                    let j = t.partner[slot];
-                    if j == NO_PARTNER {
-                        continue;
-                    }
-                    let d = pos[j as usize] - pos[i];
-                    let l = d.length();
-                    if l <= 1e-9 {
-                        continue;
-                    }
-                    let n = d / l;
-                    acc += n
-                        * (n.dot(q[j as usize] - q[i])
-                            * pair[net.material[j as usize] as usize].damping);
-                }
-                *o = acc;
-            }
-        });
 }
 
 /// One step of `kind` on x'' = -κx - γx' as a 3×3 matrix on (x, v, a_cached).

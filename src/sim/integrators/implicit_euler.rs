@@ -12,8 +12,8 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
+use super::spring_jacobian::{apply_stiffness, for_each_spring, per_bead};
 use super::{ForceField, Integrator, IntegratorKind, Network, State};
-use crate::body::NO_PARTNER;
 use crate::sim::cpu::CHUNK;
 use crate::sim::params::Params;
 
@@ -58,17 +58,6 @@ impl ImplicitEuler {
     }
 }
 
-/// The linearised spring terms of one spring of bead i: stiffness S = nnᵀ + t (I - nnᵀ)
-/// with t = max(0, 1 - L0/l), and the dashpot's nnᵀ.
-#[inline]
-fn spring_frame(d: Vec3A, rest: f32) -> Option<(Vec3A, f32)> {
-    let l = d.length();
-    if l <= 1e-9 {
-        return None;
-    }
-    Some((d / l, (1.0 - rest / l).max(0.0)))
-}
-
 /// out_i = (M + hζ) q_i - h Σ c nnᵀ (q_j - q_i) - h² Σ k S (q_j - q_i): the system matrix
 /// applied to q.
 fn apply_system(
@@ -80,32 +69,16 @@ fn apply_system(
     q: &[Vec3A],
     out: &mut [Vec3A],
 ) {
-    let t = net.table;
-    out.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let pair = &net.coef.pair[net.material[i] as usize];
-                let mut acc = q[i] * (mass[i] + h * drag);
-                for slot in t.row(i) {
-                    let j = t.partner[slot];
-                    if j == NO_PARTNER {
-                        continue;
-                    }
-                    let ju = j as usize;
-                    let Some((n, tt)) = spring_frame(pos[ju] - pos[i], t.rest_m[slot]) else {
-                        continue;
-                    };
-                    let pc = pair[net.material[ju] as usize];
-                    let dq = q[ju] - q[i];
-                    let along = n * n.dot(dq);
-                    let stiff = along + (dq - along) * tt;
-                    acc -= along * (h * pc.damping) + stiff * (h * h * pc.stiffness);
-                }
-                *o = acc;
-            }
+    per_bead(out, |i| {
+        let mut acc = q[i] * (mass[i] + h * drag);
+        for_each_spring(net, pos, i, |j, n, tt, pc| {
+            let dq = q[j] - q[i];
+            let along = n * n.dot(dq);
+            let stiff = along + (dq - along) * tt;
+            acc -= along * (h * pc.damping) + stiff * (h * h * pc.stiffness);
         });
+        acc
+    });
 }
 
 /// The diagonal of the system matrix, per bead and axis (the preconditioner).
@@ -117,31 +90,14 @@ fn system_diagonal(
     h: f32,
     out: &mut [Vec3A],
 ) {
-    let t = net.table;
-    out.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let pair = &net.coef.pair[net.material[i] as usize];
-                let mut d = Vec3A::splat(mass[i] + h * drag);
-                for slot in t.row(i) {
-                    let j = t.partner[slot];
-                    if j == NO_PARTNER {
-                        continue;
-                    }
-                    let Some((n, tt)) = spring_frame(pos[j as usize] - pos[i], t.rest_m[slot])
-                    else {
-                        continue;
-                    };
-                    let pc = pair[net.material[j as usize] as usize];
-                    let nn = n * n;
-                    d += nn * (h * pc.damping)
-                        + (nn + (Vec3A::ONE - nn) * tt) * (h * h * pc.stiffness);
-                }
-                *o = d;
-            }
+    per_bead(out, |i| {
+        let mut d = Vec3A::splat(mass[i] + h * drag);
+        for_each_spring(net, pos, i, |_, n, tt, pc| {
+            let nn = n * n;
+            d += nn * (h * pc.damping) + (nn + (Vec3A::ONE - nn) * tt) * (h * h * pc.stiffness);
         });
+        d
+    });
 }
 
 /// Σ a_i · b_i in f64, summed in fixed chunks so the result does not depend on scheduling.
@@ -245,32 +201,4 @@ impl Integrator for ImplicitEuler {
                 *x += *v * h;
             });
     }
-}
-
-/// out_i = Σ k S (q_j - q_i): the spring stiffness ∂f/∂x applied to q.
-pub(crate) fn apply_stiffness(net: Network<'_>, pos: &[Vec3A], q: &[Vec3A], out: &mut [Vec3A]) {
-    let t = net.table;
-    out.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let pair = &net.coef.pair[net.material[i] as usize];
-                let mut acc = Vec3A::ZERO;
-                for slot in t.row(i) {
-                    let j = t.partner[slot];
-                    if j == NO_PARTNER {
-                        continue;
-                    }
-                    let ju = j as usize;
-                    let Some((n, tt)) = spring_frame(pos[ju] - pos[i], t.rest_m[slot]) else {
-                        continue;
-                    };
-                    let dq = q[ju] - q[i];
-                    let along = n * n.dot(dq);
-                    acc += (along + (dq - along) * tt) * pair[net.material[ju] as usize].stiffness;
-                }
-                *o = acc;
-            }
-        });
 }

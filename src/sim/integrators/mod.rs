@@ -8,6 +8,7 @@
 pub mod explicit_euler;
 pub mod implicit_euler;
 pub mod rk4;
+pub mod spring_jacobian;
 pub mod symplectic_euler;
 pub mod velocity_verlet;
 pub mod xpbd;
