@@ -9,4 +9,5 @@ pub mod bench;
 pub mod body;
 pub mod render;
 pub mod scene;
+pub mod session;
 pub mod sim;

@@ -42,6 +42,8 @@ enum Command {
     Sim(SimArgs),
     /// Render frames headless: PNGs of the slice renderer and stats.csv.
     Render(RenderArgs),
+    /// Play a replay file headless: frames, stats.csv, summary.json and the final state.
+    Replay(ReplayArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -150,6 +152,38 @@ struct RenderArgs {
 }
 
 #[derive(Args)]
+struct ReplayArgs {
+    /// The replay file (.toml; see README, "Replays").
+    file: PathBuf,
+    /// Output folder for frames, stats.csv, summary.json and state.bin (written as
+    /// DIR.partial, renamed to DIR when complete). Without it only the summary is printed.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    #[arg(long, default_value_t = 360)]
+    height: u32,
+    /// Slices through the volume.
+    #[arg(long, default_value_t = 128)]
+    slices: u32,
+    /// Write every K-th frame's picture (snapshots are always written).
+    #[arg(long, default_value_t = 1)]
+    every: u64,
+    /// No pictures at all (stats, summary and state only; needs no GPU).
+    #[arg(long)]
+    no_frames: bool,
+    /// Where the model runs, instead of the replay's `backend`.
+    #[arg(long, value_enum)]
+    backend: Option<springbead::session::Backend>,
+    /// Beads, instead of the replay's (or its scene's) count.
+    #[arg(long)]
+    beads: Option<u32>,
+    /// Print the summary as one JSON line.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
 struct SimArgs {
     #[command(flatten)]
     body: BodyArgs,
@@ -251,6 +285,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Render(args)) => render(&args),
+        Some(Command::Replay(args)) => replay(&args),
         Some(Command::Sim(args)) => {
             let summary = simulate(&args)?;
             if args.json {
@@ -650,5 +685,127 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         totals.slices_ms / n,
         totals.readback_ms / n
     );
+    Ok(())
+}
+
+/// `springbead replay`: a replay file played headless.
+fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
+    use springbead::render::{Capture, save_png};
+    use springbead::session::{Replay, Session, gpu_for};
+    for (name, v, lo, hi) in [
+        ("--width", args.width, 16, 8192),
+        ("--height", args.height, 16, 8192),
+        ("--slices", args.slices, 1, 4096),
+    ] {
+        if !(lo..=hi).contains(&v) {
+            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
+        }
+    }
+    if args.every == 0 {
+        bail!("--every 0: out of range (allowed: 1 or more)");
+    }
+    let mut replay = Replay::from_file(&args.file)?;
+    if let Some(b) = args.backend {
+        replay.setup.backend = b;
+    }
+    if let Some(n) = args.beads {
+        replay.setup.beads = Some(n);
+    }
+    let file = args.file.display().to_string();
+    let gpu = gpu_for(replay.setup.backend).with_context(|| format!("{file}: backend"))?;
+    let mut session = Session::for_replay(&replay, gpu.clone()).with_context(|| file.clone())?;
+    let pictures = args.out.is_some() && !args.no_frames;
+    let render_ctx = match (&gpu, pictures) {
+        (_, false) => None,
+        (Some(ctx), true) => Some(ctx.clone()),
+        (None, true) => Some(std::sync::Arc::new(GpuContext::new().map_err(|e| {
+            anyhow::anyhow!("pictures need a GPU adapter ({e}); give --no-frames for stats only")
+        })?)),
+    };
+    let mut capture = match &render_ctx {
+        Some(ctx) => Some(Capture::new(
+            ctx,
+            &session.scene,
+            args.width,
+            args.height,
+            args.slices,
+        )?),
+        None => None,
+    };
+    let partial = args.out.as_ref().map(|o| o.with_extension("partial"));
+    if let Some(p) = &partial {
+        if p.exists() {
+            std::fs::remove_dir_all(p).with_context(|| format!("cannot clear {}", p.display()))?;
+        }
+        std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
+    }
+    let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
+    let bar = indicatif::ProgressBar::new(replay.frames);
+    for _ in 0..replay.frames {
+        session.begin_frame()?;
+        let snapshots = session.snapshots.clone();
+        session.step_frame()?;
+        let f = session.frame - 1;
+        let mut ms_render = 0.0;
+        if let (Some(ctx), Some(cap), Some(dir)) = (&render_ctx, &mut capture, &partial) {
+            let wanted = f % args.every == 0 || !snapshots.is_empty();
+            if wanted {
+                let t = std::time::Instant::now();
+                cap.camera = session.camera;
+                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+                if f % args.every == 0 {
+                    save_png(&img, &dir.join(format!("frame_{f:05}.png")))?;
+                }
+                for name in &snapshots {
+                    save_png(&img, &dir.join(format!("snapshot_{name}.png")))?;
+                }
+                ms_render = t.elapsed().as_secs_f64() * 1e3;
+            }
+        }
+        if let Some(dir) = &partial {
+            for name in &snapshots {
+                let s = session.sim.summary();
+                springbead::bench::write_atomic(
+                    dir,
+                    &format!("snapshot_{name}.json"),
+                    &[serde_json::to_string(&s)?],
+                )?;
+            }
+        }
+        stats.push(format!("{},{ms_render:.3}", session.stats_row()));
+        if !session.sim.finite() {
+            bail!("{file}: frame {f}: the simulation blew up (positions are not finite)");
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = session.summary();
+    if let (Some(dir), Some(out)) = (&partial, &args.out) {
+        springbead::bench::write_atomic(dir, "stats.csv", &stats)?;
+        springbead::bench::write_atomic(
+            dir,
+            "summary.json",
+            &[serde_json::to_string_pretty(&summary)?],
+        )?;
+        let state = dir.join("state.bin");
+        std::fs::write(&state, session.state_bytes())
+            .with_context(|| format!("cannot write {}", state.display()))?;
+        if out.exists() {
+            std::fs::remove_dir_all(out)
+                .with_context(|| format!("cannot replace {}", out.display()))?;
+        }
+        std::fs::rename(dir, out).with_context(|| format!("cannot write {}", out.display()))?;
+        log::info!(
+            "played {} frames of {}: wrote {}",
+            replay.frames,
+            file,
+            out.display()
+        );
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    }
     Ok(())
 }

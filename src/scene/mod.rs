@@ -447,7 +447,7 @@ impl Validator<'_> {
 }
 
 /// Folds toml's multi-line error report into one line with its line and column.
-fn one_line_toml_error(text: &str, e: &toml::de::Error) -> String {
+pub(crate) fn one_line_toml_error(text: &str, e: &toml::de::Error) -> String {
     let message = e.message().replace('\n', " ");
     match e.span() {
         Some(span) => {

@@ -190,6 +190,11 @@ impl Simulation {
         Ok(())
     }
 
+    /// Makes the current parameters the ones [`Simulation::reset`] goes back to.
+    pub fn keep_params_on_reset(&mut self) {
+        self.initial.2 = self.params;
+    }
+
     /// Back to the state, springs and parameters the simulation started with.
     pub fn reset(&mut self) {
         let (state, table, params) = self.initial.clone();
@@ -378,6 +383,43 @@ impl Simulation {
             self.params.drag_n_s_per_m,
             iterations,
         )
+    }
+
+    /// Cuts every spring with an end within `reach` of `center` (both slots of each);
+    /// returns the springs cut. The viewer's C key and the replays' `cut = "sphere"`.
+    pub fn cut_springs_near(&mut self, center: Vec3A, reach: f32) -> u64 {
+        let n = self.beads();
+        let r2 = reach * reach;
+        let near: Vec<bool> = self
+            .state
+            .pos
+            .par_iter()
+            .map(|p| p.distance_squared(center) <= r2)
+            .collect();
+        let mut cut = 0;
+        for i in 0..n {
+            for slot in self.table.row(i).collect::<Vec<_>>() {
+                let j = self.table.partner[slot];
+                if j != NO_PARTNER && (near[i] || near[j as usize]) {
+                    self.table.partner[slot] = NO_PARTNER;
+                    // Each spring is in two rows (the test is the same in both); count it
+                    // from its lower end.
+                    cut += u64::from((j as usize) > i);
+                }
+            }
+        }
+        self.springs_cut += cut;
+        self.integrator.invalidate();
+        cut
+    }
+
+    /// Cuts every spring; returns the springs cut.
+    pub fn cut_all_springs(&mut self) -> u64 {
+        let alive = self.table.alive() as u64;
+        self.table.partner.fill(NO_PARTNER);
+        self.springs_cut += alive;
+        self.integrator.invalidate();
+        alive
     }
 
     /// Runs `n` steps.

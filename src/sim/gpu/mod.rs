@@ -360,14 +360,23 @@ fn vec4s(v: &[Vec3A]) -> Vec<[f32; 4]> {
 
 impl GpuSolver {
     /// Uploads a CPU simulation (its state, springs, parameters and step count) to the GPU.
-    pub fn new(ctx: Arc<GpuContext>, sim: &Simulation) -> Result<Self, GpuError> {
-        let kind = sim.integrator();
-        if !matches!(
+    /// Whether the GPU has a twin of this integrator (the explicit ones but RK4).
+    pub fn supports(kind: IntegratorKind) -> bool {
+        matches!(
             kind,
             IntegratorKind::ExplicitEuler
                 | IntegratorKind::SymplecticEuler
                 | IntegratorKind::VelocityVerlet
-        ) {
+        )
+    }
+
+    pub fn context(&self) -> &Arc<GpuContext> {
+        &self.ctx
+    }
+
+    pub fn new(ctx: Arc<GpuContext>, sim: &Simulation) -> Result<Self, GpuError> {
+        let kind = sim.integrator();
+        if !Self::supports(kind) {
             return Err(GpuError::Unsupported { integrator: kind });
         }
         let beads = sim.beads() as u32;
@@ -612,14 +621,31 @@ impl GpuSolver {
         self.kind
     }
 
-    /// Replaces the parameters (the sphere keeps the position it has on the GPU).
+    /// Replaces the parameters (the sphere keeps the position it has on the GPU). Like the
+    /// CPU twin, a change of the sphere alone keeps Verlet's start-of-step acceleration.
     pub fn set_params(&mut self, p: &Params) {
+        let forces_changed = Params {
+            sphere: None,
+            ..self.params
+        } != Params { sphere: None, ..*p };
         self.params = *p;
         let gp = sim_params(p, self.beads, self.width, self.capacity);
         self.ctx
             .queue
             .write_buffer(&self.buffers.params, 0, bytemuck::bytes_of(&gp));
-        self.acc_valid = false;
+        if forces_changed {
+            self.acc_valid = false;
+        }
+    }
+
+    /// Moves the sphere (its centre lives in the GPU's clock).
+    pub fn set_sphere_center(&mut self, center: Vec3A) {
+        let offset = std::mem::offset_of!(Clock, sphere_center) as u64;
+        self.ctx.queue.write_buffer(
+            &self.buffers.clock,
+            offset,
+            bytemuck::bytes_of(&center.extend(0.0).to_array()),
+        );
     }
 
     fn groups(&self, n: u32) -> u32 {

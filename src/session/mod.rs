@@ -1,0 +1,648 @@
+//! The frame loop that the viewer, `springbead replay` and the tests share.
+//!
+//! A [`Session`] holds a built scene, its simulation (on the CPU, or on the GPU with the CPU
+//! copy refreshed after every frame), the camera and a timeline of [`replay::Event`]s. One
+//! frame is a fixed simulated time (`frame_time_s`): [`Session::begin_frame`] applies the
+//! frame's events and places the sphere and the camera from their keyframes, then
+//! [`Session::advance`] runs the frame's steps, all at once or within a time budget (the
+//! viewer). The viewer's inputs become events of the same timeline ([`Session::input`]), so
+//! a recording of them replays the same simulation.
+
+pub mod replay;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use glam::{Vec3, Vec3A};
+
+use crate::body::{self, Body};
+use crate::render::camera::Camera;
+use crate::scene::Scene;
+use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
+pub use crate::sim::{IntegratorKind, Simulation};
+use crate::sim::{SphereObstacle, Summary};
+pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
+
+/// Fastest the viewer moves the sphere, m/s: at the bunny's time step a bead-spacing takes
+/// about 20 steps, so a drag cannot carry the sphere through the body between two steps.
+pub const MAX_SPHERE_SPEED: f32 = 2.0;
+
+/// `cut = "sphere"` (the C key) cuts springs with an end within this many sphere radii of
+/// its centre: the sphere pushes beads out of itself, so the reach goes a little beyond it.
+pub const CUT_REACH: f32 = 1.25;
+
+/// The GPU context a backend choice asks for: `None` for the CPU; for `auto`, the CPU with a
+/// warning when no adapter exists.
+pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
+    match backend {
+        Backend::Cpu => Ok(None),
+        Backend::Gpu => GpuContext::new().map(|c| Some(Arc::new(c))),
+        Backend::Auto => match GpuContext::new() {
+            Ok(c) => Ok(Some(Arc::new(c))),
+            Err(e) => {
+                log::warn!("backend auto: {e}; simulating on the CPU");
+                Ok(None)
+            }
+        },
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct SphereKeyAt {
+    frame: u64,
+    center: Vec3A,
+    radius: f32,
+}
+
+/// The running scene: everything a frame needs but the pixels.
+pub struct Session {
+    pub setup: Setup,
+    pub base_dir: Option<PathBuf>,
+    pub scene: Scene,
+    pub body: Body,
+    pub sim: Simulation,
+    gpu: Option<GpuSolver>,
+    /// The camera of the current frame.
+    pub camera: Camera,
+    /// Frames completed.
+    pub frame: u64,
+    /// Set by `pause` events: frames go on, the simulation does not.
+    pub paused: bool,
+    timeline: Vec<Event>,
+    next_event: usize,
+    sphere_keys: Vec<SphereKeyAt>,
+    camera_keys: Vec<(u64, Camera)>,
+    initial_sphere: Option<SphereObstacle>,
+    steer: Option<Vec3A>,
+    steps_left: u64,
+    open: bool,
+    /// Every input given to [`Session::input`] (with its frame), when recording.
+    pub recording: Option<Vec<Event>>,
+    /// Snapshot markers of the frame begun last.
+    pub snapshots: Vec<String>,
+    /// Wall-clock ms spent stepping in the last completed frame.
+    pub last_frame_sim_ms: f64,
+    frame_sim_ms: f64,
+    total_sim_ms: f64,
+    gpu_steps: u64,
+}
+
+impl Session {
+    /// Builds the scene of `setup` and starts it. `gpu` is where the model runs (see
+    /// [`gpu_for`]); `base` is the folder scene files are relative to.
+    pub fn new(
+        setup: &Setup,
+        base: Option<&Path>,
+        gpu: Option<Arc<GpuContext>>,
+    ) -> anyhow::Result<Self> {
+        let scene = setup.load_scene(base)?;
+        let body = body::build(&scene)?;
+        log::info!(
+            "built {} beads ({} springs) in {:.0} ms",
+            body.report.beads,
+            body.table.alive(),
+            body.report.build_ms
+        );
+        let mut sim = Simulation::for_scene(&scene, &body, scene.solver.integrator)?;
+        if !setup.params.is_empty() {
+            let mut p = sim.params;
+            setup
+                .params
+                .apply(&mut p, &material_names(&scene))
+                .map_err(|m| anyhow::anyhow!("[params]: {m}"))?;
+            if let Some(k) = setup.params.integrator {
+                sim.set_integrator(k);
+            }
+            sim.set_params(p)?;
+            sim.keep_params_on_reset();
+            if let Some(c) = &mut sim.dt_choice
+                && setup.params.dt_s.is_some()
+            {
+                c.dt_s = p.dt_s;
+                c.source = "replay";
+            }
+        }
+        let gpu = match gpu {
+            Some(ctx) => {
+                log::info!(
+                    "simulating on the GPU: {} ({}, {})",
+                    ctx.adapter.name,
+                    ctx.adapter.backend,
+                    ctx.adapter.device_type
+                );
+                Some(GpuSolver::new(ctx, &sim)?)
+            }
+            None => None,
+        };
+        Ok(Self {
+            setup: setup.clone(),
+            base_dir: base.map(Path::to_path_buf),
+            camera: Camera::from(&scene.camera),
+            initial_sphere: sim.params.sphere,
+            scene,
+            body,
+            sim,
+            gpu,
+            frame: 0,
+            paused: false,
+            timeline: Vec::new(),
+            next_event: 0,
+            sphere_keys: Vec::new(),
+            camera_keys: Vec::new(),
+            steer: None,
+            steps_left: 0,
+            open: false,
+            recording: None,
+            snapshots: Vec::new(),
+            last_frame_sim_ms: 0.0,
+            frame_sim_ms: 0.0,
+            total_sim_ms: 0.0,
+            gpu_steps: 0,
+        })
+    }
+
+    /// A session that plays `replay`'s events.
+    pub fn for_replay(replay: &Replay, gpu: Option<Arc<GpuContext>>) -> anyhow::Result<Self> {
+        let mut s = Self::new(&replay.setup, replay.base_dir.as_deref(), gpu)?;
+        for e in &replay.events {
+            s.schedule(e.clone());
+        }
+        Ok(s)
+    }
+
+    /// The GPU solver, when the model runs on the GPU.
+    pub fn gpu(&self) -> Option<&GpuSolver> {
+        self.gpu.as_ref()
+    }
+
+    pub fn backend_name(&self) -> &'static str {
+        if self.gpu.is_some() { "gpu" } else { "cpu" }
+    }
+
+    /// Steps one frame takes at the current time step.
+    pub fn steps_per_frame(&self) -> u64 {
+        self.sim.substeps_per_frame(self.setup.frame_time_s) as u64
+    }
+
+    /// Whether a frame has begun and not finished.
+    pub fn frame_open(&self) -> bool {
+        self.open
+    }
+
+    /// Puts an event on the timeline (after those already there for its frame).
+    fn schedule(&mut self, e: Event) {
+        let frame = e.frame.unwrap_or(self.frame);
+        if let Some(s) = e.sphere {
+            let radius = s.radius_m.unwrap_or_else(|| {
+                self.sphere_keys
+                    .iter()
+                    .rev()
+                    .find(|k| k.frame <= frame)
+                    .map(|k| k.radius)
+                    .or(self.sim.params.sphere.map(|s| s.radius_m))
+                    .unwrap_or(0.1)
+            });
+            let at = self.sphere_keys.partition_point(|k| k.frame <= frame);
+            self.sphere_keys.insert(
+                at,
+                SphereKeyAt {
+                    frame,
+                    center: s.center_m.into(),
+                    radius,
+                },
+            );
+        }
+        if let Some(c) = e.camera {
+            let base = self
+                .camera_keys
+                .iter()
+                .rev()
+                .find(|k| k.0 <= frame)
+                .map_or(Camera::from(&self.scene.camera), |k| k.1);
+            let cam = Camera {
+                yaw_deg: c.yaw_deg.unwrap_or(base.yaw_deg),
+                pitch_deg: c.pitch_deg.unwrap_or(base.pitch_deg),
+                distance_m: c.distance_m.unwrap_or(base.distance_m),
+                target: c.target_m.map_or(base.target, Vec3::from),
+                fov_deg: base.fov_deg,
+            };
+            let at = self.camera_keys.partition_point(|k| k.0 <= frame);
+            self.camera_keys.insert(at, (frame, cam));
+        }
+        let at = self.next_event
+            + self.timeline[self.next_event..].partition_point(|t| t.frame.unwrap_or(0) <= frame);
+        self.timeline.insert(at, e);
+    }
+
+    /// The frame an input given now takes effect at: the next frame to begin.
+    pub fn input_frame(&self) -> u64 {
+        self.frame + u64::from(self.open)
+    }
+
+    /// An input from a person (the viewer): scheduled at the next frame to begin, and
+    /// recorded when recording.
+    pub fn input(&mut self, mut e: Event) {
+        e.frame = Some(self.input_frame());
+        e.time_s = None;
+        if let Some(r) = &mut self.recording {
+            r.push(e.clone());
+        }
+        self.schedule(e);
+    }
+
+    /// Moves the sphere towards `target` from the next frame on, at most
+    /// [`MAX_SPHERE_SPEED`]; the motion becomes sphere keyframes (recorded).
+    pub fn steer_sphere(&mut self, target: Vec3A) {
+        self.steer = Some(target);
+    }
+
+    /// Turns a pending steer into keyframes for the frame about to begin.
+    fn apply_steer(&mut self) {
+        let Some(target) = self.steer.take() else {
+            return;
+        };
+        let Some(sphere) = self.sim.params.sphere else {
+            return;
+        };
+        let f = self.frame;
+        let now = self.sphere_at(f).map_or(sphere.center_m, |(c, _, _)| c);
+        let reach = MAX_SPHERE_SPEED * self.frame_sim_time();
+        let delta = target - now;
+        if delta.length() < 1e-6 {
+            return;
+        }
+        let next = now + delta.clamp_length_max(reach);
+        if !self.sphere_keys.iter().any(|k| k.frame == f) {
+            self.input(Event {
+                sphere: Some(SphereKey {
+                    center_m: now.into(),
+                    radius_m: Some(sphere.radius_m),
+                }),
+                ..Event::at(f)
+            });
+        }
+        let e = Event {
+            frame: Some(f + 1),
+            sphere: Some(SphereKey {
+                center_m: next.into(),
+                radius_m: Some(sphere.radius_m),
+            }),
+            ..Default::default()
+        };
+        if let Some(r) = &mut self.recording {
+            r.push(e.clone());
+        }
+        self.schedule(e);
+    }
+
+    /// Simulated seconds one frame covers (whole steps).
+    fn frame_sim_time(&self) -> f32 {
+        self.steps_per_frame() as f32 * self.sim.params.dt_s
+    }
+
+    /// The sphere's centre, radius and velocity at the start of `frame` from the keyframes.
+    fn sphere_at(&self, frame: u64) -> Option<(Vec3A, f32, Vec3A)> {
+        let keys = &self.sphere_keys;
+        if keys.is_empty() {
+            return None;
+        }
+        let after = keys.partition_point(|k| k.frame <= frame);
+        let before = after.checked_sub(1).map(|i| keys[i]).or_else(|| {
+            self.initial_sphere.map(|s| SphereKeyAt {
+                frame: 0,
+                center: s.center_m,
+                radius: s.radius_m,
+            })
+        });
+        let next = keys.get(after).copied();
+        match (before, next) {
+            (Some(a), Some(b)) if b.frame > a.frame => {
+                let t = (frame - a.frame) as f32 / (b.frame - a.frame) as f32;
+                let span_s = (b.frame - a.frame) as f32 * self.frame_sim_time();
+                Some((
+                    a.center + (b.center - a.center) * t,
+                    a.radius + (b.radius - a.radius) * t,
+                    (b.center - a.center) / span_s,
+                ))
+            }
+            (Some(a), _) => Some((a.center, a.radius, Vec3A::ZERO)),
+            // No sphere before the first keyframe of a scene without one.
+            (None, _) => None,
+        }
+    }
+
+    fn camera_at(&self, frame: u64) -> Option<Camera> {
+        let keys = &self.camera_keys;
+        let after = keys.partition_point(|k| k.0 <= frame);
+        let before = after.checked_sub(1).map(|i| keys[i]);
+        match (before, keys.get(after)) {
+            (Some(a), Some(b)) => {
+                let t = (frame - a.0) as f32 / (b.0 - a.0) as f32;
+                let lerp = |x: f32, y: f32| x + (y - x) * t;
+                Some(Camera {
+                    yaw_deg: lerp(a.1.yaw_deg, b.1.yaw_deg),
+                    pitch_deg: lerp(a.1.pitch_deg, b.1.pitch_deg),
+                    distance_m: lerp(a.1.distance_m, b.1.distance_m),
+                    target: a.1.target.lerp(b.1.target, t),
+                    fov_deg: a.1.fov_deg,
+                })
+            }
+            (Some(a), None) => Some(a.1),
+            (None, Some(_)) | (None, None) => None,
+        }
+    }
+
+    /// Starts the next frame: its events, the sphere and the camera. Does nothing while a
+    /// frame is open.
+    pub fn begin_frame(&mut self) -> Result<(), anyhow::Error> {
+        if self.open {
+            return Ok(());
+        }
+        self.apply_steer();
+        self.snapshots.clear();
+        let f = self.frame;
+        let mut rebuild_gpu = false;
+        let mut params_changed = false;
+        while let Some(e) = self.timeline.get(self.next_event) {
+            if e.frame.unwrap_or(0) > f {
+                break;
+            }
+            let e = e.clone();
+            self.next_event += 1;
+            self.apply(&e, &mut rebuild_gpu, &mut params_changed)?;
+        }
+        if let Some((center, radius, velocity)) = self.sphere_at(f) {
+            self.sim.params.sphere = Some(SphereObstacle {
+                center_m: center,
+                radius_m: radius,
+                velocity_m_per_s: velocity,
+            });
+            params_changed = true;
+            if let Some(g) = &mut self.gpu {
+                g.set_sphere_center(center);
+            }
+        }
+        if let Some(c) = self.camera_at(f) {
+            self.camera = c;
+        }
+        if rebuild_gpu && let Some(g) = &self.gpu {
+            let ctx = g.context().clone();
+            self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+        } else if params_changed && let Some(g) = &mut self.gpu {
+            g.set_params(&self.sim.params);
+        }
+        self.steps_left = if self.paused {
+            0
+        } else {
+            self.steps_per_frame()
+        };
+        self.frame_sim_ms = 0.0;
+        self.open = true;
+        Ok(())
+    }
+
+    fn apply(
+        &mut self,
+        e: &Event,
+        rebuild_gpu: &mut bool,
+        params_changed: &mut bool,
+    ) -> anyhow::Result<()> {
+        let names = material_names(&self.scene);
+        if e.reset == Some(true) {
+            self.sim.reset();
+            *rebuild_gpu = true;
+        }
+        if let Some(set) = &e.set {
+            let mut p = self.sim.params;
+            set.apply(&mut p, &names)
+                .map_err(|m| anyhow::anyhow!("frame {}: set: {m}", self.frame))?;
+            if let Some(k) = set.integrator {
+                if self.gpu.is_some() && !GpuSolver::supports(k) {
+                    log::warn!("{k} runs on the CPU only; the GPU keeps its integrator");
+                } else {
+                    self.sim.set_integrator(k);
+                    *rebuild_gpu |= self.gpu.is_some();
+                }
+            }
+            self.sim.set_params(p)?;
+            *params_changed = true;
+        }
+        if let Some(rate) = e.melt {
+            let mut p = self.sim.params;
+            p.melt_rate_per_s = rate;
+            self.sim.set_params(p)?;
+            *params_changed = true;
+        }
+        if let Some(what) = e.cut {
+            match what {
+                CutWhat::Sphere => {
+                    if let Some(s) = self.sim.params.sphere {
+                        self.sim
+                            .cut_springs_near(s.center_m, s.radius_m * CUT_REACH);
+                    }
+                }
+                CutWhat::All => {
+                    self.sim.cut_all_springs();
+                }
+            }
+            *rebuild_gpu = true;
+        }
+        if e.pause == Some(true) {
+            self.paused = true;
+        }
+        if e.resume == Some(true) {
+            self.paused = false;
+        }
+        if let Some(name) = &e.snapshot {
+            self.snapshots.push(name.clone());
+        }
+        Ok(())
+    }
+
+    /// Runs the open frame's steps: all of them, or as many as fit in `budget` (at least
+    /// one). Returns whether the frame is complete.
+    pub fn advance(&mut self, budget: Option<Duration>) -> Result<bool, anyhow::Error> {
+        self.begin_frame()?;
+        let t = Instant::now();
+        while self.steps_left > 0 {
+            let chunk = match (budget, self.gpu.is_some()) {
+                (None, _) => self.steps_left,
+                (Some(_), true) => self.steps_left.min(16),
+                (Some(_), false) => self.steps_left.min(2),
+            };
+            match &mut self.gpu {
+                Some(g) => {
+                    g.run(chunk)?;
+                    self.gpu_steps += chunk;
+                }
+                None => self.sim.run(chunk),
+            }
+            self.steps_left -= chunk;
+            if budget.is_some_and(|b| t.elapsed() >= b) {
+                break;
+            }
+        }
+        if self.steps_left > 0 {
+            self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+            return Ok(false);
+        }
+        if let Some(g) = &self.gpu {
+            g.download_into(&mut self.sim)
+                .context("reading the GPU's state")?;
+        }
+        self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+        self.last_frame_sim_ms = self.frame_sim_ms;
+        self.total_sim_ms += self.frame_sim_ms;
+        self.frame += 1;
+        self.open = false;
+        Ok(true)
+    }
+
+    /// Runs one whole frame.
+    pub fn step_frame(&mut self) -> anyhow::Result<()> {
+        self.advance(None).map(|_| ())
+    }
+
+    /// The heading of [`Session::stats_row`].
+    pub const STATS_HEADER: &'static str = "frame,sim_time_s,steps,springs_alive,springs_cut,kinetic_energy_j,spring_energy_j,centroid_x_m,centroid_y_m,centroid_z_m,sphere_x_m,sphere_y_m,sphere_z_m,paused,ms_sim";
+
+    /// One line of stats.csv for the frame completed last; every column but `ms_sim` is a
+    /// function of the simulation alone.
+    pub fn stats_row(&self) -> String {
+        let s = &self.sim;
+        let c = s.centroid();
+        let sp = s.params.sphere.map_or([f32::NAN; 3], |s| s.center_m.into());
+        format!(
+            "{},{:.9},{},{},{},{:.9e},{:.9e},{:.9},{:.9},{:.9},{:.7},{:.7},{:.7},{},{:.3}",
+            self.frame,
+            s.time_s,
+            s.steps,
+            s.table.alive(),
+            s.springs_cut,
+            s.kinetic_energy(),
+            s.spring_energy(),
+            c[0],
+            c[1],
+            c[2],
+            sp[0],
+            sp[1],
+            sp[2],
+            u8::from(self.paused),
+            self.last_frame_sim_ms
+        )
+    }
+
+    /// The JSON summary (the same fields as `springbead sim`).
+    pub fn summary(&mut self) -> Summary {
+        let mut s = self.sim.summary_with_bound();
+        if let Some(g) = &self.gpu {
+            s.backend = "gpu".into();
+            s.adapter = Some(g.adapter().clone());
+            s.ms_per_step = self.total_sim_ms / self.gpu_steps.max(1) as f64;
+        }
+        s
+    }
+
+    /// The state as bytes (positions, velocities, spring partners; little-endian), for
+    /// byte-for-byte comparisons of runs.
+    pub fn state_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        for v in self.sim.state.pos.iter().chain(&self.sim.state.vel) {
+            for c in v.to_array() {
+                out.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        for p in &self.sim.table.partner {
+            out.extend_from_slice(&p.to_le_bytes());
+        }
+        out
+    }
+
+    /// Starts a take: the body goes back to its start (frame 0) and the parameters as they
+    /// are now become the take's first events, so that the recording replays from a fresh
+    /// build of the same setup.
+    pub fn start_recording(&mut self) -> anyhow::Result<()> {
+        let p = self.sim.params;
+        let kind = self.sim.integrator();
+        self.sim.reset();
+        self.frame = 0;
+        self.open = false;
+        self.paused = false;
+        self.steer = None;
+        self.timeline.clear();
+        self.next_event = 0;
+        self.sphere_keys.clear();
+        self.camera_keys.clear();
+        self.recording = Some(Vec::new());
+        let mut events: Vec<Event> = self
+            .scene
+            .materials
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let mp = p.materials[i];
+                Event {
+                    set: Some(ParamSet {
+                        material: Some(m.name.clone()),
+                        stiffness_n_per_m: Some(mp.stiffness_n_per_m),
+                        damping_n_s_per_m: Some(mp.damping_n_s_per_m),
+                        strain_threshold: Some(mp.strain_threshold),
+                        mass_kg: Some(mp.mass_kg),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }
+            })
+            .collect();
+        events.push(Event {
+            set: Some(ParamSet {
+                pressure_n_m: Some(p.pressure_n_m),
+                drag_n_s_per_m: Some(p.drag_n_s_per_m),
+                melt_rate_per_s: Some(p.melt_rate_per_s),
+                gravity_m_s2: Some(p.gravity_m_s2.into()),
+                dt_s: Some(p.dt_s),
+                cutting: Some(p.cutting),
+                floor_friction: p.floor.map(|f| f.friction),
+                sphere_radius_m: p.sphere.map(|s| s.radius_m),
+                integrator: Some(kind),
+                ..Default::default()
+            }),
+            ..Default::default()
+        });
+        for e in events {
+            self.input(e);
+        }
+        if let Some(g) = &self.gpu {
+            let ctx = g.context().clone();
+            self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+        }
+        Ok(())
+    }
+
+    /// Stops recording; returns the take.
+    pub fn stop_recording(&mut self) -> Option<Replay> {
+        let r = self.recorded();
+        self.recording = None;
+        r
+    }
+
+    /// The recording so far as a replay of `frames` frames (the frames played so far).
+    pub fn recorded(&self) -> Option<Replay> {
+        let events = self.recording.clone()?;
+        Some(Replay {
+            setup: self.setup.clone(),
+            frames: self
+                .frame
+                .max(events.iter().filter_map(|e| e.frame).max().unwrap_or(0))
+                .max(1),
+            events,
+            base_dir: self.base_dir.clone(),
+        })
+    }
+}
+
+fn material_names(scene: &Scene) -> Vec<String> {
+    scene.materials.iter().map(|m| m.name.clone()).collect()
+}

@@ -1,0 +1,532 @@
+//! The replay file: what to simulate and a timeline of events, in TOML (README, "Replays").
+//!
+//! A replay names a scene, its overrides, the backend and a fixed simulated time per frame;
+//! its `[[event]]` tables happen at a frame number (`frame`) or a simulated time (`time_s`).
+//! The viewer records into the same format, so a recording replays the run it came from.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
+
+use crate::scene::Scene;
+use crate::sim::{IntegratorKind, Params};
+
+/// Where the model runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    #[default]
+    Cpu,
+    Gpu,
+    /// The GPU when an adapter exists, else the CPU (with one line saying so).
+    Auto,
+}
+
+/// Parameter changes, at the start (`[params]`) or in an event (`set = { ... }`). Absent
+/// fields keep their value. The material fields apply to `material`, or to every material.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamSet {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness_n_per_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_n_s_per_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strain_threshold: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pressure_n_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_n_s_per_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub melt_rate_per_s: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity_m_s2: Option<[f32; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_s: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cutting: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor_friction: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sphere_radius_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<IntegratorKind>,
+}
+
+impl ParamSet {
+    /// Writes the set fields into `p`; `materials` are the scene's material names.
+    pub fn apply(&self, p: &mut Params, materials: &[String]) -> Result<(), String> {
+        let targets: Vec<usize> = match &self.material {
+            Some(name) => match materials.iter().position(|m| m == name) {
+                Some(i) => vec![i],
+                None => {
+                    return Err(format!(
+                        "field `material`: unknown material `{name}` (the scene has: {})",
+                        materials.join(", ")
+                    ));
+                }
+            },
+            None => (0..materials.len()).collect(),
+        };
+        for &i in &targets {
+            let m = &mut p.materials[i];
+            set(&mut m.stiffness_n_per_m, self.stiffness_n_per_m);
+            set(&mut m.damping_n_s_per_m, self.damping_n_s_per_m);
+            set(&mut m.strain_threshold, self.strain_threshold);
+            set(&mut m.mass_kg, self.mass_kg);
+        }
+        set(&mut p.pressure_n_m, self.pressure_n_m);
+        set(&mut p.drag_n_s_per_m, self.drag_n_s_per_m);
+        set(&mut p.melt_rate_per_s, self.melt_rate_per_s);
+        set(&mut p.dt_s, self.dt_s);
+        set(&mut p.cutting, self.cutting);
+        if let Some(g) = self.gravity_m_s2 {
+            p.gravity_m_s2 = g.into();
+        }
+        if let (Some(f), Some(floor)) = (self.floor_friction, p.floor.as_mut()) {
+            floor.friction = f;
+        }
+        if let (Some(r), Some(sphere)) = (self.sphere_radius_m, p.sphere.as_mut()) {
+            sphere.radius_m = r;
+        }
+        p.validate().map_err(|e| e.to_string())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+fn set<T>(field: &mut T, value: Option<T>) {
+    if let Some(v) = value {
+        *field = v;
+    }
+}
+
+/// A sphere keyframe: the sphere is here at the event's frame; between keyframes it moves
+/// in a straight line at constant speed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereKey {
+    pub center_m: [f32; 3],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius_m: Option<f32>,
+}
+
+/// A camera keyframe; absent fields keep the previous keyframe's (or the scene's) value.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraKey {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_deg: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_deg: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_m: Option<[f32; 3]>,
+}
+
+/// What `cut` cuts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CutWhat {
+    /// Every spring with an end within [`crate::sim::CUT_REACH`] radii of the sphere's centre.
+    Sphere,
+    /// Every spring.
+    All,
+}
+
+/// One `[[event]]`: a time and one or more actions, done in the order of the fields here.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Event {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reset: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set: Option<ParamSet>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub melt: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut: Option<CutWhat>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sphere: Option<SphereKey>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraKey>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pause: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snapshot: Option<String>,
+}
+
+impl Event {
+    /// An event at `frame` with no actions yet.
+    pub fn at(frame: u64) -> Self {
+        Self {
+            frame: Some(frame),
+            ..Default::default()
+        }
+    }
+
+    fn has_action(&self) -> bool {
+        self.reset.is_some()
+            || self.set.is_some()
+            || self.melt.is_some()
+            || self.cut.is_some()
+            || self.sphere.is_some()
+            || self.camera.is_some()
+            || self.pause.is_some()
+            || self.resume.is_some()
+            || self.snapshot.is_some()
+    }
+}
+
+/// What to simulate, before any event: the header of a replay file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setup {
+    /// A built-in scene name or a scene file (relative to the replay file).
+    pub scene: String,
+    #[serde(default)]
+    pub backend: Backend,
+    /// The builder's seed (default: the scene's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beads: Option<u32>,
+    /// Connections per bead, for every material.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub connections: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<IntegratorKind>,
+    /// Simulated seconds per frame.
+    #[serde(default = "default_frame_time")]
+    pub frame_time_s: f32,
+    #[serde(default, skip_serializing_if = "ParamSet::is_empty")]
+    pub params: ParamSet,
+}
+
+fn default_frame_time() -> f32 {
+    1.0 / 30.0
+}
+
+impl Setup {
+    pub fn for_scene(scene: &str) -> Self {
+        Self {
+            scene: scene.to_string(),
+            backend: Backend::Cpu,
+            seed: None,
+            beads: None,
+            connections: None,
+            integrator: None,
+            frame_time_s: default_frame_time(),
+            params: ParamSet::default(),
+        }
+    }
+
+    /// The scene with the overrides applied and checked; `base` is the folder scene files
+    /// are relative to.
+    pub fn load_scene(&self, base: Option<&Path>) -> Result<Scene, crate::scene::SceneError> {
+        let by_name = crate::scene::registry::SCENES
+            .iter()
+            .any(|e| e.name == self.scene);
+        let mut scene = if by_name {
+            crate::scene::registry::scene(&self.scene)?
+        } else {
+            let path = match base {
+                Some(b) if Path::new(&self.scene).is_relative() => b.join(&self.scene),
+                _ => PathBuf::from(&self.scene),
+            };
+            crate::scene::registry::scene_by_name_or_file(&path.display().to_string()).map_err(
+                |e| match e {
+                    crate::scene::SceneError::Unknown(_) => {
+                        crate::scene::SceneError::Unknown(self.scene.clone())
+                    }
+                    e => e,
+                },
+            )?
+        };
+        if let Some(s) = self.seed {
+            scene.seed = s;
+        }
+        if let Some(b) = self.beads {
+            scene.beads = b;
+        }
+        if let Some(k) = self.connections {
+            for m in &mut scene.materials {
+                m.connections = k;
+            }
+        }
+        if let Some(i) = self.integrator {
+            scene.solver.integrator = i;
+        }
+        scene.validate()?;
+        Ok(scene)
+    }
+}
+
+/// A whole replay: the setup, its length and its events (each with its frame resolved).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Replay {
+    #[serde(flatten)]
+    pub setup: Setup,
+    /// Frames to play.
+    pub frames: u64,
+    #[serde(default, rename = "event", skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<Event>,
+    /// The folder scene files are relative to (the replay file's).
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
+}
+
+/// The file as parsed, events with their place in the text.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawReplay {
+    scene: Spanned<String>,
+    #[serde(default)]
+    backend: Backend,
+    seed: Option<u64>,
+    beads: Option<u32>,
+    connections: Option<u32>,
+    integrator: Option<IntegratorKind>,
+    frame_time_s: Option<Spanned<f32>>,
+    #[serde(default)]
+    params: Option<Spanned<ParamSet>>,
+    frames: Spanned<u64>,
+    #[serde(default, rename = "event")]
+    events: Vec<Spanned<Event>>,
+}
+
+/// A replay file that cannot be played: the file, the line and what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct ReplayError {
+    pub file: String,
+    pub message: String,
+}
+
+/// The 1-based line of byte `offset` in `text`.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+pub const MAX_FRAMES: u64 = 10_000_000;
+
+impl Replay {
+    /// Reads and checks a replay file.
+    pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ReplayError {
+            file: file.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
+        let mut r = Self::from_toml(&text, &file, path.parent())?;
+        r.base_dir = path.parent().map(Path::to_path_buf);
+        Ok(r)
+    }
+
+    /// Parses and checks replay text; `file` names it in errors, `base` is the folder scene
+    /// files are relative to.
+    pub fn from_toml(text: &str, file: &str, base: Option<&Path>) -> Result<Self, ReplayError> {
+        let err = |line: usize, message: String| ReplayError {
+            file: file.to_string(),
+            message: format!("line {line}: {message}"),
+        };
+        let raw: RawReplay = toml::from_str(text).map_err(|e| ReplayError {
+            file: file.to_string(),
+            message: crate::scene::one_line_toml_error(text, &e),
+        })?;
+        let frame_time_s = raw
+            .frame_time_s
+            .as_ref()
+            .map_or(default_frame_time(), |f| *f.get_ref());
+        if let Some(f) = &raw.frame_time_s
+            && !(f.get_ref().is_finite() && (1e-5..=1.0).contains(f.get_ref()))
+        {
+            return Err(err(
+                line_of(text, f.span().start),
+                format!(
+                    "field `frame_time_s` = {}: out of range (allowed: 1e-5 to 1 s)",
+                    f.get_ref()
+                ),
+            ));
+        }
+        let frames = *raw.frames.get_ref();
+        if !(1..=MAX_FRAMES).contains(&frames) {
+            return Err(err(
+                line_of(text, raw.frames.span().start),
+                format!("field `frames` = {frames}: out of range (allowed: 1 to {MAX_FRAMES})"),
+            ));
+        }
+        let setup = Setup {
+            scene: raw.scene.get_ref().clone(),
+            backend: raw.backend,
+            seed: raw.seed,
+            beads: raw.beads,
+            connections: raw.connections,
+            integrator: raw.integrator,
+            frame_time_s,
+            params: raw
+                .params
+                .as_ref()
+                .map_or_else(ParamSet::default, |p| p.get_ref().clone()),
+        };
+        let scene = setup.load_scene(base).map_err(|e| {
+            err(
+                line_of(text, raw.scene.span().start),
+                format!("field `scene`: {e}"),
+            )
+        })?;
+        let materials: Vec<String> = scene.materials.iter().map(|m| m.name.clone()).collect();
+        // Check parameter values on the scene's own parameters, with a sphere so that the
+        // sphere's fields are checked too.
+        let mut probe = Params {
+            sphere: Some(crate::sim::SphereObstacle {
+                center_m: glam::Vec3A::ZERO,
+                radius_m: 0.1,
+                velocity_m_per_s: glam::Vec3A::ZERO,
+            }),
+            ..Params::default()
+        };
+        if let Some(p) = &raw.params {
+            p.get_ref()
+                .apply(&mut probe, &materials)
+                .map_err(|m| err(line_of(text, p.span().start), format!("[params]: {m}")))?;
+        }
+        let mut events = Vec::with_capacity(raw.events.len());
+        let mut last = (0u64, 0usize);
+        for e in raw.events {
+            let line = line_of(text, e.span().start);
+            let mut ev = e.into_inner();
+            let frame = match (ev.frame, ev.time_s) {
+                (Some(f), None) => f,
+                (None, Some(t)) if t.is_finite() && t >= 0.0 => {
+                    (t / frame_time_s as f64).round() as u64
+                }
+                (None, Some(t)) => {
+                    return Err(err(
+                        line,
+                        format!("field `time_s` = {t}: out of range (allowed: 0 or more)"),
+                    ));
+                }
+                (Some(_), Some(_)) => {
+                    return Err(err(line, "give `frame` or `time_s`, not both".into()));
+                }
+                (None, None) => {
+                    return Err(err(line, "event needs a `frame` or a `time_s`".into()));
+                }
+            };
+            if frame > frames {
+                return Err(err(
+                    line,
+                    format!(
+                        "field `frame`: frame {frame} is after the replay's end (frames = {frames})"
+                    ),
+                ));
+            }
+            if frame < last.0 {
+                return Err(err(
+                    line,
+                    format!(
+                        "field `frame`: time goes backwards (frame {frame} after frame {} at line {})",
+                        last.0, last.1
+                    ),
+                ));
+            }
+            last = (frame, line);
+            if !ev.has_action() {
+                return Err(err(
+                    line,
+                    "event has no action (one of: reset, set, melt, cut, sphere, camera, pause, resume, snapshot)".into(),
+                ));
+            }
+            if let Some(s) = &ev.set {
+                s.apply(&mut probe, &materials)
+                    .map_err(|m| err(line, format!("field `set`: {m}")))?;
+            }
+            if let Some(m) = ev.melt {
+                let mut p = probe;
+                p.melt_rate_per_s = m;
+                p.validate()
+                    .map_err(|e| err(line, format!("field `melt`: {e}")))?;
+            }
+            if let Some(s) = &ev.sphere {
+                let mut p = probe;
+                if let Some(sp) = p.sphere.as_mut() {
+                    sp.center_m = s.center_m.into();
+                    sp.radius_m = s.radius_m.unwrap_or(sp.radius_m);
+                }
+                p.validate()
+                    .map_err(|e| err(line, format!("field `sphere`: {e}")))?;
+            }
+            if let Some(c) = &ev.camera {
+                check_camera(c).map_err(|m| err(line, format!("field `camera`: {m}")))?;
+            }
+            if let Some(name) = &ev.snapshot
+                && (name.is_empty()
+                    || !name
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+            {
+                return Err(err(
+                    line,
+                    format!(
+                        "field `snapshot` = {name:?}: a snapshot name is letters, digits, `_` and `-`"
+                    ),
+                ));
+            }
+            ev.frame = Some(frame);
+            ev.time_s = None;
+            events.push(ev);
+        }
+        Ok(Self {
+            setup,
+            frames,
+            events,
+            base_dir: base.map(Path::to_path_buf),
+        })
+    }
+
+    /// The replay as TOML text (the form [`Replay::from_toml`] reads).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
+    /// Writes the replay atomically: a temporary file beside `path`, then a rename.
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        use anyhow::Context as _;
+        let text = self.to_toml()?;
+        let tmp = path.with_extension("toml.partial");
+        std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(())
+    }
+}
+
+fn check_camera(c: &CameraKey) -> Result<(), String> {
+    let range = |name: &str, v: Option<f32>, lo: f32, hi: f32| match v {
+        Some(v) if !(v.is_finite() && (lo..=hi).contains(&v)) => Err(format!(
+            "`{name}` = {v}: out of range (allowed: {lo} to {hi})"
+        )),
+        _ => Ok(()),
+    };
+    range("yaw_deg", c.yaw_deg, -1e5, 1e5)?;
+    range("pitch_deg", c.pitch_deg, -89.0, 89.0)?;
+    range("distance_m", c.distance_m, 1e-3, 1e4)?;
+    for v in c.target_m.unwrap_or_default() {
+        range("target_m", Some(v), -1e4, 1e4)?;
+    }
+    Ok(())
+}
