@@ -2,7 +2,7 @@
 //! sketch, after Rouse 1953).
 //!
 //! Data walks one way: [`scene`] (what to simulate) → [`body`] (beads, the random chain, the
-//! cross-links) → [`sim`] (the model and its solvers) → summaries, benchmarks, pictures.
+//! cross-links) → [`sim`] (the model and its solvers) → summaries, benchmarks, pictures; [`surface`] turns beads into meshes.
 //! See ARCHITECTURE.md.
 
 pub mod bench;
@@ -10,3 +10,4 @@ pub mod body;
 pub mod render;
 pub mod scene;
 pub mod sim;
+pub mod surface;
