@@ -40,8 +40,11 @@ enum Command {
     },
     /// Simulate a body on the CPU and report what happened.
     Sim(SimArgs),
-    /// Render frames headless: PNGs of the slice renderer and stats.csv.
+    /// Render frames headless: PNGs of the slice renderer (or, with --offline, of the
+    /// iso-surface meshes with shadows) and stats.csv.
     Render(RenderArgs),
+    /// Write each frame's iso-surface, one mesh file per material (OBJ or PLY).
+    Export(ExportArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -149,6 +152,33 @@ struct RenderArgs {
     out: PathBuf,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ExportFormat {
+    Obj,
+    Ply,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    #[command(flatten)]
+    body: BodyArgs,
+    /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
+    #[arg(long, conflicts_with = "frames")]
+    steps: Option<u64>,
+    /// Write frames A to B inclusive (`frame_0000A_MATERIAL.EXT`), frame f at f × frame time.
+    /// Without --steps or --frames: frame 0, the body as built.
+    #[arg(long, value_name = "A..B")]
+    frames: Option<String>,
+    /// Simulated seconds per frame.
+    #[arg(long, default_value_t = 1.0 / 30.0)]
+    frame_time: f32,
+    #[arg(long, value_enum)]
+    format: ExportFormat,
+    /// Output folder (created if missing; each file is written atomically).
+    #[arg(long)]
+    out: PathBuf,
+}
+
 #[derive(Args)]
 struct SimArgs {
     #[command(flatten)]
@@ -251,6 +281,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Render(args)) => render(&args),
+        Some(Command::Export(args)) => export(&args),
         Some(Command::Sim(args)) => {
             let summary = simulate(&args)?;
             if args.json {
@@ -649,6 +680,108 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         totals.gradient_ms / n,
         totals.slices_ms / n,
         totals.readback_ms / n
+    );
+    Ok(())
+}
+
+/// Most frames one `export --frames` may write.
+const MAX_EXPORT_FRAME: u32 = 1_000_000;
+
+/// `--frames A..B` → (A, B), with 0 ≤ A ≤ B ≤ [`MAX_EXPORT_FRAME`].
+fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
+    let range = text.split_once("..").and_then(|(a, b)| {
+        let a: u32 = a.trim().parse().ok()?;
+        let b: u32 = b.trim().parse().ok()?;
+        (a <= b && b <= MAX_EXPORT_FRAME).then_some((a, b))
+    });
+    range.ok_or_else(|| {
+        anyhow::anyhow!(
+            "--frames {text}: expected A..B with 0 <= A <= B <= {MAX_EXPORT_FRAME} (frames A to B inclusive)"
+        )
+    })
+}
+
+/// `springbead export`: each frame's iso-surface, one mesh file per material.
+fn export(args: &ExportArgs) -> anyhow::Result<()> {
+    use springbead::surface::{self, FieldSettings, MeshFormat};
+    if !(args.frame_time.is_finite() && args.frame_time > 0.0 && args.frame_time <= 10.0) {
+        bail!(
+            "--frame-time {}: out of range (allowed: above 0 to 10 s)",
+            args.frame_time
+        );
+    }
+    let frames = args.frames.as_deref().map(parse_frames).transpose()?;
+    let format = match args.format {
+        ExportFormat::Obj => MeshFormat::Obj,
+        ExportFormat::Ply => MeshFormat::Ply,
+    };
+    let scene = load_scene(&args.body)?;
+    let built = body::build(&scene)?;
+    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    // What to write: (file stem, steps to simulate before it). A replay source (the
+    // planned `--replay FILE`) would give positions per frame here instead of sim.run.
+    let substeps = sim.substeps_per_frame(args.frame_time) as u64;
+    let schedule: Vec<(String, u64)> = match (args.steps, frames) {
+        (Some(n), _) => vec![(format!("step_{n:07}"), n)],
+        (None, Some((a, b))) => (a..=b)
+            .map(|f| {
+                let before = if f == a {
+                    a as u64 * substeps
+                } else {
+                    substeps
+                };
+                (format!("frame_{f:05}"), before)
+            })
+            .collect(),
+        (None, None) => vec![("frame_00000".to_string(), 0)],
+    };
+    let settings = FieldSettings::default();
+    let bar = indicatif::ProgressBar::new(schedule.len() as u64);
+    let (mut field_ms, mut extract_ms, mut write_ms) = (0.0, 0.0, 0.0);
+    for (stem, steps) in &schedule {
+        sim.run(*steps);
+        let made = surface::surfaces(
+            &sim.state.pos,
+            &sim.material,
+            scene.materials.len(),
+            built.spacing_m,
+            &settings,
+        );
+        let t = std::time::Instant::now();
+        let mut triangles = Vec::new();
+        for s in &made {
+            let name = &scene.materials[s.material as usize].name;
+            let path = args
+                .out
+                .join(format!("{stem}_{name}.{}", format.extension()));
+            surface::write_mesh(&s.mesh, &path, format)?;
+            triangles.push(format!("{name} {}", s.mesh.triangles.len()));
+        }
+        let write = t.elapsed().as_secs_f64() * 1e3;
+        let field: f64 = made.iter().map(|s| s.field_ms).sum();
+        let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        log::debug!(
+            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {write:.1} ms ({} triangles)",
+            triangles.join(", ")
+        );
+        field_ms += field;
+        extract_ms += extract;
+        write_ms += write;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = schedule.len().max(1) as f64;
+    log::info!(
+        "wrote {} frames of {} beads to {}: per frame field {:.1} ms, extraction {:.1} ms, write {:.1} ms ({} threads)",
+        schedule.len(),
+        sim.beads(),
+        args.out.display(),
+        field_ms / n,
+        extract_ms / n,
+        write_ms / n,
+        rayon::current_num_threads()
     );
     Ok(())
 }

@@ -213,3 +213,38 @@ fn bad_meshes_and_parameters_are_rejected() {
         &["nosuch", "springbead scenes"],
     );
 }
+
+#[test]
+fn export_writes_a_mesh_per_material_and_rejects_bad_formats_and_ranges() {
+    let out = std::env::temp_dir().join(format!("springbead-cli-export-{}", std::process::id()));
+    let os = out.display().to_string();
+    let (code, _, err) = springbead(&[
+        "export", "--scene", "egg", "--beads", "3000", "--frames", "0..1", "--format", "ply",
+        "--out", &os,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for f in [
+        "frame_00000_white.ply",
+        "frame_00000_yolk.ply",
+        "frame_00001_white.ply",
+        "frame_00001_yolk.ply",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    assert_rejected(
+        &["export", "--scene", "egg", "--format", "stl", "--out", &os],
+        &["--format", "obj, ply"],
+    );
+    assert_rejected(
+        &[
+            "export", "--scene", "egg", "--frames", "5..2", "--format", "obj", "--out", &os,
+        ],
+        &["--frames 5..2", "0 <= A <= B"],
+    );
+    assert_rejected(
+        &[
+            "export", "--scene", "egg", "--frames", "3", "--format", "obj", "--out", &os,
+        ],
+        &["--frames 3", "A..B"],
+    );
+}
