@@ -147,6 +147,10 @@ struct RenderArgs {
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
     #[arg(long)]
     sphere_push: Option<f32>,
+    /// Draw each material's iso-surface mesh (marching cubes) with diffuse and specular
+    /// light and shadows, instead of the volume slices (--slices and --opacity unused).
+    #[arg(long)]
+    offline: bool,
     /// Output folder (written as DIR.partial, renamed to DIR when complete).
     #[arg(long)]
     out: PathBuf,
@@ -526,6 +530,7 @@ fn demo() -> anyhow::Result<()> {
         frame_time: 1.0 / 30.0,
         backend: Backend::Cpu,
         sphere_push: Some(0.6),
+        offline: false,
         out: out.clone(),
     };
     match GpuContext::new() {
@@ -559,7 +564,7 @@ fn demo() -> anyhow::Result<()> {
 
 /// `springbead render`: frames of the slice renderer, headless.
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
-    use springbead::render::{Capture, save_png};
+    use springbead::render::{Capture, mesh::MeshCapture, save_png};
     for (name, v, lo, hi) in [
         ("--width", args.width, 16, 8192),
         ("--height", args.height, 16, 8192),
@@ -608,11 +613,18 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         _ => Some(GpuSolver::new(ctx.clone(), &sim)?),
     };
     let gpu_volume = match &solver {
-        Some(s) => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
-        None => None,
+        Some(s) if !args.offline => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
+        _ => None,
     };
-    let mut capture = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
-    capture.settings.opacity = args.opacity;
+    // The slice renderer, or with --offline the mesh renderer; the rest of the frame loop
+    // (simulation, PNG, stats.csv) is the same for both.
+    let mut pictures = if args.offline {
+        Pictures::Meshes(MeshCapture::new(&ctx, &scene, args.width, args.height)?)
+    } else {
+        let mut c = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
+        c.settings.opacity = args.opacity;
+        Pictures::Slices(c)
+    };
     let partial = args.out.with_extension("partial");
     if partial.exists() {
         std::fs::remove_dir_all(&partial)
@@ -620,10 +632,14 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&partial)
         .with_context(|| format!("cannot create {}", partial.display()))?;
-    let mut stats = vec!["frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,ms_upload,ms_gradient,ms_slices,ms_readback".to_string()];
+    let stages = pictures.stages();
+    let mut stats = vec![format!(
+        "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
+        stages.map(|s| format!("ms_{s}")).join(",")
+    )];
     let substeps = sim.substeps_per_frame(args.frame_time) as u64;
     let bar = indicatif::ProgressBar::new(args.frames as u64);
-    let mut totals = springbead::render::FrameTimes::default();
+    let mut totals = [0.0f64; 4];
     for f in 0..args.frames {
         let t = std::time::Instant::now();
         if f > 0 {
@@ -633,34 +649,56 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
             }
         }
         let ms_sim = t.elapsed().as_secs_f64() * 1e3;
-        // When the GPU simulates, its positions go to the picture without leaving the GPU.
-        let (img, mut times) = match (&solver, &gpu_volume) {
-            (Some(s), Some(v)) => {
+        let (img, mut times) = match (&mut pictures, &solver, &gpu_volume) {
+            // When the GPU simulates, its positions go to the slices without leaving the GPU.
+            (Pictures::Slices(capture), Some(s), Some(v)) => {
                 let clock = s.download_clock()?;
                 sim.time_s = s.time_s;
                 sim.springs_cut = clock.springs_cut as u64 / 2;
-                capture.frame_gpu(&ctx, s, v, built.spacing_m)?
+                let (img, t) = capture.frame_gpu(&ctx, s, v, built.spacing_m)?;
+                (
+                    img,
+                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
+                )
             }
-            _ => capture.frame(&ctx, &sim, built.spacing_m)?,
+            (Pictures::Slices(capture), _, _) => {
+                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
+                (
+                    img,
+                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
+                )
+            }
+            // The surface is extracted on the CPU: the GPU's positions come down first.
+            (Pictures::Meshes(capture), s, _) => {
+                if let Some(s) = s {
+                    s.download_into(&mut sim)?;
+                }
+                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
+                (
+                    img,
+                    [
+                        t.surface_ms,
+                        t.upload_ms + t.shadow_ms,
+                        t.draw_ms,
+                        t.readback_ms,
+                    ],
+                )
+            }
         };
         let t = std::time::Instant::now();
         save_png(&img, &partial.join(format!("frame_{f:05}.png")))?;
-        times.readback_ms += t.elapsed().as_secs_f64() * 1e3;
-        let ms_render = times.upload_ms + times.gradient_ms + times.slices_ms + times.readback_ms;
+        times[3] += t.elapsed().as_secs_f64() * 1e3;
+        let ms_render: f64 = times.iter().sum();
         stats.push(format!(
-            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{:.3},{:.3},{:.3},{:.3}",
+            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{}",
             sim.time_s,
             sim.beads(),
             sim.springs_cut,
-            times.upload_ms,
-            times.gradient_ms,
-            times.slices_ms,
-            times.readback_ms
+            times.map(|t| format!("{t:.3}")).join(",")
         ));
-        totals.upload_ms += times.upload_ms;
-        totals.gradient_ms += times.gradient_ms;
-        totals.slices_ms += times.slices_ms;
-        totals.readback_ms += times.readback_ms;
+        for (total, t) in totals.iter_mut().zip(times) {
+            *total += t;
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -672,16 +710,35 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     std::fs::rename(&partial, &args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let n = args.frames.max(1) as f64;
+    let per_stage: Vec<String> = stages
+        .iter()
+        .zip(totals)
+        .map(|(s, t)| format!("{s} {:.1} ms", t / n))
+        .collect();
     log::info!(
-        "wrote {} frames to {}: per frame upload {:.1} ms, gradient {:.1} ms, slices {:.1} ms, readback {:.1} ms",
+        "wrote {} frames to {}: per frame {}",
         args.frames,
         args.out.display(),
-        totals.upload_ms / n,
-        totals.gradient_ms / n,
-        totals.slices_ms / n,
-        totals.readback_ms / n
+        per_stage.join(", ")
     );
     Ok(())
+}
+
+/// What `render` draws with.
+enum Pictures {
+    Slices(springbead::render::Capture),
+    Meshes(springbead::render::mesh::MeshCapture),
+}
+
+impl Pictures {
+    /// The four timed stages of a frame, as stats.csv names them.
+    fn stages(&self) -> [&'static str; 4] {
+        match self {
+            Pictures::Slices(_) => ["upload", "gradient", "slices", "readback"],
+            // "surface": field and marching cubes; "shadow": the upload and the shadow map.
+            Pictures::Meshes(_) => ["surface", "shadow", "draw", "readback"],
+        }
+    }
 }
 
 /// Most frames one `export --frames` may write.

@@ -5,11 +5,12 @@
 //! images go to `tests/snapshots/new/` (ignored by git); `UPDATE_SNAPSHOTS=1` rewrites the
 //! references. Like the GPU tests these need an adapter and must not skip under CI.
 
-use std::path::PathBuf;
-use std::sync::Arc;
+mod common;
+
+use common::{gpu, mae};
 
 use springbead::body;
-use springbead::render::{Capture, save_png};
+use springbead::render::Capture;
 use springbead::scene::registry;
 use springbead::sim::gpu::GpuContext;
 use springbead::sim::{IntegratorKind, Simulation};
@@ -22,40 +23,6 @@ const SLICES: u32 = 64;
 /// a little differently, which costs well under one level on average. Moving the camera by
 /// 8 degrees or halving the opacity costs several levels (tested below).
 const TOLERANCE: f64 = 1.0;
-
-fn gpu() -> Option<Arc<GpuContext>> {
-    match GpuContext::new() {
-        Ok(ctx) => Some(Arc::new(ctx)),
-        Err(e) => {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "CI must have a GPU adapter (lavapipe): {e}"
-            );
-            eprintln!(
-                "\n*** SKIPPED: no GPU adapter ({e}); the renderer is NOT tested on this machine ***\n"
-            );
-            None
-        }
-    }
-}
-
-fn snapshots() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/snapshots"))
-}
-
-fn mae(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
-    assert_eq!(a.dimensions(), b.dimensions());
-    let sum: u64 = a
-        .pixels()
-        .zip(b.pixels())
-        .map(|(p, q)| {
-            (0..3)
-                .map(|c| (p[c] as i32 - q[c] as i32).unsigned_abs() as u64)
-                .sum::<u64>()
-        })
-        .sum();
-    sum as f64 / (3.0 * a.width() as f64 * a.height() as f64)
-}
 
 /// A frame of a built-in scene as built (step 0), with `tweak` applied to the capture.
 fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::RgbaImage {
@@ -72,52 +39,11 @@ fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::
     cap.frame(ctx, &sim, b.spacing_m).expect("frame").0
 }
 
-fn check_snapshot(ctx: &GpuContext, name: &str, img: &image::RgbaImage) {
-    let reference = snapshots().join(format!("{name}.png"));
-    let record = snapshots().join(format!("{name}.adapter.txt"));
-    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() || !reference.exists() {
-        assert!(
-            std::env::var_os("UPDATE_SNAPSHOTS").is_some(),
-            "no reference {}: run with UPDATE_SNAPSHOTS=1 to make it",
-            reference.display()
-        );
-        save_png(img, &reference).expect("write reference");
-        std::fs::write(
-            &record,
-            format!(
-                "{} ({}, {})\n",
-                ctx.adapter.name, ctx.adapter.backend, ctx.adapter.device_type
-            ),
-        )
-        .expect("write record");
-        return;
-    }
-    let want = image::open(&reference).expect("reference PNG").to_rgba8();
-    let err = mae(img, &want);
-    if err > TOLERANCE {
-        let new = snapshots().join("new");
-        std::fs::create_dir_all(&new).expect("new folder");
-        save_png(img, &new.join(format!("{name}.png"))).expect("write new");
-        let diff = image::RgbaImage::from_fn(img.width(), img.height(), |x, y| {
-            let (p, q) = (img.get_pixel(x, y), want.get_pixel(x, y));
-            let d = |c: usize| ((p[c] as i32 - q[c] as i32).unsigned_abs() * 4).min(255) as u8;
-            image::Rgba([d(0), d(1), d(2), 255])
-        });
-        save_png(&diff, &new.join(format!("{name}.diff.png"))).expect("write diff");
-    }
-    let made_by = std::fs::read_to_string(&record).unwrap_or_default();
-    assert!(
-        err <= TOLERANCE,
-        "{name}: mean error {err:.3} > {TOLERANCE} against the reference (made on {}); see tests/snapshots/new/",
-        made_by.trim()
-    );
-}
-
 #[test]
 fn snapshots_of_the_bunny_at_rest_and_the_egg() {
     let Some(ctx) = gpu() else { return };
-    check_snapshot(&ctx, "bunny_rest", &frame(&ctx, "bunny", |_| {}));
-    check_snapshot(&ctx, "egg", &frame(&ctx, "egg", |_| {}));
+    common::check_snapshot(&ctx, "bunny_rest", &frame(&ctx, "bunny", |_| {}), TOLERANCE);
+    common::check_snapshot(&ctx, "egg", &frame(&ctx, "egg", |_| {}), TOLERANCE);
 }
 
 #[test]

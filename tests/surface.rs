@@ -1,5 +1,8 @@
 //! Iso-surfaces of bead bodies: closed meshes whose volumes match the shapes the beads
-//! were placed in, and mesh files that read back with the same counts.
+//! were placed in, mesh files that read back with the same counts, and a snapshot of the
+//! offline (mesh and shadow) renderer.
+
+mod common;
 
 use springbead::body;
 use springbead::scene::{BodyDesc, Scene, ShapeDesc, registry};
@@ -275,4 +278,44 @@ fn an_exported_ply_reads_back_with_the_same_counts() {
     assert_eq!(vertices[7][..3], mesh.positions[7].to_array());
     assert_eq!(vertices[7][3..], mesh.normals[7].to_array());
     assert_eq!(faces[3].map(|i| i as u32), mesh.triangles[3]);
+}
+
+/// Mean absolute error per channel (0..255) the offline egg may have against its reference.
+/// lavapipe draws it to the byte every time; another adapter rasterises and filters the
+/// shadow map a little differently along edges, which costs a fraction of a level.
+const OFFLINE_TOLERANCE: f64 = 1.0;
+
+fn offline_egg(
+    ctx: &springbead::sim::gpu::GpuContext,
+    tweak: impl Fn(&mut springbead::render::mesh::MeshCapture),
+) -> image::RgbaImage {
+    use springbead::sim::{IntegratorKind, Params, Simulation};
+    let scene = registry::scene("egg").expect("egg");
+    let b = body::build(&scene).expect("builds");
+    let sim = Simulation::new(
+        &b,
+        Params::from_scene(&scene, &b),
+        IntegratorKind::ExplicitEuler,
+    )
+    .expect("valid");
+    let mut cap =
+        springbead::render::mesh::MeshCapture::new(ctx, &scene, 160, 120).expect("renderer");
+    tweak(&mut cap);
+    cap.frame(ctx, &sim, b.spacing_m).expect("frame").0
+}
+
+#[test]
+fn snapshot_of_the_offline_egg_with_its_shadow() {
+    let Some(ctx) = common::gpu() else { return };
+    let img = offline_egg(&ctx, |_| {});
+    common::check_snapshot(&ctx, "egg_offline", &img, OFFLINE_TOLERANCE);
+    // The snapshot sees the light: moving it moves the shading and the shadow.
+    let moved = offline_egg(&ctx, |c| {
+        c.settings.light_dir = glam::Vec3::new(-0.6, 1.0, 0.2)
+    });
+    let err = common::mae(&img, &moved);
+    assert!(
+        err > OFFLINE_TOLERANCE,
+        "moving the light changed the picture by only {err:.3}"
+    );
 }

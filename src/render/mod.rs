@@ -7,6 +7,7 @@
 
 pub mod camera;
 pub mod gpu_volume;
+pub mod mesh;
 pub mod volume;
 
 use std::time::Instant;
@@ -21,7 +22,7 @@ use crate::sim::gpu::{GpuContext, GpuError};
 
 /// Colour format of every render target.
 pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(crate) const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// Render settings a user tunes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -102,13 +103,13 @@ struct SolidInstance {
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Vertex {
-    position: [f32; 3],
-    normal: [f32; 3],
+pub(crate) struct Vertex {
+    pub(crate) position: [f32; 3],
+    pub(crate) normal: [f32; 3],
 }
 
 /// A unit UV sphere (positions double as normals) followed by a floor quad.
-fn meshes() -> (
+pub(crate) fn meshes() -> (
     Vec<Vertex>,
     Vec<u32>,
     std::ops::Range<u32>,
@@ -185,7 +186,7 @@ struct VolumeTextures {
     gradient_bind: wgpu::BindGroup,
 }
 
-fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureView {
+pub(crate) fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureView {
     device
         .create_texture(&wgpu::TextureDescriptor {
             label: Some("depth"),
@@ -204,7 +205,7 @@ fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureVi
         .create_view(&Default::default())
 }
 
-fn shader(device: &wgpu::Device, name: &str, source: &str) -> wgpu::ShaderModule {
+pub(crate) fn shader(device: &wgpu::Device, name: &str, source: &str) -> wgpu::ShaderModule {
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(name),
         source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -232,6 +233,11 @@ pub const SHADERS: &[(&str, &str, bool)] = &[
         "render_volume",
         include_str!("../../shaders/render/render_volume.wgsl"),
         true,
+    ),
+    (
+        "mesh",
+        include_str!("../../shaders/render/mesh.wgsl"),
+        false,
     ),
 ];
 
@@ -698,76 +704,98 @@ impl VolumeRenderer {
         let Some(v) = &self.volume else {
             return Ok(times);
         };
-        let t = Instant::now();
-        ctx.scoped("volume gradient", || {
-            let mut enc = ctx.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.gradient_pipeline);
-                pass.set_bind_group(0, &v.gradient_bind, &[]);
-                pass.dispatch_workgroups(
-                    v.dims[0].div_ceil(4),
-                    v.dims[1].div_ceil(4),
-                    v.dims[2].div_ceil(4),
-                );
-            }
-            ctx.queue.submit([enc.finish()]);
+        times.gradient_ms = timed_submit(ctx, "volume gradient", |enc| {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.gradient_pipeline);
+            pass.set_bind_group(0, &v.gradient_bind, &[]);
+            pass.dispatch_workgroups(
+                v.dims[0].div_ceil(4),
+                v.dims[1].div_ceil(4),
+                v.dims[2].div_ceil(4),
+            );
         })?;
-        ctx.wait()?;
-        times.gradient_ms = t.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        ctx.scoped("drawing the slices", || {
-            let mut enc = ctx.device.create_command_encoder(&Default::default());
-            {
-                let bg = settings.background;
-                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("frame"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: target,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color {
-                                r: bg.x as f64,
-                                g: bg.y as f64,
-                                b: bg.z as f64,
-                                a: 1.0,
-                            }),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &self.depth,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(1.0),
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                pass.set_pipeline(&self.solid_pipeline);
-                pass.set_bind_group(0, &self.solid_bind, &[]);
-                pass.set_vertex_buffer(0, self.vertices.slice(..));
-                pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-                if self.draw_solids[0] {
-                    pass.draw_indexed(self.sphere_range.clone(), 0, 0..1);
-                }
-                if self.draw_solids[1] {
-                    pass.draw_indexed(self.floor_range.clone(), 0, 1..2);
-                }
-                pass.set_pipeline(&self.slice_pipeline);
-                pass.set_bind_group(0, &v.slice_bind, &[]);
-                pass.draw(0..6, 0..settings.slices.max(1));
+        times.slices_ms = timed_submit(ctx, "drawing the slices", |enc| {
+            let mut pass = clear_pass(
+                enc,
+                "frame",
+                Some((target, settings.background)),
+                &self.depth,
+            );
+            pass.set_pipeline(&self.solid_pipeline);
+            pass.set_bind_group(0, &self.solid_bind, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            if self.draw_solids[0] {
+                pass.draw_indexed(self.sphere_range.clone(), 0, 0..1);
             }
-            ctx.queue.submit([enc.finish()]);
+            if self.draw_solids[1] {
+                pass.draw_indexed(self.floor_range.clone(), 0, 1..2);
+            }
+            pass.set_pipeline(&self.slice_pipeline);
+            pass.set_bind_group(0, &v.slice_bind, &[]);
+            pass.draw(0..6, 0..settings.slices.max(1));
         })?;
-        ctx.wait()?;
-        times.slices_ms = t.elapsed().as_secs_f64() * 1e3;
         Ok(times)
     }
+}
+
+/// Records `record` into one submission inside an error scope, waits for the GPU, and
+/// returns the milliseconds that took.
+pub(crate) fn timed_submit(
+    ctx: &GpuContext,
+    context: &str,
+    record: impl FnOnce(&mut wgpu::CommandEncoder),
+) -> Result<f64, GpuError> {
+    let t = Instant::now();
+    ctx.scoped(context, || {
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        record(&mut enc);
+        ctx.queue.submit([enc.finish()]);
+    })?;
+    ctx.wait()?;
+    Ok(t.elapsed().as_secs_f64() * 1e3)
+}
+
+/// A render pass that clears its colour target (if any) to a linear colour and its depth
+/// to the far plane.
+pub(crate) fn clear_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    color: Option<(&wgpu::TextureView, Vec3)>,
+    depth: &wgpu::TextureView,
+) -> wgpu::RenderPass<'e> {
+    let attachment = color.map(|(view, bg)| wgpu::RenderPassColorAttachment {
+        view,
+        depth_slice: None,
+        resolve_target: None,
+        ops: wgpu::Operations {
+            load: wgpu::LoadOp::Clear(wgpu::Color {
+                r: bg.x as f64,
+                g: bg.y as f64,
+                b: bg.z as f64,
+                a: 1.0,
+            }),
+            store: wgpu::StoreOp::Store,
+        },
+    });
+    // A depth-only pass (the shadow map) has no colour attachment at all, not a `None` one.
+    let n = usize::from(attachment.is_some());
+    let attachments = [attachment];
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &attachments[..n],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Store,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
 }
 
 /// An offscreen colour target and its readback, for headless frames and tests.

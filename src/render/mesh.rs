@@ -1,0 +1,570 @@
+//! The offline renderer: the iso-surface meshes of [`crate::surface`] (one per material,
+//! in the material's colour), the sphere and the floor, with diffuse and specular light
+//! and shadows from a shadow map of the directional light (`shaders/render/mesh.wgsl`).
+//!
+//! Like the slice renderer it renders into a `wgpu::TextureView` and never sees a window;
+//! [`MeshCapture`] ties it to a simulation and the same [`Offscreen`] target and PNG
+//! readback for `springbead render --offline` and the tests.
+
+use std::ops::Range;
+use std::time::Instant;
+
+use glam::{Mat4, Vec3};
+use wgpu::util::DeviceExt as _;
+
+use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, SHADERS, Solids, Vertex};
+use crate::scene::MAX_MATERIALS;
+use crate::sim::gpu::{GpuContext, GpuError};
+use crate::surface::{FieldSettings, SurfaceMesh};
+
+/// Side of the shadow map, texels. 2048 keeps the shadow's edge under a bead spacing for
+/// bodies a metre across.
+pub const SHADOW_SIZE: u32 = 2048;
+const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The sphere, the floor, then one mesh per material.
+const INSTANCES: usize = 2 + MAX_MATERIALS;
+const SHININESS: f32 = 32.0;
+const AMBIENT: f32 = 0.25;
+
+/// Keep in sync with `MeshUniforms` in shaders/render/mesh.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct MeshUniforms {
+    view_proj: [[f32; 4]; 4],
+    light_view_proj: [[f32; 4]; 4],
+    eye: [f32; 4],
+    light: [f32; 4],
+    shadow: [f32; 4],
+}
+
+/// Keep in sync with `Instance` in shaders/render/mesh.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Instance {
+    place: [f32; 4],
+    color: [f32; 4],
+}
+
+/// Milliseconds of one offline frame's stages.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MeshFrameTimes {
+    /// Field and marching cubes, all materials.
+    pub surface_ms: f64,
+    pub upload_ms: f64,
+    pub shadow_ms: f64,
+    pub draw_ms: f64,
+    pub readback_ms: f64,
+}
+
+struct Draw {
+    indices: Range<u32>,
+    base_vertex: i32,
+    instance: u32,
+    casts_shadow: bool,
+}
+
+/// The frame code: meshes, a shadow pass and a shaded pass, for targets of one size.
+pub struct MeshRenderer {
+    width: u32,
+    height: u32,
+    depth: wgpu::TextureView,
+    shadow_view: wgpu::TextureView,
+    pipeline: wgpu::RenderPipeline,
+    shadow_pipeline: wgpu::RenderPipeline,
+    uniforms: wgpu::Buffer,
+    instances: wgpu::Buffer,
+    scene_bind: wgpu::BindGroup,
+    shadow_bind: wgpu::BindGroup,
+    geometry: Option<(wgpu::Buffer, wgpu::Buffer)>,
+    draws: Vec<Draw>,
+}
+
+/// The light's view and orthographic projection, framing a sphere of `radius` at `center`.
+fn light_view_proj(toward_light: Vec3, center: Vec3, radius: f32) -> Mat4 {
+    let dir = toward_light.normalize_or(Vec3::Y);
+    let up = if dir.y.abs() > 0.99 { Vec3::Z } else { Vec3::Y };
+    let view = glam::camera::rh::view::look_at_mat4(center + dir * 2.0 * radius, center, up);
+    let proj = glam::camera::rh::proj::directx::orthographic(
+        -radius,
+        radius,
+        -radius,
+        radius,
+        0.0,
+        4.0 * radius,
+    );
+    proj * view
+}
+
+fn mesh_pipeline(
+    d: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    shadow: bool,
+) -> wgpu::RenderPipeline {
+    let buffers = [Some(wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<Vertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+    })];
+    let targets = [Some(wgpu::ColorTargetState {
+        format: FORMAT,
+        blend: None,
+        write_mask: wgpu::ColorWrites::ALL,
+    })];
+    d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(if shadow { "mesh shadow" } else { "mesh" }),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(if shadow { "vs_shadow" } else { "vs_mesh" }),
+            compilation_options: Default::default(),
+            buffers: &buffers,
+        },
+        // The shadow pass writes depth only.
+        fragment: (!shadow).then(|| wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_mesh"),
+            compilation_options: Default::default(),
+            targets: &targets,
+        }),
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: if shadow { SHADOW_FORMAT } else { DEPTH },
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            // Slope-scaled bias keeps surfaces at a grazing angle to the light from
+            // shadowing themselves (shadow acne).
+            bias: if shadow {
+                wgpu::DepthBiasState {
+                    constant: 0,
+                    slope_scale: 2.0,
+                    clamp: 0.0,
+                }
+            } else {
+                Default::default()
+            },
+        }),
+        multisample: Default::default(),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+impl MeshRenderer {
+    /// Frame code for targets of `width` × `height` in [`FORMAT`].
+    pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
+        let d = &ctx.device;
+        ctx.scoped("creating the mesh renderer", || {
+            let buffer_entry =
+                |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
+                    binding,
+                    visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                };
+            let scene_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("mesh scene"),
+                entries: &[
+                    buffer_entry(0, wgpu::BufferBindingType::Uniform),
+                    buffer_entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
+                ],
+            });
+            let shadow_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("mesh shadow map"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Depth,
+                            view_dimension: wgpu::TextureViewDimension::D2,
+                            multisampled: false,
+                        },
+                        count: None,
+                    },
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 1,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                        count: None,
+                    },
+                ],
+            });
+            let module = super::shader(d, "mesh", mesh_source());
+            // The shadow pass binds only the scene group: the shadow map is its target.
+            let shadow_layout_p = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("mesh shadow"),
+                bind_group_layouts: &[Some(&scene_layout)],
+                immediate_size: 0,
+            });
+            let main_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("mesh"),
+                bind_group_layouts: &[Some(&scene_layout), Some(&shadow_layout)],
+                immediate_size: 0,
+            });
+            let pipeline = mesh_pipeline(d, &main_layout, &module, false);
+            let shadow_pipeline = mesh_pipeline(d, &shadow_layout_p, &module, true);
+            let uniforms = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("mesh uniforms"),
+                size: std::mem::size_of::<MeshUniforms>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let instances = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("mesh instances"),
+                size: (INSTANCES * std::mem::size_of::<Instance>()) as u64,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let scene_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("mesh scene"),
+                layout: &scene_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniforms.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: instances.as_entire_binding(),
+                    },
+                ],
+            });
+            let shadow_view = d
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some("shadow map"),
+                    size: wgpu::Extent3d {
+                        width: SHADOW_SIZE,
+                        height: SHADOW_SIZE,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: SHADOW_FORMAT,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                        | wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default());
+            let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("shadow"),
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                compare: Some(wgpu::CompareFunction::LessEqual),
+                ..Default::default()
+            });
+            let shadow_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("mesh shadow map"),
+                layout: &shadow_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: wgpu::BindingResource::TextureView(&shadow_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::Sampler(&sampler),
+                    },
+                ],
+            });
+            Self {
+                width,
+                height,
+                depth: super::depth_view(d, width, height),
+                shadow_view,
+                pipeline,
+                shadow_pipeline,
+                uniforms,
+                instances,
+                scene_bind,
+                shadow_bind,
+                geometry: None,
+                draws: Vec::new(),
+            }
+        })
+    }
+
+    /// New target size (a minimised window is 0 × 0: nothing to do until it returns).
+    pub fn resize(&mut self, ctx: &GpuContext, width: u32, height: u32) {
+        if width == 0 || height == 0 || (width, height) == (self.width, self.height) {
+            return;
+        }
+        self.width = width;
+        self.height = height;
+        self.depth = super::depth_view(&ctx.device, width, height);
+    }
+
+    /// Uploads the meshes (each with its linear colour; at most one per material), the
+    /// camera, the solids and the light for the next frame.
+    pub fn update(
+        &mut self,
+        ctx: &GpuContext,
+        meshes: &[(&SurfaceMesh, Vec3)],
+        camera: &Camera,
+        solids: &Solids,
+        settings: &RenderSettings,
+    ) {
+        let meshes = &meshes[..meshes.len().min(MAX_MATERIALS)];
+        let (mut verts, mut idx, sphere_range, floor_range) = super::meshes();
+        let mut instances = [Instance::default(); INSTANCES];
+        self.draws.clear();
+        if let Some((c, r)) = solids.sphere {
+            instances[0] = Instance {
+                place: c.extend(r).to_array(),
+                color: [0.55, 0.6, 0.7, 0.0],
+            };
+            self.draws.push(Draw {
+                indices: sphere_range,
+                base_vertex: 0,
+                instance: 0,
+                casts_shadow: true,
+            });
+        }
+        if let Some(h) = solids.floor {
+            instances[1] = Instance {
+                place: [0.0, h, 0.0, 6.0],
+                color: [0.42, 0.44, 0.47, 1.0],
+            };
+            // Nothing lies below the floor for it to shadow.
+            self.draws.push(Draw {
+                indices: floor_range,
+                base_vertex: 0,
+                instance: 1,
+                casts_shadow: false,
+            });
+        }
+        // What the light's view must hold: the meshes and the sphere.
+        let mut bounds: Option<(Vec3, Vec3)> = solids.sphere.map(|(c, r)| (c - r, c + r));
+        for (k, (mesh, color)) in meshes.iter().enumerate() {
+            let base = verts.len() as i32;
+            let start = idx.len() as u32;
+            verts.extend(
+                mesh.positions
+                    .iter()
+                    .zip(&mesh.normals)
+                    .map(|(p, n)| Vertex {
+                        position: p.to_array(),
+                        normal: n.to_array(),
+                    }),
+            );
+            idx.extend(mesh.triangles.iter().flatten());
+            instances[2 + k] = Instance {
+                place: [0.0, 0.0, 0.0, 1.0],
+                color: color.extend(0.0).to_array(),
+            };
+            self.draws.push(Draw {
+                indices: start..idx.len() as u32,
+                base_vertex: base,
+                instance: 2 + k as u32,
+                casts_shadow: true,
+            });
+            if let Some((lo, hi)) = mesh.bounds() {
+                bounds = Some(bounds.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+            }
+        }
+        let (lo, hi) = bounds.unwrap_or((camera.target - 1.0, camera.target + 1.0));
+        let center = (lo + hi) * 0.5;
+        let radius = ((hi - lo).length() * 0.5).max(1e-3) * 1.05;
+        let aspect = self.width as f32 / self.height.max(1) as f32;
+        let u = MeshUniforms {
+            view_proj: camera.view_proj(aspect).to_cols_array_2d(),
+            light_view_proj: light_view_proj(settings.light_dir, center, radius).to_cols_array_2d(),
+            eye: camera.eye().extend(settings.specular).to_array(),
+            light: settings.light_dir.extend(SHININESS).to_array(),
+            // About two texels of depth: the depth range is 4 radii, a texel 2 radii / size.
+            shadow: [
+                1.0 / SHADOW_SIZE as f32,
+                1.0 / SHADOW_SIZE as f32,
+                AMBIENT,
+                0.0,
+            ],
+        };
+        ctx.queue
+            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
+        ctx.queue
+            .write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
+        let d = &ctx.device;
+        let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mesh vertices"),
+            contents: bytemuck::cast_slice(&verts),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mesh indices"),
+            contents: bytemuck::cast_slice(&idx),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        self.geometry = Some((vertices, indices));
+    }
+
+    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, shadow: bool) {
+        let Some((vertices, indices)) = &self.geometry else {
+            return;
+        };
+        pass.set_vertex_buffer(0, vertices.slice(..));
+        pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+        for d in self.draws.iter().filter(|d| d.casts_shadow || !shadow) {
+            pass.draw_indexed(d.indices.clone(), d.base_vertex, d.instance..d.instance + 1);
+        }
+    }
+
+    /// Renders the frame into `target` (a view of a [`FORMAT`] texture of the renderer's
+    /// size); returns the shadow and draw times (each pass waits for the GPU).
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        target: &wgpu::TextureView,
+        settings: &RenderSettings,
+    ) -> Result<MeshFrameTimes, GpuError> {
+        let shadow_ms = super::timed_submit(ctx, "drawing the shadow map", |enc| {
+            let mut pass = super::clear_pass(enc, "shadow", None, &self.shadow_view);
+            pass.set_pipeline(&self.shadow_pipeline);
+            pass.set_bind_group(0, &self.scene_bind, &[]);
+            self.draw_all(&mut pass, true);
+        })?;
+        let draw_ms = super::timed_submit(ctx, "drawing the meshes", |enc| {
+            let target = Some((target, settings.background));
+            let mut pass = super::clear_pass(enc, "meshes", target, &self.depth);
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.scene_bind, &[]);
+            pass.set_bind_group(1, &self.shadow_bind, &[]);
+            self.draw_all(&mut pass, false);
+        })?;
+        Ok(MeshFrameTimes {
+            shadow_ms,
+            draw_ms,
+            ..Default::default()
+        })
+    }
+}
+
+fn mesh_source() -> &'static str {
+    SHADERS
+        .iter()
+        .find(|(name, _, _)| *name == "mesh")
+        .map_or("", |(_, source, _)| source)
+}
+
+/// One scene's offline frames into an offscreen target, as `springbead render --offline`
+/// and the tests use them.
+pub struct MeshCapture {
+    pub renderer: MeshRenderer,
+    pub target: Offscreen,
+    pub camera: Camera,
+    pub settings: RenderSettings,
+    /// Linear colour of each material, from the scene.
+    pub colors: Vec<Vec3>,
+    pub field: FieldSettings,
+}
+
+impl MeshCapture {
+    pub fn new(
+        ctx: &GpuContext,
+        scene: &crate::scene::Scene,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, GpuError> {
+        let colors: Vec<Vec3> = scene
+            .materials
+            .iter()
+            .map(|m| Vec3::from(m.color))
+            .collect();
+        let color = |i: usize| {
+            colors
+                .get(i)
+                .or(colors.first())
+                .copied()
+                .unwrap_or(Vec3::ONE)
+        };
+        Ok(Self {
+            renderer: MeshRenderer::new(ctx, width, height)?,
+            target: Offscreen::new(ctx, width, height),
+            camera: Camera::from(&scene.camera),
+            settings: RenderSettings {
+                colors: [color(0), color(1)],
+                ..Default::default()
+            },
+            colors,
+            field: FieldSettings::default(),
+        })
+    }
+
+    /// Extracts the simulation's surfaces as they are now (`spacing_m`: the body's bead
+    /// spacing), renders them and reads the picture back.
+    pub fn frame(
+        &mut self,
+        ctx: &GpuContext,
+        sim: &crate::sim::Simulation,
+        spacing_m: f32,
+    ) -> Result<(image::RgbaImage, MeshFrameTimes), GpuError> {
+        let t = Instant::now();
+        let surfaces = crate::surface::surfaces(
+            &sim.state.pos,
+            &sim.material,
+            self.colors.len(),
+            spacing_m,
+            &self.field,
+        );
+        let surface_ms = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let meshes: Vec<(&SurfaceMesh, Vec3)> = surfaces
+            .iter()
+            .map(|s| {
+                let c = self.colors.get(s.material as usize).copied();
+                (&s.mesh, c.unwrap_or(Vec3::ONE))
+            })
+            .collect();
+        let solids = Solids {
+            sphere: sim
+                .params
+                .sphere
+                .map(|s| (Vec3::from(s.center_m), s.radius_m)),
+            floor: sim.params.floor.map(|f| f.height_m),
+        };
+        self.renderer
+            .update(ctx, &meshes, &self.camera, &solids, &self.settings);
+        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut times = self
+            .renderer
+            .render(ctx, &self.target.view, &self.settings)?;
+        times.surface_ms = surface_ms;
+        times.upload_ms = upload_ms;
+        let t = Instant::now();
+        let img = self.target.read(ctx)?;
+        times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok((img, times))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The byte size naga lays out for a WGSL struct of the mesh shader.
+    fn wgsl_size(name: &str) -> usize {
+        let m = naga::front::wgsl::parse_str(mesh_source()).expect("mesh.wgsl parses");
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(m.to_ctx()).expect("layout");
+        let (handle, _) = m
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .expect("the struct");
+        layouter[handle].size as usize
+    }
+
+    #[test]
+    fn the_uniform_and_instance_structs_match_the_wgsl() {
+        assert_eq!(
+            wgsl_size("MeshUniforms"),
+            std::mem::size_of::<MeshUniforms>()
+        );
+        assert_eq!(wgsl_size("Instance"), std::mem::size_of::<Instance>());
+    }
+}
