@@ -40,10 +40,13 @@ enum Command {
     },
     /// Simulate a body on the CPU and report what happened.
     Sim(SimArgs),
-    /// Render frames headless: PNGs of the slice renderer and stats.csv.
+    /// Render frames headless: PNGs of the slice renderer (or, with --offline, of the
+    /// iso-surface meshes with shadows) and stats.csv.
     Render(RenderArgs),
     /// Play a replay file headless: frames, stats.csv, summary.json and the final state.
     Replay(ReplayArgs),
+    /// Write each frame's iso-surface, one mesh file per material (OBJ or PLY).
+    Export(ExportArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -146,7 +149,38 @@ struct RenderArgs {
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
     #[arg(long)]
     sphere_push: Option<f32>,
+    /// Draw each material's iso-surface mesh (marching cubes) with diffuse and specular
+    /// light and shadows, instead of the volume slices (--slices and --opacity unused).
+    #[arg(long)]
+    offline: bool,
     /// Output folder (written as DIR.partial, renamed to DIR when complete).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ExportFormat {
+    Obj,
+    Ply,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    #[command(flatten)]
+    body: BodyArgs,
+    /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
+    #[arg(long, conflicts_with = "frames")]
+    steps: Option<u64>,
+    /// Write frames A to B inclusive (`frame_0000A_MATERIAL.EXT`), frame f at f × frame time.
+    /// Without --steps or --frames: frame 0, the body as built.
+    #[arg(long, value_name = "A..B")]
+    frames: Option<String>,
+    /// Simulated seconds per frame.
+    #[arg(long, default_value_t = 1.0 / 30.0)]
+    frame_time: f32,
+    #[arg(long, value_enum)]
+    format: ExportFormat,
+    /// Output folder (created if missing; each file is written atomically).
     #[arg(long)]
     out: PathBuf,
 }
@@ -286,6 +320,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Render(args)) => render(&args),
         Some(Command::Replay(args)) => replay(&args),
+        Some(Command::Export(args)) => export(&args),
         Some(Command::Sim(args)) => {
             let summary = simulate(&args)?;
             if args.json {
@@ -530,6 +565,7 @@ fn demo() -> anyhow::Result<()> {
         frame_time: 1.0 / 30.0,
         backend: Backend::Cpu,
         sphere_push: Some(0.6),
+        offline: false,
         out: out.clone(),
     };
     match GpuContext::new() {
@@ -563,7 +599,7 @@ fn demo() -> anyhow::Result<()> {
 
 /// `springbead render`: frames of the slice renderer, headless.
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
-    use springbead::render::{Capture, save_png};
+    use springbead::render::{Capture, mesh::MeshCapture, save_png};
     for (name, v, lo, hi) in [
         ("--width", args.width, 16, 8192),
         ("--height", args.height, 16, 8192),
@@ -612,11 +648,18 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         _ => Some(GpuSolver::new(ctx.clone(), &sim)?),
     };
     let gpu_volume = match &solver {
-        Some(s) => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
-        None => None,
+        Some(s) if !args.offline => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
+        _ => None,
     };
-    let mut capture = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
-    capture.settings.opacity = args.opacity;
+    // The slice renderer, or with --offline the mesh renderer; the rest of the frame loop
+    // (simulation, PNG, stats.csv) is the same for both.
+    let mut pictures = if args.offline {
+        Pictures::Meshes(MeshCapture::new(&ctx, &scene, args.width, args.height)?)
+    } else {
+        let mut c = Capture::new(&ctx, &scene, args.width, args.height, args.slices)?;
+        c.settings.opacity = args.opacity;
+        Pictures::Slices(c)
+    };
     let partial = args.out.with_extension("partial");
     if partial.exists() {
         std::fs::remove_dir_all(&partial)
@@ -624,10 +667,14 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&partial)
         .with_context(|| format!("cannot create {}", partial.display()))?;
-    let mut stats = vec!["frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,ms_upload,ms_gradient,ms_slices,ms_readback".to_string()];
+    let stages = pictures.stages();
+    let mut stats = vec![format!(
+        "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
+        stages.map(|s| format!("ms_{s}")).join(",")
+    )];
     let substeps = sim.substeps_per_frame(args.frame_time) as u64;
     let bar = indicatif::ProgressBar::new(args.frames as u64);
-    let mut totals = springbead::render::FrameTimes::default();
+    let mut totals = [0.0f64; 4];
     for f in 0..args.frames {
         let t = std::time::Instant::now();
         if f > 0 {
@@ -637,34 +684,56 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
             }
         }
         let ms_sim = t.elapsed().as_secs_f64() * 1e3;
-        // When the GPU simulates, its positions go to the picture without leaving the GPU.
-        let (img, mut times) = match (&solver, &gpu_volume) {
-            (Some(s), Some(v)) => {
+        let (img, mut times) = match (&mut pictures, &solver, &gpu_volume) {
+            // When the GPU simulates, its positions go to the slices without leaving the GPU.
+            (Pictures::Slices(capture), Some(s), Some(v)) => {
                 let clock = s.download_clock()?;
                 sim.time_s = s.time_s;
                 sim.springs_cut = clock.springs_cut as u64 / 2;
-                capture.frame_gpu(&ctx, s, v, built.spacing_m)?
+                let (img, t) = capture.frame_gpu(&ctx, s, v, built.spacing_m)?;
+                (
+                    img,
+                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
+                )
             }
-            _ => capture.frame(&ctx, &sim, built.spacing_m)?,
+            (Pictures::Slices(capture), _, _) => {
+                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
+                (
+                    img,
+                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
+                )
+            }
+            // The surface is extracted on the CPU: the GPU's positions come down first.
+            (Pictures::Meshes(capture), s, _) => {
+                if let Some(s) = s {
+                    s.download_into(&mut sim)?;
+                }
+                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
+                (
+                    img,
+                    [
+                        t.surface_ms,
+                        t.upload_ms + t.shadow_ms,
+                        t.draw_ms,
+                        t.readback_ms,
+                    ],
+                )
+            }
         };
         let t = std::time::Instant::now();
         save_png(&img, &partial.join(format!("frame_{f:05}.png")))?;
-        times.readback_ms += t.elapsed().as_secs_f64() * 1e3;
-        let ms_render = times.upload_ms + times.gradient_ms + times.slices_ms + times.readback_ms;
+        times[3] += t.elapsed().as_secs_f64() * 1e3;
+        let ms_render: f64 = times.iter().sum();
         stats.push(format!(
-            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{:.3},{:.3},{:.3},{:.3}",
+            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{}",
             sim.time_s,
             sim.beads(),
             sim.springs_cut,
-            times.upload_ms,
-            times.gradient_ms,
-            times.slices_ms,
-            times.readback_ms
+            times.map(|t| format!("{t:.3}")).join(",")
         ));
-        totals.upload_ms += times.upload_ms;
-        totals.gradient_ms += times.gradient_ms;
-        totals.slices_ms += times.slices_ms;
-        totals.readback_ms += times.readback_ms;
+        for (total, t) in totals.iter_mut().zip(times) {
+            *total += t;
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -676,14 +745,135 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     std::fs::rename(&partial, &args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let n = args.frames.max(1) as f64;
+    let per_stage: Vec<String> = stages
+        .iter()
+        .zip(totals)
+        .map(|(s, t)| format!("{s} {:.1} ms", t / n))
+        .collect();
     log::info!(
-        "wrote {} frames to {}: per frame upload {:.1} ms, gradient {:.1} ms, slices {:.1} ms, readback {:.1} ms",
+        "wrote {} frames to {}: per frame {}",
         args.frames,
         args.out.display(),
-        totals.upload_ms / n,
-        totals.gradient_ms / n,
-        totals.slices_ms / n,
-        totals.readback_ms / n
+        per_stage.join(", ")
+    );
+    Ok(())
+}
+
+/// What `render` draws with.
+enum Pictures {
+    Slices(springbead::render::Capture),
+    Meshes(springbead::render::mesh::MeshCapture),
+}
+
+impl Pictures {
+    /// The four timed stages of a frame, as stats.csv names them.
+    fn stages(&self) -> [&'static str; 4] {
+        match self {
+            Pictures::Slices(_) => ["upload", "gradient", "slices", "readback"],
+            // "surface": field and marching cubes; "shadow": the upload and the shadow map.
+            Pictures::Meshes(_) => ["surface", "shadow", "draw", "readback"],
+        }
+    }
+}
+
+/// Most frames one `export --frames` may write.
+const MAX_EXPORT_FRAME: u32 = 1_000_000;
+
+/// `--frames A..B` → (A, B), with 0 ≤ A ≤ B ≤ [`MAX_EXPORT_FRAME`].
+fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
+    let range = text.split_once("..").and_then(|(a, b)| {
+        let a: u32 = a.trim().parse().ok()?;
+        let b: u32 = b.trim().parse().ok()?;
+        (a <= b && b <= MAX_EXPORT_FRAME).then_some((a, b))
+    });
+    range.ok_or_else(|| {
+        anyhow::anyhow!(
+            "--frames {text}: expected A..B with 0 <= A <= B <= {MAX_EXPORT_FRAME} (frames A to B inclusive)"
+        )
+    })
+}
+
+/// `springbead export`: each frame's iso-surface, one mesh file per material.
+fn export(args: &ExportArgs) -> anyhow::Result<()> {
+    use springbead::surface::{self, FieldSettings, MeshFormat};
+    if !(args.frame_time.is_finite() && args.frame_time > 0.0 && args.frame_time <= 10.0) {
+        bail!(
+            "--frame-time {}: out of range (allowed: above 0 to 10 s)",
+            args.frame_time
+        );
+    }
+    let frames = args.frames.as_deref().map(parse_frames).transpose()?;
+    let format = match args.format {
+        ExportFormat::Obj => MeshFormat::Obj,
+        ExportFormat::Ply => MeshFormat::Ply,
+    };
+    let scene = load_scene(&args.body)?;
+    let built = body::build(&scene)?;
+    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    // What to write: (file stem, steps to simulate before it). A replay source (the
+    // planned `--replay FILE`) would give positions per frame here instead of sim.run.
+    let substeps = sim.substeps_per_frame(args.frame_time) as u64;
+    let schedule: Vec<(String, u64)> = match (args.steps, frames) {
+        (Some(n), _) => vec![(format!("step_{n:07}"), n)],
+        (None, Some((a, b))) => (a..=b)
+            .map(|f| {
+                let before = if f == a {
+                    a as u64 * substeps
+                } else {
+                    substeps
+                };
+                (format!("frame_{f:05}"), before)
+            })
+            .collect(),
+        (None, None) => vec![("frame_00000".to_string(), 0)],
+    };
+    let settings = FieldSettings::default();
+    let bar = indicatif::ProgressBar::new(schedule.len() as u64);
+    let (mut field_ms, mut extract_ms, mut write_ms) = (0.0, 0.0, 0.0);
+    for (stem, steps) in &schedule {
+        sim.run(*steps);
+        let made = surface::surfaces(
+            &sim.state.pos,
+            &sim.material,
+            scene.materials.len(),
+            built.spacing_m,
+            &settings,
+        );
+        let t = std::time::Instant::now();
+        let mut triangles = Vec::new();
+        for s in &made {
+            let name = &scene.materials[s.material as usize].name;
+            let path = args
+                .out
+                .join(format!("{stem}_{name}.{}", format.extension()));
+            surface::write_mesh(&s.mesh, &path, format)?;
+            triangles.push(format!("{name} {}", s.mesh.triangles.len()));
+        }
+        let write = t.elapsed().as_secs_f64() * 1e3;
+        let field: f64 = made.iter().map(|s| s.field_ms).sum();
+        let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        log::debug!(
+            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {write:.1} ms ({} triangles)",
+            triangles.join(", ")
+        );
+        field_ms += field;
+        extract_ms += extract;
+        write_ms += write;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = schedule.len().max(1) as f64;
+    log::info!(
+        "wrote {} frames of {} beads to {}: per frame field {:.1} ms, extraction {:.1} ms, write {:.1} ms ({} threads)",
+        schedule.len(),
+        sim.beads(),
+        args.out.display(),
+        field_ms / n,
+        extract_ms / n,
+        write_ms / n,
+        rayon::current_num_threads()
     );
     Ok(())
 }
