@@ -12,3 +12,4 @@ pub mod scene;
 pub mod session;
 pub mod sim;
 pub mod surface;
+pub mod viewer;

@@ -43,6 +43,9 @@ enum Command {
     /// Render frames headless: PNGs of the slice renderer (or, with --offline, of the
     /// iso-surface meshes with shadows) and stats.csv.
     Render(RenderArgs),
+    /// The interactive viewer: a window with the body, a sphere to push with the mouse and
+    /// a panel of every parameter.
+    View(ViewArgs),
     /// Play a replay file headless: frames, stats.csv, summary.json and the final state.
     Replay(ReplayArgs),
     /// Write each frame's iso-surface, one mesh file per material (OBJ or PLY).
@@ -186,6 +189,36 @@ struct ExportArgs {
 }
 
 #[derive(Args)]
+struct ViewArgs {
+    /// A built-in scene name or a scene file (.toml).
+    #[arg(long, default_value = "bunny")]
+    scene: String,
+    #[arg(long)]
+    beads: Option<u32>,
+    /// Connections per bead, for every material.
+    #[arg(long)]
+    connections: Option<u32>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Where the model runs: `auto` is the window's GPU unless it is a software one.
+    #[arg(long, value_enum, default_value_t = springbead::session::Backend::Auto)]
+    backend: springbead::session::Backend,
+    /// Play this replay file in the window.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Draw this many frames, then exit 0.
+    #[arg(long)]
+    exit_after_frames: Option<u64>,
+    /// With --exit-after-frames: save the last frame of the window here (PNG).
+    #[arg(long, requires = "exit_after_frames")]
+    screenshot: Option<PathBuf>,
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+}
+
+#[derive(Args)]
 struct ReplayArgs {
     /// The replay file (.toml; see README, "Replays").
     file: PathBuf,
@@ -320,6 +353,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Render(args)) => render(&args),
         Some(Command::Replay(args)) => replay(&args),
+        Some(Command::View(args)) => view(&args),
         Some(Command::Export(args)) => export(&args),
         Some(Command::Sim(args)) => {
             let summary = simulate(&args)?;
@@ -538,10 +572,25 @@ fn demo() -> anyhow::Result<()> {
         std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
     let out = PathBuf::from("springbead-demo");
     if display {
-        log::info!(
-            "this version of springbead has no window yet: rendering the bunny demo headless into {}/",
-            out.display()
-        );
+        let args = ViewArgs {
+            scene: "bunny".into(),
+            beads: None,
+            connections: None,
+            seed: None,
+            backend: springbead::session::Backend::Auto,
+            replay: None,
+            exit_after_frames: None,
+            screenshot: None,
+            width: 1280,
+            height: 720,
+        };
+        match view(&args) {
+            Ok(()) => return Ok(()),
+            Err(e) => log::warn!(
+                "{e:#}: rendering the bunny demo headless into {}/ instead",
+                out.display()
+            ),
+        }
     } else {
         log::info!(
             "no display: rendering the bunny demo headless into {}/",
@@ -876,6 +925,43 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         rayon::current_num_threads()
     );
     Ok(())
+}
+
+/// `springbead view`: the window.
+fn view(args: &ViewArgs) -> anyhow::Result<()> {
+    use springbead::session::{Replay, Setup};
+    for (name, v, lo, hi) in [
+        ("--width", args.width, 64, 8192),
+        ("--height", args.height, 64, 8192),
+    ] {
+        if !(lo..=hi).contains(&v) {
+            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
+        }
+    }
+    if args.exit_after_frames == Some(0) {
+        bail!("--exit-after-frames 0: out of range (allowed: 1 or more)");
+    }
+    let setup = Setup {
+        backend: args.backend,
+        seed: args.seed,
+        beads: args.beads,
+        connections: args.connections,
+        ..Setup::for_scene(&args.scene)
+    };
+    // Check the scene before a window opens.
+    setup.load_scene(None)?;
+    let replay = match &args.replay {
+        Some(f) => Some(Replay::from_file(f)?),
+        None => None,
+    };
+    springbead::viewer::app::run(springbead::viewer::app::ViewOptions {
+        setup,
+        base: None,
+        replay,
+        exit_after_frames: args.exit_after_frames.unwrap_or(0),
+        screenshot: args.screenshot.clone(),
+        size: (args.width, args.height),
+    })
 }
 
 /// `springbead replay`: a replay file played headless.

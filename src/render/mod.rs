@@ -22,6 +22,8 @@ use crate::sim::gpu::{GpuContext, GpuError};
 
 /// Colour format of every render target.
 pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// [`FORMAT`] without the sRGB encoding (a view format of every target).
+pub const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 pub(crate) const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// Render settings a user tunes.
@@ -227,6 +229,11 @@ pub const SHADERS: &[(&str, &str, bool)] = &[
     (
         "solids",
         include_str!("../../shaders/render/solids.wgsl"),
+        false,
+    ),
+    (
+        "blit",
+        include_str!("../../shaders/render/blit.wgsl"),
         false,
     ),
     (
@@ -804,6 +811,9 @@ pub struct Offscreen {
     pub height: u32,
     texture: wgpu::Texture,
     pub view: wgpu::TextureView,
+    /// The same pixels seen as plain (non-sRGB) RGBA8: egui paints through it, and the
+    /// viewer copies the frame to a non-sRGB window through it.
+    pub linear_view: wgpu::TextureView,
 }
 
 impl Offscreen {
@@ -819,15 +829,22 @@ impl Offscreen {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[LINEAR_FORMAT],
         });
         let view = texture.create_view(&Default::default());
+        let linear_view = texture.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(LINEAR_FORMAT),
+            ..Default::default()
+        });
         Self {
             width,
             height,
             texture,
             view,
+            linear_view,
         }
     }
 

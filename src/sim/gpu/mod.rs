@@ -116,6 +116,11 @@ impl GpuContext {
             &instance, None,
         ))
         .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        Self::open(&adapter)
+    }
+
+    /// Opens a device on `adapter` (the viewer picks one that can draw to its window).
+    pub fn open(adapter: &wgpu::Adapter) -> Result<Self, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
