@@ -169,8 +169,24 @@ enum ExportFormat {
 
 #[derive(Args)]
 struct ExportArgs {
-    #[command(flatten)]
-    body: BodyArgs,
+    /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
+    #[arg(long, conflicts_with_all = ["mesh", "replay"], required_unless_present_any = ["mesh", "replay"])]
+    scene: Option<String>,
+    /// A closed OBJ mesh to fill with beads (with the bunny scene's materials and solver).
+    #[arg(long, conflicts_with = "replay")]
+    mesh: Option<PathBuf>,
+    /// A replay file: its frames (with its own frame time) are exported.
+    #[arg(long, conflicts_with = "steps")]
+    replay: Option<PathBuf>,
+    /// Beads to fill the bodies with.
+    #[arg(long)]
+    beads: Option<u32>,
+    /// Connections per bead, for every material.
+    #[arg(long)]
+    connections: Option<u32>,
+    /// Seed of the builder's random choices.
+    #[arg(long)]
+    seed: Option<u64>,
     /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
     #[arg(long, conflicts_with = "frames")]
     steps: Option<u64>,
@@ -829,6 +845,70 @@ impl Pictures {
 const MAX_EXPORT_FRAME: u32 = 1_000_000;
 
 /// `--frames A..B` → (A, B), with 0 ≤ A ≤ B ≤ [`MAX_EXPORT_FRAME`].
+/// `export --replay`: the replay's frames A..B (default: all), frame f being the state after
+/// f frames of the replay (0: as built).
+fn export_replay(
+    args: &ExportArgs,
+    file: &std::path::Path,
+    frames: Option<(u32, u32)>,
+    format: springbead::surface::MeshFormat,
+) -> anyhow::Result<()> {
+    use springbead::session::{Replay, Session};
+    use springbead::surface::{self, FieldSettings};
+    let mut replay = Replay::from_file(file)?;
+    replay.setup.backend = springbead::session::Backend::Cpu;
+    if let Some(n) = args.beads {
+        replay.setup.beads = Some(n);
+    }
+    if let Some(k) = args.connections {
+        replay.setup.connections = Some(k);
+    }
+    if let Some(s) = args.seed {
+        replay.setup.seed = Some(s);
+    }
+    let (a, b) = frames.unwrap_or((0, replay.frames.min(u32::MAX as u64) as u32));
+    if b as u64 > replay.frames {
+        bail!(
+            "--frames {a}..{b}: out of range (allowed: 0 to {}, the replay's frames)",
+            replay.frames
+        );
+    }
+    let mut session =
+        Session::for_replay(&replay, None).with_context(|| file.display().to_string())?;
+    let settings = FieldSettings::default();
+    let bar = indicatif::ProgressBar::new((b - a + 1) as u64);
+    for f in 0..=b {
+        if f > 0 {
+            session.step_frame()?;
+        }
+        if f < a {
+            continue;
+        }
+        let made = surface::surfaces(
+            &session.sim.state.pos,
+            &session.sim.material,
+            session.scene.materials.len(),
+            session.body.spacing_m,
+            &settings,
+        );
+        for m in &made {
+            let name = &session.scene.materials[m.material as usize].name;
+            let path = args
+                .out
+                .join(format!("frame_{f:05}_{name}.{}", format.extension()));
+            surface::write_mesh(&m.mesh, &path, format)?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    log::info!(
+        "wrote frames {a} to {b} of {} to {}",
+        file.display(),
+        args.out.display()
+    );
+    Ok(())
+}
+
 fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
     let range = text.split_once("..").and_then(|(a, b)| {
         let a: u32 = a.trim().parse().ok()?;
@@ -856,13 +936,22 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         ExportFormat::Obj => MeshFormat::Obj,
         ExportFormat::Ply => MeshFormat::Ply,
     };
-    let scene = load_scene(&args.body)?;
-    let built = body::build(&scene)?;
-    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    // What to write: (file stem, steps to simulate before it). A replay source (the
-    // planned `--replay FILE`) would give positions per frame here instead of sim.run.
+    if let Some(file) = &args.replay {
+        return export_replay(args, file, frames, format);
+    }
+    let body_args = BodyArgs {
+        scene: args.scene.clone(),
+        mesh: args.mesh.clone(),
+        beads: args.beads,
+        connections: args.connections,
+        seed: args.seed,
+    };
+    let scene = load_scene(&body_args)?;
+    let built = body::build(&scene)?;
+    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
+    // What to write: (file stem, steps to simulate before it).
     let substeps = sim.substeps_per_frame(args.frame_time) as u64;
     let schedule: Vec<(String, u64)> = match (args.steps, frames) {
         (Some(n), _) => vec![(format!("step_{n:07}"), n)],

@@ -366,3 +366,42 @@ fn bad_replay_files_name_file_line_and_field() {
         assert!(err.contains(field), "{name}: names `{field}`: {err}");
     }
 }
+
+#[test]
+fn export_writes_the_surfaces_of_a_replays_frames() {
+    let dir = temp_dir("export");
+    let file = dir.join("short.toml");
+    std::fs::write(&file, SHORT).expect("write");
+    let out = dir.join("meshes");
+    let (code, _, err) = springbead(&[
+        "export",
+        "--replay",
+        file.to_str().expect("path"),
+        "--frames",
+        "2..3",
+        "--format",
+        "obj",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for f in [2, 3] {
+        let path = out.join(format!("frame_{f:05}_rubber.obj"));
+        let (models, _) = tobj::load_obj(&path, &tobj::LoadOptions::default()).expect("OBJ loads");
+        assert!(models[0].mesh.indices.len() > 300, "{}", path.display());
+    }
+    assert!(!out.join("frame_00001_rubber.obj").exists());
+    let (code, _, err) = springbead(&[
+        "export",
+        "--replay",
+        file.to_str().expect("path"),
+        "--frames",
+        "2..30",
+        "--format",
+        "obj",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--frames") && err.contains("0 to 12"), "{err}");
+}

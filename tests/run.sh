@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Runs springbead's tests, first installing what they need when it is missing:
-# lavapipe (a software Vulkan GPU) and Xvfb, for the GPU, renderer and window tests.
+# lavapipe (a software Vulkan GPU) and Xvfb, for the GPU, renderer and window tests, and
+# the X11 libraries winit loads at run time (keyboard, cursor, input, screens).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 xvfb)
+packages=(mesa-vulkan-drivers libvulkan1 xvfb libxkbcommon-x11-0 libx11-xcb1 libxcursor1 libxi6 libxrandr2)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

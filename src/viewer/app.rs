@@ -44,9 +44,25 @@ pub fn run(opts: ViewOptions) -> anyhow::Result<()> {
         gfx: None,
         error: None,
     };
+    let start = Instant::now();
     event_loop
         .run_app(&mut app)
         .context("the window's event loop failed")?;
+    if let Some(g) = &app.gfx {
+        let frames = g.viewer.frames_drawn();
+        let secs = start.elapsed().as_secs_f64();
+        let s = &g.viewer.stats;
+        log::info!(
+            "drew {frames} frames in {secs:.1} s ({:.1} fps over the run, {:.1} fps over the last second; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms)",
+            frames as f64 / secs.max(1e-9),
+            s.fps,
+            s.ms_sim,
+            s.ms_upload,
+            s.ms_gradient,
+            s.ms_slices,
+            s.ms_ui
+        );
+    }
     match app.error {
         Some(e) => Err(e),
         None => Ok(()),

@@ -139,8 +139,9 @@ fn scene(ui: &mut Ui, v: &mut Viewer) {
             }
         });
     ui.horizontal(|ui| {
-        ui.label("file");
-        ui.text_edit_singleline(&mut v.edit.open_path);
+        let label = ui.label("file");
+        ui.text_edit_singleline(&mut v.edit.open_path)
+            .labelled_by(label.id);
     });
     ui.add(
         egui::Slider::new(&mut v.edit.beads, 500..=200_000)
@@ -382,8 +383,9 @@ fn render(ui: &mut Ui, v: &mut Viewer) {
 
 fn record(ui: &mut Ui, v: &mut Viewer) {
     ui.horizontal(|ui| {
-        ui.label("take");
-        ui.text_edit_singleline(&mut v.edit.record_path);
+        let label = ui.label("take");
+        ui.text_edit_singleline(&mut v.edit.record_path)
+            .labelled_by(label.id);
     });
     if v.session.recording.is_some() {
         let n = v.session.recording.as_ref().map_or(0, Vec::len);
@@ -404,8 +406,9 @@ fn record(ui: &mut Ui, v: &mut Viewer) {
         v.requests.push(Request::StartRecording);
     }
     ui.horizontal(|ui| {
-        ui.label("replay");
-        ui.text_edit_singleline(&mut v.edit.replay_path);
+        let label = ui.label("replay");
+        ui.text_edit_singleline(&mut v.edit.replay_path)
+            .labelled_by(label.id);
     });
     if ui.button("Play replay").clicked() {
         v.requests

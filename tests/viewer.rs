@@ -1,0 +1,299 @@
+//! The viewer without a person: the panel through egui_kittest, the mouse through winit
+//! events fed to the controls, and (under Xvfb) the real window's screenshot.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use glam::Vec3A;
+use springbead::session::{MAX_SPHERE_SPEED, Session, Setup};
+use springbead::viewer::{Action, Viewer, panel::panel};
+use winit::event::{DeviceId, ElementState, MouseButton, WindowEvent};
+use winit::keyboard::Key;
+
+fn viewer(beads: u32) -> Viewer {
+    let setup = Setup {
+        beads: Some(beads),
+        ..Setup::for_scene("bunny")
+    };
+    let mut v = Viewer::new(Session::new(&setup, None, None).expect("session"));
+    // Whole frames per tick, so the tests count frames, not wall-clock time.
+    v.budget_ms = 60_000.0;
+    v
+}
+
+fn harness(v: Viewer) -> Harness<'static, Viewer> {
+    Harness::builder()
+        .with_size([420.0, 1600.0])
+        .build_ui_state(|ui, v: &mut Viewer| panel(ui, v), v)
+}
+
+fn tick(h: &mut Harness<'_, Viewer>, n: usize) {
+    for _ in 0..n {
+        h.state_mut().tick().expect("tick");
+        h.run();
+    }
+}
+
+#[test]
+fn the_pause_button_stops_the_steps() {
+    let mut h = harness(viewer(1500));
+    tick(&mut h, 2);
+    let before = h.state().session.sim.steps;
+    assert!(before > 0, "the viewer steps when not paused");
+    h.get_by_label("Pause").click();
+    h.run();
+    assert!(h.state().held);
+    tick(&mut h, 3);
+    assert_eq!(
+        h.state().session.sim.steps,
+        before,
+        "paused, yet it stepped"
+    );
+    h.get_by_label("Resume").click();
+    h.run();
+    tick(&mut h, 1);
+    assert!(h.state().session.sim.steps > before);
+}
+
+#[test]
+fn the_strain_threshold_slider_reaches_the_solver() {
+    let mut h = harness(viewer(1500));
+    tick(&mut h, 1);
+    let old = h.state().session.sim.params.materials[0].strain_threshold;
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "strain threshold")
+        .set_value_accesskit(0.123);
+    h.run();
+    tick(&mut h, 1);
+    let now = h.state().session.sim.params.materials[0].strain_threshold;
+    assert!(
+        (now - 0.123).abs() < 1e-6,
+        "the solver's strain threshold is {now} (was {old}), not the slider's 0.123"
+    );
+}
+
+#[test]
+fn the_reset_button_restores_the_initial_state() {
+    let mut fresh = viewer(1500);
+    fresh.tick().expect("tick");
+    let mut h = harness(viewer(1500));
+    tick(&mut h, 4);
+    assert_ne!(h.state().session.state_bytes(), fresh.session.state_bytes());
+    h.get_by_label("Reset").click();
+    h.run();
+    tick(&mut h, 1);
+    // Reset, then one frame: the same state as one frame of a fresh start.
+    let s = &h.state().session.sim;
+    assert_eq!(s.steps, fresh.session.sim.steps);
+    assert_eq!(
+        h.state().session.state_bytes(),
+        fresh.session.state_bytes(),
+        "the reset did not restore the initial state"
+    );
+}
+
+fn device() -> DeviceId {
+    DeviceId::dummy()
+}
+
+#[test]
+fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
+    let mut v = viewer(3000);
+    v.session.start_recording().expect("recording");
+    let size = (960u32, 540u32);
+    let sphere0 = v.sphere().expect("the bunny scene has a sphere");
+    let body: Vec3A = v.session.sim.centroid().map(|c| c as f32).into();
+    let cam = v.session.camera;
+    let from = cam
+        .project(sphere0.into(), size.0, size.1)
+        .expect("the sphere is in view");
+    let to = cam
+        .project(body.into(), size.0, size.1)
+        .expect("the body is in view");
+    let feed = |v: &mut Viewer, e: WindowEvent| {
+        let mut camera = v.session.camera;
+        let sphere = v.sphere();
+        if let Some(t) = v.controls.window_event(&e, size, &mut camera, sphere) {
+            v.steer(t);
+        }
+        v.session.camera = camera;
+    };
+    let at = |x: f32, y: f32| WindowEvent::CursorMoved {
+        device_id: device(),
+        position: winit::dpi::PhysicalPosition::new(x as f64, y as f64),
+    };
+    feed(&mut v, at(from.0, from.1));
+    feed(
+        &mut v,
+        WindowEvent::MouseInput {
+            device_id: device(),
+            state: ElementState::Pressed,
+            button: MouseButton::Left,
+        },
+    );
+    let frame_s = v.session.steps_per_frame() as f32 * v.session.sim.params.dt_s;
+    let mut last = sphere0;
+    for k in 1..=30 {
+        let t = k as f32 / 30.0;
+        feed(
+            &mut v,
+            at(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t),
+        );
+        v.tick().expect("tick");
+        let now = v.sphere().expect("sphere");
+        assert!(
+            now.distance(last) <= MAX_SPHERE_SPEED * frame_s * 1.001,
+            "the sphere jumped {} m in one frame",
+            now.distance(last)
+        );
+        last = now;
+    }
+    // Let it catch up with the cursor.
+    v.tick().expect("tick");
+    let moved = v.sphere().expect("sphere").distance(sphere0);
+    assert!(moved > 0.3, "the drag moved the sphere only {moved} m");
+    assert!(
+        v.sphere().expect("sphere").distance(body) < sphere0.distance(body) - 0.3,
+        "the sphere did not go towards the body"
+    );
+    feed(
+        &mut v,
+        WindowEvent::MouseInput {
+            device_id: device(),
+            state: ElementState::Released,
+            button: MouseButton::Left,
+        },
+    );
+    let cut_before = v.session.sim.springs_cut;
+    let a = v.controls.key(&Key::Character("c".into()));
+    assert_eq!(a, Some(Action::CutUnderSphere));
+    v.act(a.expect("c cuts"));
+    v.tick().expect("tick");
+    assert!(
+        v.session.sim.springs_cut > cut_before + 50,
+        "the C key cut {} springs",
+        v.session.sim.springs_cut - cut_before
+    );
+    // What was recorded from these events replays the same simulation.
+    let take = v.session.recorded().expect("a take");
+    let text = take.to_toml().expect("toml");
+    let back = springbead::session::Replay::from_toml(&text, "take.toml", None).expect("parses");
+    let mut replayed = Session::for_replay(&back, None).expect("session");
+    for _ in 0..v.session.frame {
+        replayed.step_frame().expect("frame");
+    }
+    assert_eq!(
+        replayed.state_bytes(),
+        v.session.state_bytes(),
+        "the take replays differently"
+    );
+    // Right-drag orbits the camera.
+    let yaw = v.session.camera.yaw_deg;
+    feed(
+        &mut v,
+        WindowEvent::MouseInput {
+            device_id: device(),
+            state: ElementState::Pressed,
+            button: MouseButton::Right,
+        },
+    );
+    feed(&mut v, at(to.0 + 100.0, to.1));
+    assert!((v.session.camera.yaw_deg - yaw).abs() > 10.0);
+}
+
+/// Starts Xvfb on a free display; None (skipped loudly) where there is none, except in CI.
+fn xvfb() -> Option<(std::process::Child, String)> {
+    let n = 90 + std::process::id() % 400;
+    let child = Command::new("Xvfb")
+        .args([
+            format!(":{n}"),
+            "-screen".into(),
+            "0".into(),
+            "1280x800x24".into(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn();
+    let Ok(child) = child else {
+        assert!(std::env::var_os("CI").is_none(), "CI must have Xvfb");
+        eprintln!("\n*** SKIPPED: no Xvfb; the window is NOT tested on this machine ***\n");
+        return None;
+    };
+    let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
+    for _ in 0..100 {
+        if socket.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Some((child, format!(":{n}")))
+}
+
+#[test]
+fn the_window_under_xvfb_shows_the_panel_and_the_body() {
+    let Some((mut x, display)) = xvfb() else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("springbead-view-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let shot = dir.join("shot.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_springbead"))
+        .args([
+            "view",
+            "--scene",
+            "bunny",
+            "--beads",
+            "4000",
+            "--exit-after-frames",
+            "6",
+            "--screenshot",
+            shot.to_str().expect("path"),
+            "--width",
+            "800",
+            "--height",
+            "450",
+        ])
+        .env("DISPLAY", &display)
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("springbead runs");
+    let _ = x.kill();
+    let _ = x.wait();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "view failed: {err}");
+    eprintln!("{err}");
+    let img = image::open(&shot)
+        .expect("the screenshot is a PNG")
+        .to_rgba8();
+    assert_eq!(img.dimensions(), (800, 450));
+    // The panel: the right side is egui's dark grey with light text on it.
+    let (w, h) = img.dimensions();
+    let region = |x0: u32, x1: u32, f: &dyn Fn(&image::Rgba<u8>) -> bool| {
+        let mut n = 0u32;
+        for y in 0..h {
+            for x in x0..x1 {
+                n += u32::from(f(img.get_pixel(x, y)));
+            }
+        }
+        n as f32 / ((x1 - x0) * h) as f32
+    };
+    let grey = |p: &image::Rgba<u8>| {
+        p[0].abs_diff(p[1]) < 6 && p[1].abs_diff(p[2]) < 6 && p[0] > 15 && p[0] < 60
+    };
+    let text = |p: &image::Rgba<u8>| p[0] > 140 && p[1] > 140 && p[2] > 140;
+    let panel_grey = region(w - 200, w, &grey);
+    let panel_text = region(w - 200, w, &text);
+    assert!(
+        panel_grey > 0.4,
+        "no panel: {panel_grey} of the right side is panel grey"
+    );
+    assert!(panel_text > 0.005, "no text on the panel: {panel_text}");
+    // The body: the bunny's warm colour in the picture left of the panel.
+    let warm = |p: &image::Rgba<u8>| p[0] as i32 > p[2] as i32 + 40 && p[0] > 120;
+    let body = region(0, w - 300, &warm);
+    assert!(
+        body > 0.02,
+        "no body: {body} of the picture is the bunny's colour"
+    );
+}
