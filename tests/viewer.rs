@@ -26,7 +26,12 @@ fn viewer(beads: u32) -> Viewer {
 fn harness(v: Viewer) -> Harness<'static, Viewer> {
     Harness::builder()
         .with_size([420.0, 1600.0])
-        .build_ui_state(|ui, v: &mut Viewer| panel(ui, v), v)
+        .build_ui_state(
+            |ui, v: &mut Viewer| {
+                panel(ui, v);
+            },
+            v,
+        )
 }
 
 fn tick(h: &mut Harness<'_, Viewer>, n: usize) {
@@ -258,11 +263,31 @@ fn the_window_under_xvfb_shows_the_panel_and_the_body() {
         .env_remove("WAYLAND_DISPLAY")
         .output()
         .expect("springbead runs");
+    // A replay plays in the window too.
+    let demo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demos/egg_drop.toml");
+    let replayed = Command::new(env!("CARGO_BIN_EXE_springbead"))
+        .args([
+            "view",
+            "--replay",
+            demo.to_str().expect("path"),
+            "--exit-after-frames",
+            "3",
+        ])
+        .args(["--width", "320", "--height", "240"])
+        .env("DISPLAY", &display)
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("springbead runs");
     let _ = x.kill();
     let _ = x.wait();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "view failed: {err}");
     eprintln!("{err}");
+    assert!(
+        replayed.status.success(),
+        "view --replay failed: {}",
+        String::from_utf8_lossy(&replayed.stderr)
+    );
     let img = image::open(&shot)
         .expect("the screenshot is a PNG")
         .to_rgba8();

@@ -44,6 +44,10 @@ pub struct RenderSettings {
     pub specular: f32,
     /// Background colour (linear RGB).
     pub background: Vec3,
+    /// Horizontal shift of the picture in clip space (-1 moves the centre half a frame
+    /// left): the viewer centres the body in the part of the window its panel leaves free.
+    /// Default 0.
+    pub view_shift: f32,
 }
 
 impl Default for RenderSettings {
@@ -56,6 +60,7 @@ impl Default for RenderSettings {
             colors: [Vec3::new(0.85, 0.62, 0.45), Vec3::new(0.95, 0.6, 0.1)],
             specular: 0.35,
             background: Vec3::new(0.06, 0.07, 0.09),
+            view_shift: 0.0,
         }
     }
 }
@@ -644,7 +649,8 @@ impl VolumeRenderer {
         let (box_min, box_max, solid_level) = self.volume_box;
         let center = (box_min + box_max) * 0.5;
         let aspect = self.width as f32 / self.height.max(1) as f32;
-        let view_proj: Mat4 = camera.view_proj(aspect);
+        let view_proj: Mat4 = Mat4::from_translation(Vec3::new(settings.view_shift, 0.0, 0.0))
+            * camera.view_proj(aspect);
         let eye = camera.eye();
         let dir = (center - eye).normalize_or_zero();
         let axis = (0..3)

@@ -372,11 +372,15 @@ impl Gfx {
     fn draw_panel(&mut self) {
         let raw = self.egui_state.take_egui_input(&self.window);
         let viewer = &mut self.viewer;
+        let mut panel_points = 0.0;
         let out = self.egui_ctx.run_ui(raw, |ui| {
             if viewer.show_panel {
-                super::panel::panel(ui, viewer);
+                panel_points = super::panel::panel(ui, viewer);
             }
         });
+        // Centre the body in what the panel leaves free (from the next frame on).
+        let panel_px = panel_points * out.pixels_per_point;
+        viewer.settings.view_shift = -panel_px / self.frame.width.max(1) as f32;
         self.egui_state
             .handle_platform_output(&self.window, out.platform_output);
         let prims = self.egui_ctx.tessellate(out.shapes, out.pixels_per_point);

@@ -62,13 +62,16 @@ fn param_slider(
     }
 }
 
-/// The whole panel, on the right of `ui`.
-pub fn panel(ui: &mut Ui, v: &mut Viewer) {
+/// The whole panel, on the right of `ui`; returns its width in points.
+pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
     egui::Panel::right("springbead-panel")
         .default_size(300.0)
         .show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| contents(ui, v));
-        });
+        })
+        .response
+        .rect
+        .width()
 }
 
 fn contents(ui: &mut Ui, v: &mut Viewer) {
