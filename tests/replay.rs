@@ -338,7 +338,7 @@ fn bad_replay_files_name_file_line_and_field() {
         (
             "missing.toml",
             "scene = \"bunny\"\n[[event]]\nframe = 1\nmelt = 1.0\n",
-            "",
+            "line 1",
             "frames",
         ),
         (

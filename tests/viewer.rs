@@ -322,3 +322,84 @@ fn the_window_under_xvfb_shows_the_panel_and_the_body() {
         "no body: {body} of the picture is the bunny's colour"
     );
 }
+
+#[test]
+fn the_record_buttons_save_a_take_that_replays_the_run() {
+    let mut h = harness(viewer(1500));
+    tick(&mut h, 2);
+    h.get_by_label("Record and replay").click();
+    h.run();
+    let dir = std::env::temp_dir().join(format!("springbead-take-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let take = dir.join("take.toml");
+    h.state_mut().edit.record_path = take.display().to_string();
+    h.get_by_label("Record").click();
+    h.run();
+    tick(&mut h, 1);
+    assert!(
+        h.state().session.recording.is_some(),
+        "Record did not start a take"
+    );
+    assert_eq!(h.state().session.frame, 1, "a take starts from frame 0");
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "pressure (N·m)")
+        .set_value_accesskit(0.004);
+    h.run();
+    tick(&mut h, 2);
+    let sphere = h.state().sphere().expect("sphere");
+    h.state_mut().steer(sphere + Vec3A::new(-0.1, -0.05, 0.0));
+    tick(&mut h, 2);
+    h.get_by_label("Stop and save").click();
+    h.run();
+    // The next tick saves first, then simulates on: keep the state the take ends with.
+    let (live_frame, live_state) = (h.state().session.frame, h.state().session.state_bytes());
+    h.state_mut().tick().expect("tick");
+    assert!(take.exists(), "no take saved: {:?}", h.state().message);
+    let replay = springbead::session::Replay::from_file(&take).expect("the take parses");
+    assert_eq!(replay.frames, live_frame);
+    assert!(replay.events.iter().any(|e| {
+        e.set
+            .as_ref()
+            .is_some_and(|s| s.pressure_n_m == Some(0.004))
+    }));
+    let mut again = Session::for_replay(&replay, None).expect("session");
+    for _ in 0..replay.frames {
+        again.step_frame().expect("frame");
+    }
+    assert_eq!(
+        again.state_bytes(),
+        live_state,
+        "the saved take replays differently"
+    );
+    assert!((again.sim.params.pressure_n_m - 0.004).abs() < 1e-9);
+}
+
+#[test]
+fn the_panel_shows_the_stability_bound_and_warns_past_it() {
+    let mut h = harness(viewer(1500));
+    tick(&mut h, 1);
+    let kind = h.state().session.sim.integrator();
+    let bound = h
+        .state()
+        .bound
+        .and_then(|b| b.critical_dt(kind))
+        .expect("explicit Euler has a bound");
+    assert!(h.query_by_label_contains("stability bound: dt <").is_some());
+    assert!(h.query_by_label_contains("past the bound").is_none());
+    let dt = (bound * 1.2) as f64;
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "dt (s)")
+        .set_value_accesskit(dt);
+    h.run();
+    h.state_mut().held = true;
+    h.state_mut().step_once = true;
+    tick(&mut h, 1);
+    let sim = &h.state().session.sim;
+    assert_eq!(
+        sim.guard.restores, 0,
+        "one frame at 1.2x the bound needed no restore"
+    );
+    assert!((sim.params.dt_s as f64 - dt).abs() < dt * 1e-6);
+    assert!(
+        h.query_by_label_contains("past the bound").is_some(),
+        "dt {dt:e} past the bound {bound:e}, and no warning"
+    );
+}

@@ -230,7 +230,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
             if p.dt_s as f64 > c {
                 ui.colored_label(
                     egui::Color32::from_rgb(255, 90, 60),
-                    format!("⚠ past the bound: {text}"),
+                    format!("past the bound! {text}"),
                 );
             } else {
                 ui.label(text);
@@ -393,7 +393,7 @@ fn record(ui: &mut Ui, v: &mut Viewer) {
     if v.session.recording.is_some() {
         let n = v.session.recording.as_ref().map_or(0, Vec::len);
         ui.label(format!(
-            "● recording: frame {}, {n} events",
+            "REC: recording, frame {}, {n} events",
             v.session.frame
         ));
         if ui.button("Stop and save").clicked() {
@@ -430,6 +430,24 @@ fn stats(ui: &mut Ui, v: &mut Viewer) {
         "frame {:.1} ms: sim {:.1}, volume {:.1}, gradient {:.1}, slices {:.1}, ui {:.1}",
         st.ms_frame, st.ms_sim, st.ms_upload, st.ms_gradient, st.ms_slices, st.ms_ui
     ));
+    if v.session.gpu().is_none() && s.steps > 0 {
+        let t = &s.times;
+        let n = s.steps as f64;
+        ui.label(format!(
+            "per step (ms): cut {:.3}, histogram {:.3}, springs {:.3}, integrate {:.3}, obstacles {:.3}",
+            t.cut_ms / n,
+            t.histogram_ms / n,
+            t.springs_ms / n,
+            t.integrate_ms / n,
+            t.obstacles_ms / n
+        ));
+    } else if v.session.gpu().is_some() {
+        ui.label(format!(
+            "GPU: {:.1} ms for the last frame's {} steps",
+            v.session.last_frame_sim_ms,
+            v.session.steps_per_frame()
+        ));
+    }
     ui.label(format!(
         "frame {} (t = {:.2} s), {} steps of {:.2e} s",
         v.session.frame, s.time_s, s.steps, s.params.dt_s
