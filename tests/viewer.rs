@@ -385,7 +385,7 @@ fn the_panel_shows_the_stability_bound_and_warns_past_it() {
         .expect("explicit Euler has a bound");
     assert!(h.query_by_label_contains("stability bound: dt <").is_some());
     assert!(h.query_by_label_contains("past the bound").is_none());
-    let dt = (bound * 1.2) as f64;
+    let dt = bound * 1.2;
     h.get_by_role_and_label(egui::accesskit::Role::Slider, "dt (s)")
         .set_value_accesskit(dt);
     h.run();
