@@ -665,15 +665,11 @@ fn demo() -> anyhow::Result<()> {
 /// `springbead render`: frames of the slice renderer, headless.
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     use springbead::render::{Capture, mesh::MeshCapture, save_png};
-    for (name, v, lo, hi) in [
+    check_ranges(&[
         ("--width", args.width, 16, 8192),
         ("--height", args.height, 16, 8192),
         ("--slices", args.slices, 1, 4096),
-    ] {
-        if !(lo..=hi).contains(&v) {
-            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
-        }
-    }
+    ])?;
     if !(args.opacity.is_finite() && (0.01..=100.0).contains(&args.opacity)) {
         bail!(
             "--opacity {}: out of range (allowed: 0.01 to 100)",
@@ -725,13 +721,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         c.settings.opacity = args.opacity;
         Pictures::Slices(c)
     };
-    let partial = args.out.with_extension("partial");
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial)
-            .with_context(|| format!("cannot clear {}", partial.display()))?;
-    }
-    std::fs::create_dir_all(&partial)
-        .with_context(|| format!("cannot create {}", partial.display()))?;
+    let partial = partial_dir(&args.out)?;
     let stages = pictures.stages();
     let mut stats = vec![format!(
         "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
@@ -803,12 +793,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     springbead::bench::write_atomic(&partial, "stats.csv", &stats)?;
-    if args.out.exists() {
-        std::fs::remove_dir_all(&args.out)
-            .with_context(|| format!("cannot replace {}", args.out.display()))?;
-    }
-    std::fs::rename(&partial, &args.out)
-        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    finish_dir(&partial, &args.out)?;
     let n = args.frames.max(1) as f64;
     let per_stage: Vec<String> = stages
         .iter()
@@ -1019,14 +1004,10 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
 /// `springbead view`: the window.
 fn view(args: &ViewArgs) -> anyhow::Result<()> {
     use springbead::session::{Replay, Setup};
-    for (name, v, lo, hi) in [
+    check_ranges(&[
         ("--width", args.width, 64, 8192),
         ("--height", args.height, 64, 8192),
-    ] {
-        if !(lo..=hi).contains(&v) {
-            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
-        }
-    }
+    ])?;
     if args.exit_after_frames == Some(0) {
         bail!("--exit-after-frames 0: out of range (allowed: 1 or more)");
     }
@@ -1057,15 +1038,11 @@ fn view(args: &ViewArgs) -> anyhow::Result<()> {
 fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     use springbead::render::{Capture, save_png};
     use springbead::session::{Replay, Session, gpu_for};
-    for (name, v, lo, hi) in [
+    check_ranges(&[
         ("--width", args.width, 16, 8192),
         ("--height", args.height, 16, 8192),
         ("--slices", args.slices, 1, 4096),
-    ] {
-        if !(lo..=hi).contains(&v) {
-            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
-        }
-    }
+    ])?;
     if args.every == 0 {
         bail!("--every 0: out of range (allowed: 1 or more)");
     }
@@ -1097,13 +1074,7 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         )?),
         None => None,
     };
-    let partial = args.out.as_ref().map(|o| o.with_extension("partial"));
-    if let Some(p) = &partial {
-        if p.exists() {
-            std::fs::remove_dir_all(p).with_context(|| format!("cannot clear {}", p.display()))?;
-        }
-        std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
-    }
+    let partial = args.out.as_deref().map(partial_dir).transpose()?;
     let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
     let bar = indicatif::ProgressBar::new(replay.frames);
     for _ in 0..replay.frames {
@@ -1155,11 +1126,7 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         let state = dir.join("state.bin");
         std::fs::write(&state, session.state_bytes())
             .with_context(|| format!("cannot write {}", state.display()))?;
-        if out.exists() {
-            std::fs::remove_dir_all(out)
-                .with_context(|| format!("cannot replace {}", out.display()))?;
-        }
-        std::fs::rename(dir, out).with_context(|| format!("cannot write {}", out.display()))?;
+        finish_dir(dir, out)?;
         log::info!(
             "played {} frames of {}: wrote {}",
             replay.frames,
@@ -1173,4 +1140,36 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
     Ok(())
+}
+
+/// Checks integer flags: (flag, value, lowest, highest).
+fn check_ranges(flags: &[(&str, u32, u32, u32)]) -> anyhow::Result<()> {
+    for &(name, v, lo, hi) in flags {
+        if !(lo..=hi).contains(&v) {
+            bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
+        }
+    }
+    Ok(())
+}
+
+/// An empty `OUT.partial` folder to write into; [`finish_dir`] renames it to OUT when
+/// everything is in it, so OUT is never half-written.
+fn partial_dir(out: &std::path::Path) -> anyhow::Result<PathBuf> {
+    let partial = out.with_extension("partial");
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial)
+            .with_context(|| format!("cannot clear {}", partial.display()))?;
+    }
+    std::fs::create_dir_all(&partial)
+        .with_context(|| format!("cannot create {}", partial.display()))?;
+    Ok(partial)
+}
+
+/// Replaces `out` with the completed `partial` folder.
+fn finish_dir(partial: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    if out.exists() {
+        std::fs::remove_dir_all(out)
+            .with_context(|| format!("cannot replace {}", out.display()))?;
+    }
+    std::fs::rename(partial, out).with_context(|| format!("cannot write {}", out.display()))
 }

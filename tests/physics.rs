@@ -290,3 +290,30 @@ fn bad_parameters_are_rejected_with_the_field_named() {
         .to_string();
     assert!(err.contains("materials[0].mass_kg"), "{err}");
 }
+
+#[test]
+fn cutting_near_a_point_cuts_both_ends_and_counts_each_spring_once() {
+    let (scene, b) = bunny(3000);
+    let mut sim =
+        Simulation::for_scene(&scene, &b, IntegratorKind::ExplicitEuler).expect("simulation");
+    let before = sim.table.alive();
+    let center = b.positions[b.positions.len() / 2];
+    let cut = sim.cut_springs_near(center, 0.15);
+    assert!(cut > 100, "cut only {cut}");
+    assert!(sim.table.is_symmetric(), "a cut spring is left in one row");
+    assert_eq!(sim.table.alive() + cut as usize, before);
+    assert_eq!(sim.springs_cut, cut);
+    // No spring with an end that near is left.
+    for i in 0..sim.beads() {
+        for slot in sim.table.row(i) {
+            let j = sim.table.partner[slot];
+            if j != NO_PARTNER {
+                assert!(b.positions[i].distance(center) > 0.15);
+                assert!(b.positions[j as usize].distance(center) > 0.15);
+            }
+        }
+    }
+    let all = sim.cut_all_springs();
+    assert_eq!(all as usize, before - cut as usize);
+    assert_eq!(sim.table.alive(), 0);
+}

@@ -398,7 +398,8 @@ impl Simulation {
             .collect();
         let mut cut = 0;
         for i in 0..n {
-            for slot in self.table.row(i).collect::<Vec<_>>() {
+            for s in 0..self.table.width {
+                let slot = self.table.slot(i, s);
                 let j = self.table.partner[slot];
                 if j != NO_PARTNER && (near[i] || near[j as usize]) {
                     self.table.partner[slot] = NO_PARTNER;
