@@ -405,3 +405,27 @@ fn export_writes_the_surfaces_of_a_replays_frames() {
     assert_eq!(code, 2);
     assert!(err.contains("--frames") && err.contains("0 to 12"), "{err}");
 }
+
+#[test]
+fn a_gpu_replay_past_the_stability_bound_is_caught_by_the_guard() {
+    if springbead::sim::gpu::GpuContext::new().is_err() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have a GPU adapter"
+        );
+        eprintln!("\n*** SKIPPED: no GPU adapter; the GPU blow-up guard is NOT tested ***\n");
+        return;
+    }
+    // Explicit Euler at 10x its bound (about 0.8 ms here): unguarded, every spring tears
+    // and the beads fly off at a kilometre per second.
+    let text = "scene = \"bunny\"\nbeads = 2000\nframes = 40\n[params]\ndt_s = 0.008\n";
+    let dir = temp_dir("blowup");
+    let file = dir.join("fast.toml");
+    std::fs::write(&file, text).expect("write");
+    let out = play(&file, &dir.join("out"), &["--backend", "gpu"]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert!(v["guard_restores"].as_u64().expect("restores") >= 1, "{v}");
+    assert!(v["dt"].as_f64().expect("dt") < 0.008, "{v}");
+    assert!(v["max_speed"].as_f64().expect("speed") < 20.0, "{v}");
+    assert!(v["finite"].as_bool().expect("finite"), "{v}");
+}

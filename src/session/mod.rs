@@ -491,6 +491,18 @@ impl Session {
         if let Some(g) = &self.gpu {
             g.download_into(&mut self.sim)
                 .context("reading the GPU's state")?;
+            // The CPU's blow-up guard, once a frame: a frame that went wrong is replaced by
+            // the last good one, dt halved, and the GPU starts again from it.
+            if self.sim.guard.enabled && self.sim.guard_check() {
+                log::warn!(
+                    "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
+                    self.frame,
+                    self.sim.steps,
+                    self.sim.params.dt_s
+                );
+                let ctx = g.context().clone();
+                self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+            }
         }
         self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
         self.last_frame_sim_ms = self.frame_sim_ms;

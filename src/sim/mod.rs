@@ -237,12 +237,22 @@ impl Simulation {
         self.time_s += p.dt_s as f64;
         self.steps += 1;
         if self.guard.enabled {
-            self.check_step();
+            self.check_step(false);
         }
     }
 
-    /// The blow-up guard's check after a step: restore and halve dt, or maybe snapshot.
-    fn check_step(&mut self) {
+    /// The blow-up guard's check of a state that another backend made (the GPU's, copied
+    /// back after a frame): restores the last good state and halves dt when it went wrong
+    /// (returns true), else keeps it as the last good one.
+    pub fn guard_check(&mut self) -> bool {
+        let restores = self.guard.restores;
+        self.check_step(true);
+        self.guard.restores > restores
+    }
+
+    /// The blow-up guard's check after a step: restore and halve dt, or snapshot (every
+    /// `guard.every` steps, or always with `snapshot_now`).
+    fn check_step(&mut self, snapshot_now: bool) {
         let coef = Coefficients::new(&self.params);
         let material = &self.material;
         let (ke, vmax, finite) = self
@@ -275,7 +285,10 @@ impl Simulation {
                 snap.steps,
                 self.params.dt_s
             );
-        } else if self.steps % self.guard.every == 1 || self.guard.snapshot.is_none() {
+        } else if snapshot_now
+            || self.steps % self.guard.every == 1
+            || self.guard.snapshot.is_none()
+        {
             // Snapshots reuse their buffers, so a warm simulation does not allocate here.
             let snap = self
                 .guard
