@@ -429,3 +429,49 @@ fn a_gpu_replay_past_the_stability_bound_is_caught_by_the_guard() {
     assert!(v["max_speed"].as_f64().expect("speed") < 20.0, "{v}");
     assert!(v["finite"].as_bool().expect("finite"), "{v}");
 }
+
+#[test]
+fn camera_keyframes_interpolate_and_pause_holds_the_simulation() {
+    let text = r#"
+scene = "bunny"
+beads = 1000
+frame_time_s = 0.01
+frames = 20
+
+[[event]]
+frame = 0
+camera = { yaw_deg = 0.0, distance_m = 2.0 }
+
+[[event]]
+frame = 10
+camera = { yaw_deg = 100.0 }
+pause = true
+
+[[event]]
+frame = 14
+resume = true
+"#;
+    let r = Replay::from_toml(text, "camera.toml", None).expect("parses");
+    let mut s = Session::for_replay(&r, None).expect("session");
+    let mut steps = Vec::new();
+    let mut yaw = Vec::new();
+    for _ in 0..r.frames {
+        s.begin_frame().expect("begin");
+        yaw.push(s.camera.yaw_deg);
+        s.step_frame().expect("frame");
+        steps.push(s.sim.steps);
+    }
+    assert_eq!(yaw[0], 0.0);
+    assert!((yaw[5] - 50.0).abs() < 1e-4, "yaw at frame 5: {}", yaw[5]);
+    assert_eq!(yaw[15], 100.0);
+    assert_eq!(
+        s.camera.distance_m, 2.0,
+        "absent fields keep the previous keyframe's"
+    );
+    let per_frame = steps[0];
+    assert!(per_frame > 0);
+    // Frames 10 to 13 are paused: the simulation holds while frames go on.
+    assert_eq!(steps[9], 10 * per_frame);
+    assert_eq!(steps[13], steps[9], "paused frames stepped");
+    assert_eq!(steps[14], steps[9] + per_frame);
+}
