@@ -110,7 +110,8 @@ enum Backend {
 #[derive(Args, Clone)]
 struct BodyArgs {
     /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
-    #[arg(long, conflicts_with = "mesh", required_unless_present = "mesh")]
+    // Without either, `load_scene` says to give one (`export --replay` needs neither).
+    #[arg(long, conflicts_with = "mesh")]
     scene: Option<String>,
     /// A closed OBJ mesh to fill with beads (with the bunny scene's materials and solver).
     #[arg(long)]
@@ -169,24 +170,11 @@ enum ExportFormat {
 
 #[derive(Args)]
 struct ExportArgs {
-    /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
-    #[arg(long, conflicts_with_all = ["mesh", "replay"], required_unless_present_any = ["mesh", "replay"])]
-    scene: Option<String>,
-    /// A closed OBJ mesh to fill with beads (with the bunny scene's materials and solver).
-    #[arg(long, conflicts_with = "replay")]
-    mesh: Option<PathBuf>,
-    /// A replay file: its frames (with its own frame time) are exported.
-    #[arg(long, conflicts_with = "steps")]
+    #[command(flatten)]
+    body: BodyArgs,
+    /// A replay file instead of a scene: its frames (with its own frame time) are exported.
+    #[arg(long, conflicts_with_all = ["scene", "mesh", "steps"])]
     replay: Option<PathBuf>,
-    /// Beads to fill the bodies with.
-    #[arg(long)]
-    beads: Option<u32>,
-    /// Connections per bead, for every material.
-    #[arg(long)]
-    connections: Option<u32>,
-    /// Seed of the builder's random choices.
-    #[arg(long)]
-    seed: Option<u64>,
     /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
     #[arg(long, conflicts_with = "frames")]
     steps: Option<u64>,
@@ -842,15 +830,10 @@ fn export_replay(
     use springbead::surface::{self, FieldSettings};
     let mut replay = Replay::from_file(file)?;
     replay.setup.backend = springbead::session::Backend::Cpu;
-    if let Some(n) = args.beads {
-        replay.setup.beads = Some(n);
-    }
-    if let Some(k) = args.connections {
-        replay.setup.connections = Some(k);
-    }
-    if let Some(s) = args.seed {
-        replay.setup.seed = Some(s);
-    }
+    let body = &args.body;
+    replay.setup.beads = body.beads.or(replay.setup.beads);
+    replay.setup.connections = body.connections.or(replay.setup.connections);
+    replay.setup.seed = body.seed.or(replay.setup.seed);
     let (a, b) = frames.unwrap_or((0, replay.frames.min(u32::MAX as u64) as u32));
     if b as u64 > replay.frames {
         bail!(
@@ -926,14 +909,7 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
     if let Some(file) = &args.replay {
         return export_replay(args, file, frames, format);
     }
-    let body_args = BodyArgs {
-        scene: args.scene.clone(),
-        mesh: args.mesh.clone(),
-        beads: args.beads,
-        connections: args.connections,
-        seed: args.seed,
-    };
-    let scene = load_scene(&body_args)?;
+    let scene = load_scene(&args.body)?;
     let built = body::build(&scene)?;
     let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
     // What to write: (file stem, steps to simulate before it).

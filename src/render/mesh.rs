@@ -10,7 +10,6 @@ use std::ops::Range;
 use std::time::Instant;
 
 use glam::{Mat4, Vec3};
-use wgpu::util::DeviceExt as _;
 
 use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, SHADERS, Solids, Vertex};
 use crate::scene::MAX_MATERIALS;
@@ -389,18 +388,7 @@ impl MeshRenderer {
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
         ctx.queue
             .write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
-        let d = &ctx.device;
-        let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mesh vertices"),
-            contents: bytemuck::cast_slice(&verts),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mesh indices"),
-            contents: bytemuck::cast_slice(&idx),
-            usage: wgpu::BufferUsages::INDEX,
-        });
-        self.geometry = Some((vertices, indices));
+        self.geometry = Some(super::geometry_buffers(&ctx.device, "mesh", &verts, &idx));
     }
 
     fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, shadow: bool) {

@@ -193,6 +193,26 @@ struct VolumeTextures {
     gradient_bind: wgpu::BindGroup,
 }
 
+/// A vertex and an index buffer holding `verts` and `idx`.
+pub(crate) fn geometry_buffers(
+    d: &wgpu::Device,
+    label: &str,
+    verts: &[Vertex],
+    idx: &[u32],
+) -> (wgpu::Buffer, wgpu::Buffer) {
+    let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(&format!("{label} vertices")),
+        contents: bytemuck::cast_slice(verts),
+        usage: wgpu::BufferUsages::VERTEX,
+    });
+    let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(&format!("{label} indices")),
+        contents: bytemuck::cast_slice(idx),
+        usage: wgpu::BufferUsages::INDEX,
+    });
+    (vertices, indices)
+}
+
 pub(crate) fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureView {
     device
         .create_texture(&wgpu::TextureDescriptor {
@@ -418,16 +438,7 @@ impl VolumeRenderer {
                 cache: None,
             });
             let (verts, idx, sphere_range, floor_range) = meshes();
-            let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("solid vertices"),
-                contents: bytemuck::cast_slice(&verts),
-                usage: wgpu::BufferUsages::VERTEX,
-            });
-            let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("solid indices"),
-                contents: bytemuck::cast_slice(&idx),
-                usage: wgpu::BufferUsages::INDEX,
-            });
+            let (vertices, indices) = geometry_buffers(d, "solid", &verts, &idx);
             let uniform_buffer = |label: &str, size: usize| {
                 d.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
