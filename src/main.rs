@@ -37,6 +37,11 @@ enum Command {
         body: BodyArgs,
         #[arg(long)]
         json: bool,
+        /// Also write the built body as raw little-endian arrays (pos.f32, partner.u32,
+        /// rest.f32, material.u8) and its parameters (body.json) into this folder, for
+        /// other tools and the peer benchmarks in benches/peers.
+        #[arg(long)]
+        raw_out: Option<PathBuf>,
     },
     /// Simulate a body on the CPU and report what happened.
     Sim(SimArgs),
@@ -333,9 +338,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Some(Command::Build { body, json }) => {
+        Some(Command::Build {
+            body,
+            json,
+            raw_out,
+        }) => {
             let scene = load_scene(&body)?;
             let built = body::build(&scene)?;
+            if let Some(out) = &raw_out {
+                let partial = partial_dir(out)?;
+                let sim = Simulation::for_scene(&scene, &built, IntegratorKind::ExplicitEuler)?;
+                springbead::bench::raw_body::write(&partial, &sim)?;
+                finish_dir(&partial, out)?;
+            }
             let r = &built.report;
             if json {
                 println!("{}", serde_json::to_string(r)?);

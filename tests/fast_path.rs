@@ -5,7 +5,10 @@ use springbead::body;
 use springbead::scene::registry;
 use springbead::sim::{IntegratorKind, Params, Simulation};
 
-fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params, &[Vec3A])) {
+/// Runs both paths side by side with both Euler methods; returns the springs cut (the last
+/// method's), so a test can check the run did cut.
+fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params, &[Vec3A])) -> u64 {
+    let mut cut = 0;
     let mut scene = registry::scene(scene_name).expect("scene");
     scene.beads = beads;
     let b = body::build(&scene).expect("builds");
@@ -44,20 +47,42 @@ fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params,
         assert_eq!(plain.table, fused.table);
         assert_eq!(plain.springs_cut, fused.springs_cut);
         assert!(plain.finite());
+        cut = fused.springs_cut;
     }
+    cut
 }
 
 #[test]
 fn fused_equals_plain_on_the_bunny_poked_by_the_sphere() {
     // 1000 steps with the sphere driven in, so strain cutting happens on both paths.
-    compare("bunny", 6000, 1000, |p, pos| {
+    let cut = compare("bunny", 6000, 1000, |p, pos| {
         let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
         let s = p.sphere.as_mut().expect("sphere");
         s.velocity_m_per_s = (centre - s.center_m).normalize() * 1.0;
     });
+    assert!(cut > 0, "the sphere should tear springs");
 }
 
 #[test]
 fn fused_equals_plain_on_the_egg_with_two_materials_and_melting() {
-    compare("egg", 6000, 1000, |p, _| p.melt_rate_per_s = 0.5);
+    let cut = compare("egg", 6000, 1000, |p, _| p.melt_rate_per_s = 0.5);
+    assert!(cut > 0, "melting should cut springs");
+}
+
+#[test]
+fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
+    // One material: the eight-lane kernel where the CPU has AVX2, with melting and strain
+    // cutting writing the table; 6003 beads leave a last chunk that ends in a group of
+    // three, taken by the scalar rows.
+    eprintln!(
+        "fused spring kernel: {}",
+        springbead::sim::cpu::fused_step::kernel(true)
+    );
+    let cut = compare("bunny", 6003, 600, |p, pos| {
+        p.melt_rate_per_s = 0.5;
+        let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
+        let s = p.sphere.as_mut().expect("sphere");
+        s.velocity_m_per_s = (centre - s.center_m).normalize() * 1.0;
+    });
+    assert!(cut > 100, "the run should melt and tear springs, cut {cut}");
 }

@@ -2,6 +2,7 @@
 
 pub mod accuracy;
 pub mod charts;
+pub mod raw_body;
 pub mod speed;
 pub mod stability;
 

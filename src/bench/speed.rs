@@ -2,7 +2,9 @@
 //!
 //! Each size is built from the bunny scene with the requested bead count (20 connections),
 //! warmed up, then timed over `repeats` runs of `steps` steps; the CSV has the median, min
-//! and max of the per-step time of each run. The Euler methods are timed on both CPU paths:
+//! and max of the per-step time of each run. The `step` row is the wall clock of the whole
+//! step (the stages and the blow-up guard's check); the stage rows are the stages' own
+//! timers. The Euler methods are timed on both CPU paths:
 //! `plain` (one pass per stage, each the twin of a shader) and `fused` (one pass for cut,
 //! springs, pressure, integration and obstacles, which the `springs` column then holds).
 
@@ -148,14 +150,22 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
             let mut sim = Simulation::new(&body, params, kind)?;
             sim.fused = fused;
             sim.run(cfg.warmup);
-            let mut per_run: Vec<StageTimes> = Vec::new();
+            let mut per_run: Vec<(StageTimes, f64)> = Vec::new();
             for _ in 0..cfg.repeats.max(1) {
                 sim.times = StageTimes::default();
+                let t = Instant::now();
                 sim.run(cfg.steps);
-                per_run.push(sim.times);
+                per_run.push((sim.times, t.elapsed().as_secs_f64() * 1e3));
             }
             for (stage, pick) in STAGES {
-                let ms: Vec<f64> = per_run.iter().map(|t| pick(t) / cfg.steps as f64).collect();
+                let ms: Vec<f64> = per_run
+                    .iter()
+                    .map(|(t, wall_ms)| {
+                        // The whole step is the wall clock of the run: the stages and what
+                        // lies between them (the blow-up guard's check, the sphere's move).
+                        (if stage == "step" { *wall_ms } else { pick(t) }) / cfg.steps as f64
+                    })
+                    .collect();
                 let row = SpeedRow::from_samples(
                     "cpu",
                     path,
@@ -166,7 +176,17 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                     ms,
                 );
                 if stage == "step" {
-                    progress(&format!("cpu {path:<5} {}", row.summary()));
+                    let kernel = if fused {
+                        format!(
+                            " [{}]",
+                            crate::sim::cpu::fused_step::kernel(
+                                body.material.iter().all(|&m| m == 0)
+                            )
+                        )
+                    } else {
+                        String::new()
+                    };
+                    progress(&format!("cpu {path:<5} {}{kernel}", row.summary()));
                 }
                 rows.push(row);
             }

@@ -67,22 +67,59 @@ impl BlowupGuard {
             .zip(state.vel.par_chunks(CHUNK).zip(state.pos.par_chunks(CHUNK)))
             .enumerate()
             .for_each(|(c, (out, (vs, xs)))| {
-                let mut e = 0.0f64;
-                let mut vmax2 = 0.0f32;
-                let mut finite = true;
+                let mut m = ChunkMeasure::default();
                 for (k, (v, x)) in vs.iter().zip(xs).enumerate() {
-                    let v2 = v.length_squared();
-                    finite &= v.is_finite() && x.is_finite();
-                    vmax2 = vmax2.max(v2);
-                    e += 0.5 * mass_of(c * CHUNK + k) as f64 * v2 as f64;
+                    m.add(*x, *v, mass_of(c * CHUNK + k));
                 }
-                *out = (e, vmax2, finite);
+                *out = m.into();
             });
-        self.partial.iter().fold((0.0, 0.0f32, true), |a, p| {
-            (a.0 + p.0, a.1.max(p.1.sqrt()), a.2 && p.2)
-        })
+        total(&self.partial)
     }
+}
 
+/// The guard's measurements of one chunk of [`CHUNK`] beads, taken in bead order. The fused
+/// step takes them while it writes the new state, so the guard needs no pass of its own.
+#[derive(Clone, Copy, Debug)]
+pub struct ChunkMeasure {
+    energy_j: f64,
+    vmax2: f32,
+    finite: bool,
+}
+
+impl Default for ChunkMeasure {
+    fn default() -> Self {
+        Self {
+            energy_j: 0.0,
+            vmax2: 0.0,
+            finite: true,
+        }
+    }
+}
+
+impl ChunkMeasure {
+    #[inline(always)]
+    pub fn add(&mut self, x: Vec3A, v: Vec3A, mass_kg: f32) {
+        let v2 = v.length_squared();
+        self.finite &= v.is_finite() && x.is_finite();
+        self.vmax2 = self.vmax2.max(v2);
+        self.energy_j += 0.5 * mass_kg as f64 * v2 as f64;
+    }
+}
+
+impl From<ChunkMeasure> for (f64, f32, bool) {
+    fn from(m: ChunkMeasure) -> Self {
+        (m.energy_j, m.vmax2, m.finite)
+    }
+}
+
+/// Kinetic energy, largest speed and finiteness from the chunks' measurements, in chunk order.
+pub fn total(partial: &[(f64, f32, bool)]) -> (f64, f32, bool) {
+    partial.iter().fold((0.0, 0.0f32, true), |a, p| {
+        (a.0 + p.0, a.1.max(p.1.sqrt()), a.2 && p.2)
+    })
+}
+
+impl BlowupGuard {
     /// Whether a step with these measurements went wrong.
     pub fn is_bad(
         &self,

@@ -99,14 +99,14 @@ impl GridSpec {
     /// Cell centres are the sample points. The cell and the 1/64 offsets come from integers
     /// (u × 64 is exact), so no rounding, fused or not, can move a bead across a boundary
     /// differently on the GPU. Keep in sync with `locate` in `shaders/common.wgsl`.
-    #[inline]
+    #[inline(always)]
     pub fn locate(&self, p: Vec3A) -> Option<(usize, glam::UVec3, Vec3A)> {
         let u = (p - self.origin_m) * self.inv_cell_m;
         // Written so that NaN fails it.
         if !(u.cmplt(Vec3A::splat(1e6)).all() && u.cmpgt(Vec3A::splat(-1e6)).all()) {
             return None;
         }
-        let vi = (u * 64.0).floor().as_ivec3() - glam::IVec3::splat(32);
+        let vi = floor_i32(u * 64.0) - glam::IVec3::splat(32);
         let c = vi >> 6i32;
         let dims = glam::IVec3::new(
             self.dims[0] as i32,
@@ -123,28 +123,54 @@ impl GridSpec {
     }
 }
 
+/// `floor(v)` per lane as integers, for lanes known to be finite and within ±2³¹ (callers
+/// check the range first). The same integers as `v.floor().as_ivec3()`, without the
+/// saturating casts, which cost more than the rest of a bead's splat.
+#[inline(always)]
+pub fn floor_i32(v: Vec3A) -> glam::IVec3 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use safe_arch::*;
+        let v = m128(v.into());
+        let t = truncate_m128_to_m128i(v);
+        // Truncation rounds negative non-integers up: take one off where it went above.
+        let above = cmp_gt_mask_m128(convert_to_m128_from_i32_m128i(t), v);
+        let r: [i32; 4] = add_i32_m128i(t, cast_to_m128i_from_m128(above)).into();
+        glam::IVec3::new(r[0], r[1], r[2])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        v.floor().as_ivec3()
+    }
+}
+
 /// The cells (`floor(p / cell)`) that the beads reach, lo and hi per axis; non-finite and
 /// absurd positions are left out. Keep in sync with `bounds_beads` in `shaders/grid.wgsl`.
 pub fn cell_bounds(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) {
     use rayon::prelude::*;
-    let fold = |(lo, hi): (glam::IVec3, glam::IVec3), p: &Vec3A| {
+    // Min and max of p / cell first, floored once at the end: floor is monotonic, so this
+    // gives the cells the per-bead floors would.
+    let fold = |(lo, hi): (Vec3A, Vec3A), p: &Vec3A| {
         let c = *p * inv_cell;
         if c.cmplt(Vec3A::splat(1e6)).all() && c.cmpgt(Vec3A::splat(-1e6)).all() {
-            let cell = c.floor().as_ivec3();
-            (lo.min(cell), hi.max(cell))
+            (lo.min(c), hi.max(c))
         } else {
             (lo, hi)
         }
     };
-    let empty = (glam::IVec3::MAX, glam::IVec3::MIN);
-    let (lo, hi) = if pos.len() < 65_536 {
+    let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+    // The bunny's 20k beads already gain from two threads here.
+    let (lo, hi) = if pos.len() < 16_384 {
         pos.iter().fold(empty, fold)
     } else {
         pos.par_chunks(4096)
             .map(|c| c.iter().fold(empty, fold))
             .reduce(|| empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
     };
-    (lo.to_array(), hi.to_array())
+    if lo.cmpgt(hi).any() {
+        return (glam::IVec3::MAX.to_array(), glam::IVec3::MIN.to_array());
+    }
+    (floor_i32(lo).to_array(), floor_i32(hi).to_array())
 }
 
 /// Bounds of the beads (lo, hi). Non-finite positions are skipped.

@@ -213,8 +213,9 @@ impl Simulation {
     pub fn step(&mut self) {
         let p = self.params;
         let coef = Coefficients::new(&p);
+        let mut measured = None;
         if self.fused && cpu::fused_step::supports(self.integrator.kind()) {
-            let cut_slots = cpu::fused_step::fused_euler_step(
+            let (cut_slots, m) = cpu::fused_step::fused_euler_step(
                 self.integrator.kind(),
                 &mut self.state,
                 &mut self.fused_scratch,
@@ -225,9 +226,11 @@ impl Simulation {
                 &coef,
                 &mut self.histogram,
                 self.steps,
+                self.guard.enabled,
                 &mut self.times,
             );
             self.springs_cut += cut_slots / 2;
+            measured = m;
         } else {
             self.plain_step(&p, &coef);
         }
@@ -237,7 +240,7 @@ impl Simulation {
         self.time_s += p.dt_s as f64;
         self.steps += 1;
         if self.guard.enabled {
-            self.check_step(false);
+            self.check_step(false, measured);
         }
     }
 
@@ -246,18 +249,22 @@ impl Simulation {
     /// (returns true), else keeps it as the last good one.
     pub fn guard_check(&mut self) -> bool {
         let restores = self.guard.restores;
-        self.check_step(true);
+        self.check_step(true, None);
         self.guard.restores > restores
     }
 
     /// The blow-up guard's check after a step: restore and halve dt, or snapshot (every
-    /// `guard.every` steps, or always with `snapshot_now`).
-    fn check_step(&mut self, snapshot_now: bool) {
+    /// `guard.every` steps, or always with `snapshot_now`). `measured` is the state's
+    /// measurement where the step already took it.
+    fn check_step(&mut self, snapshot_now: bool, measured: Option<(f64, f32, bool)>) {
         let coef = Coefficients::new(&self.params);
         let material = &self.material;
-        let (ke, vmax, finite) = self
-            .guard
-            .measure(&self.state, |i| coef.mass[material[i] as usize]);
+        let (ke, vmax, finite) = match measured {
+            Some(m) => m,
+            None => self
+                .guard
+                .measure(&self.state, |i| coef.mass[material[i] as usize]),
+        };
         let p = self.params;
         if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
             let Some(snap) = self.guard.snapshot.clone() else {

@@ -13,6 +13,7 @@ use rayon::prelude::*;
 use super::springs::{self, MIN_LENGTH_M, melt_cut, over_strained, spring_term};
 use super::{CHUNK, Histogram, obstacles};
 use crate::body::{NO_PARTNER, NeighborTable};
+use crate::sim::blowup_guard::{self, ChunkMeasure};
 use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
 use crate::sim::params::{Coefficients, Params};
 
@@ -22,6 +23,28 @@ pub struct FusedScratch {
     pos: Vec<Vec3A>,
     vel: Vec<Vec3A>,
     private_grids: Vec<Vec<u32>>,
+    /// Where the histogram's splat found each bead, for the pressure sampling.
+    located: super::histogram_splat::Located,
+    /// The blow-up guard's measurements of the new state, one per chunk of beads.
+    measures: Vec<(f64, f32, bool)>,
+}
+
+/// The spring kernel the fused step takes for a body of one material or of several: eight
+/// AVX2 lanes, four SSE lanes, or scalar rows (elsewhere than x86-64).
+pub fn kernel(one_material: bool) -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if one_material && lanes8::available() {
+            "avx2 x8"
+        } else {
+            "sse x4"
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = one_material;
+        "scalar"
+    }
 }
 
 /// Which of the methods the fused step runs.
@@ -88,7 +111,10 @@ fn gather_row<const ONE_MATERIAL: bool>(
 }
 
 /// One fused step of explicit or symplectic Euler; returns the slots cut (twice the
-/// springs). `one_material` says every bead is material 0 (skips the partner's material).
+/// springs) and, with `measure`, the blow-up guard's measurements of the new state (the
+/// same numbers as [`crate::sim::blowup_guard::BlowupGuard::measure`], taken as the beads
+/// are written). `one_material` says every bead is material 0 (skips the partner's
+/// material).
 #[expect(
     clippy::too_many_arguments,
     reason = "the step takes the simulation's parts one by one so it can borrow them apart"
@@ -104,12 +130,18 @@ pub fn fused_euler_step(
     coef: &Coefficients,
     histogram: &mut Histogram,
     step: u64,
+    measure: bool,
     times: &mut super::StageTimes,
-) -> u64 {
+) -> (u64, Option<(f64, f32, bool)>) {
     let t0 = std::time::Instant::now();
     let pressure = params.pressure_n_m > 0.0;
     if pressure {
-        histogram.update_parallel(&state.pos, params.cell_m, &mut scratch.private_grids);
+        histogram.update_parallel(
+            &state.pos,
+            params.cell_m,
+            &mut scratch.private_grids,
+            &mut scratch.located,
+        );
     }
     let t1 = std::time::Instant::now();
     times.histogram_ms += (t1 - t0).as_secs_f64() * 1e3;
@@ -130,17 +162,75 @@ pub fn fused_euler_step(
     let NeighborTable {
         partner, rest_m, ..
     } = table;
+    // Pressure, gravity and drag, the integrator's update and the obstacles for bead i.
+    let located = &scratch.located;
+    let finish = |i: usize, f: Vec3A| {
+        // The pressure at the bead's position, located by this step's splat: the
+        // `pressure_force` of the plain path without locating the bead twice.
+        let pressure = hist.map(|h| {
+            let cell = located.cell[i];
+            if cell == super::histogram_splat::Located::OUTSIDE {
+                Vec3A::ZERO
+            } else {
+                super::histogram_pressure::pressure_at(
+                    &h.grid,
+                    &h.gradient,
+                    params.pressure_n_m,
+                    cell as usize,
+                    located.frac[i],
+                )
+            }
+        });
+        let a = super::acceleration_with_pressure(f, pressure, vel[i], material[i], params, coef);
+        let (mut x, mut v) = (pos[i], vel[i]);
+        if symplectic {
+            symplectic_euler::update(&mut x, &mut v, a, h);
+        } else {
+            explicit_euler::update(&mut x, &mut v, a, h);
+        }
+        obstacles::resolve(&mut x, &mut v, sphere, floor);
+        (x, v)
+    };
+    #[cfg(target_arch = "x86_64")]
+    let wide = one_material && lanes8::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide = false;
+    scratch.measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
     let cuts = partner
         .par_chunks_mut(g * (CHUNK / G))
         .zip(rest_m.par_chunks(g * (CHUNK / G)))
         .zip(scratch.pos.par_chunks_mut(CHUNK))
         .zip(scratch.vel.par_chunks_mut(CHUNK))
+        .zip(scratch.measures.par_iter_mut())
         .enumerate()
-        .map(|(c, (((slots, rests), xs), vs))| {
+        .map(|(c, ((((slots, rests), xs), vs), measured))| {
             let mut cuts = 0u64;
-            for k in (0..xs.len()).step_by(G) {
+            let mut k = 0;
+            while k < xs.len() {
                 let i0 = c * CHUNK + k;
                 let q = k / G;
+                if wide && xs.len() - k >= 2 * G {
+                    // Two groups in the eight AVX lanes.
+                    let (f8, cut) = lanes8::gather(
+                        i0,
+                        w,
+                        &mut slots[q * g..(q + 2) * g],
+                        &rests[q * g..(q + 2) * g],
+                        pos,
+                        vel,
+                        coef,
+                        cutting,
+                        melt,
+                    );
+                    cuts += cut as u64;
+                    for (l, &f) in f8.iter().enumerate() {
+                        let (x, v) = finish(i0 + l, f);
+                        xs[k + l] = x;
+                        vs[k + l] = v;
+                    }
+                    k += 2 * G;
+                    continue;
+                }
                 let group = &mut slots[q * g..(q + 1) * g];
                 let group_rest = &rests[q * g..(q + 1) * g];
                 let beads = (xs.len() - k).min(G);
@@ -189,26 +279,18 @@ pub fn fused_euler_step(
                     }
                 }
                 for (l, &f) in forces.iter().enumerate().take(beads) {
-                    let i = i0 + l;
-                    let a = super::acceleration_from_spring_force(
-                        f,
-                        pos[i],
-                        vel[i],
-                        material[i],
-                        params,
-                        coef,
-                        hist,
-                    );
-                    let (mut x, mut v) = (pos[i], vel[i]);
-                    if symplectic {
-                        symplectic_euler::update(&mut x, &mut v, a, h);
-                    } else {
-                        explicit_euler::update(&mut x, &mut v, a, h);
-                    }
-                    obstacles::resolve(&mut x, &mut v, sphere, floor);
+                    let (x, v) = finish(i0 + l, f);
                     xs[k + l] = x;
                     vs[k + l] = v;
                 }
+                k += G;
+            }
+            if measure {
+                let mut m = ChunkMeasure::default();
+                for (k, (x, v)) in xs.iter().zip(vs.iter()).enumerate() {
+                    m.add(*x, *v, coef.mass[material[c * CHUNK + k] as usize]);
+                }
+                *measured = m.into();
             }
             cuts
         })
@@ -216,7 +298,10 @@ pub fn fused_euler_step(
     std::mem::swap(&mut state.pos, &mut scratch.pos);
     std::mem::swap(&mut state.vel, &mut scratch.vel);
     times.springs_ms += t1.elapsed().as_secs_f64() * 1e3;
-    cuts
+    (
+        cuts,
+        measure.then(|| blowup_guard::total(&scratch.measures)),
+    )
 }
 
 /// Four beads' rows gathered at once, one bead per SSE lane. Each lane does exactly the
@@ -306,7 +391,12 @@ mod lanes4 {
     ) -> ([Vec3A; 4], u32) {
         let xi = transpose(pos[i0], pos[i0 + 1], pos[i0 + 2], pos[i0 + 3]);
         let vi = transpose(vel[i0], vel[i0 + 1], vel[i0 + 2], vel[i0 + 3]);
-        let mi = [0, 1, 2, 3].map(|k| material[i0 + k] as usize);
+        let mi = [
+            material[i0] as usize,
+            material[i0 + 1] as usize,
+            material[i0 + 2] as usize,
+            material[i0 + 3] as usize,
+        ];
         let mut f = [zeroed_m128(); 3];
         let one = set_splat_m128(1.0);
         let min_len = set_splat_m128(MIN_LENGTH_M);
@@ -320,27 +410,31 @@ mod lanes4 {
         for s in 0..w {
             let at = s * 4;
             let j = [rows[at], rows[at + 1], rows[at + 2], rows[at + 3]];
-            let mut present = 0i32;
-            for (l, &jl) in j.iter().enumerate() {
-                present |= ((jl != NO_PARTNER) as i32) << l;
-            }
+            let present = (j[0] != NO_PARTNER) as i32
+                | ((j[1] != NO_PARTNER) as i32) << 1
+                | ((j[2] != NO_PARTNER) as i32) << 2
+                | ((j[3] != NO_PARTNER) as i32) << 3;
             if present == 0 {
                 continue;
             }
-            // An empty slot reads the bead itself (d = 0) and is masked out below.
-            let jj: [usize; 4] = [0, 1, 2, 3].map(|l| {
+            // An empty slot reads the bead itself (d = 0) and is masked out below. (Written
+            // out, not `[0, 1, 2, 3].map(..)`: that was left as a call, which spills every
+            // register of the loop.)
+            let pick = |l: usize| {
                 if j[l] == NO_PARTNER {
                     i0 + l
                 } else {
                     j[l] as usize
                 }
-            });
+            };
+            let jj = [pick(0), pick(1), pick(2), pick(3)];
             let xj = transpose(pos[jj[0]], pos[jj[1]], pos[jj[2]], pos[jj[3]]);
             let vj = transpose(vel[jj[0]], vel[jj[1]], vel[jj[2]], vel[jj[3]]);
             let rest =
                 load_unaligned_m128(&[rests[at], rests[at + 1], rests[at + 2], rests[at + 3]]);
             if !ONE_MATERIAL {
-                let pc = [0, 1, 2, 3].map(|l| coef.pair[mi[l]][material[jj[l]] as usize]);
+                let pair = |l: usize| coef.pair[mi[l]][material[jj[l]] as usize];
+                let pc = [pair(0), pair(1), pair(2), pair(3)];
                 k = set_m128(
                     pc[3].stiffness,
                     pc[2].stiffness,
@@ -411,6 +505,316 @@ mod lanes4 {
             }
         }
         (untranspose(f), cuts)
+    }
+}
+
+/// Eight beads' rows at once (two groups of four), one bead per AVX lane, for bodies of one
+/// material: the same operations per lane as [`lanes4`] and [`gather_row`], in the same order
+/// (no fused multiply-add), so the forces are bit-identical. Chosen at run time where the
+/// CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+mod lanes8 {
+    use std::arch::x86_64::*;
+
+    use glam::Vec3A;
+
+    use crate::body::NO_PARTNER;
+    use crate::sim::cpu::springs::{MIN_LENGTH_M, melt_cut};
+    use crate::sim::params::Coefficients;
+
+    type V3 = [__m256; 3];
+
+    #[inline(always)]
+    fn quad(r: &[u32], at: usize) -> [u32; 4] {
+        [r[at], r[at + 1], r[at + 2], r[at + 3]]
+    }
+
+    /// Whether this CPU runs the eight-lane kernel.
+    pub fn available() -> bool {
+        is_x86_feature_detected!("avx2")
+    }
+
+    #[inline(always)]
+    fn reg(v: Vec3A) -> __m128 {
+        v.into()
+    }
+
+    /// Lanes 0-3 from `lo`, 4-7 from `hi`, as x, y, z rows.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn transpose(lo: [Vec3A; 4], hi: [Vec3A; 4]) -> V3 {
+        let r = |k: usize| _mm256_set_m128(reg(hi[k]), reg(lo[k]));
+        let (a, b, c, d) = (r(0), r(1), r(2), r(3));
+        let ab_lo = _mm256_unpacklo_ps(a, b); // a0 b0 a1 b1
+        let cd_lo = _mm256_unpacklo_ps(c, d); // c0 d0 c1 d1
+        let ab_hi = _mm256_unpackhi_ps(a, b); // a2 b2 a3 b3
+        let cd_hi = _mm256_unpackhi_ps(c, d); // c2 d2 c3 d3
+        [
+            _mm256_shuffle_ps::<0b01_00_01_00>(ab_lo, cd_lo),
+            _mm256_shuffle_ps::<0b11_10_11_10>(ab_lo, cd_lo),
+            _mm256_shuffle_ps::<0b01_00_01_00>(ab_hi, cd_hi),
+        ]
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn untranspose([x, y, z]: V3) -> [Vec3A; 8] {
+        let zero = _mm256_setzero_ps();
+        let xy_lo = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1
+        let z0_lo = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0
+        let xy_hi = _mm256_unpackhi_ps(x, y);
+        let z0_hi = _mm256_unpackhi_ps(z, zero);
+        let rows = [
+            _mm256_shuffle_ps::<0b01_00_01_00>(xy_lo, z0_lo),
+            _mm256_shuffle_ps::<0b11_10_11_10>(xy_lo, z0_lo),
+            _mm256_shuffle_ps::<0b01_00_01_00>(xy_hi, z0_hi),
+            _mm256_shuffle_ps::<0b11_10_11_10>(xy_hi, z0_hi),
+        ];
+        let lo = |r: __m256| Vec3A::from(_mm256_castps256_ps128(r));
+        let hi = |r: __m256| Vec3A::from(_mm256_extractf128_ps::<1>(r));
+        [
+            lo(rows[0]),
+            lo(rows[1]),
+            lo(rows[2]),
+            lo(rows[3]),
+            hi(rows[0]),
+            hi(rows[1]),
+            hi(rows[2]),
+            hi(rows[3]),
+        ]
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn dot(a: &V3, b: &V3) -> __m256 {
+        // (x*x + y*y) + z*z: the order of glam's Vec3A::dot.
+        _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
+            _mm256_mul_ps(a[2], b[2]),
+        )
+    }
+
+    /// Spring forces on beads i0..i0+8 (group rows `rows[..4w]` then `rows[4w..]`, rest
+    /// lengths alike) and the slots cut. The caller checked [`available`].
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+    )]
+    pub fn gather(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        coef: &Coefficients,
+        cutting: bool,
+        melt: (u64, u32),
+    ) -> ([Vec3A; 8], u32) {
+        assert!(available(), "the eight-lane kernel needs AVX2");
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; AVX2 was checked just above"
+        )]
+        // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
+        unsafe {
+            gather_avx2(i0, w, rows, rests, pos, vel, coef, cutting, melt)
+        }
+    }
+
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+    )]
+    #[target_feature(enable = "avx2")]
+    fn gather_avx2(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        coef: &Coefficients,
+        cutting: bool,
+        melt: (u64, u32),
+    ) -> ([Vec3A; 8], u32) {
+        // One length for both, so one bounds check covers a partner's position and velocity.
+        let n = pos.len().min(vel.len());
+        let (pos, vel) = (&pos[..n], &vel[..n]);
+        let g = 4 * w;
+        let (rows_a, rows_b) = rows.split_at_mut(g);
+        let (rests_a, rests_b) = rests.split_at(g);
+        let eight = |v: &[Vec3A]| {
+            transpose(
+                [v[i0], v[i0 + 1], v[i0 + 2], v[i0 + 3]],
+                [v[i0 + 4], v[i0 + 5], v[i0 + 6], v[i0 + 7]],
+            )
+        };
+        let xi = eight(pos);
+        let vi = eight(vel);
+        let mut f = [_mm256_setzero_ps(); 3];
+        let one = _mm256_set1_ps(1.0);
+        let min_len = _mm256_set1_ps(MIN_LENGTH_M);
+        let uniform = coef.pair[0][0];
+        let k = _mm256_set1_ps(uniform.stiffness);
+        let c = _mm256_set1_ps(uniform.damping);
+        let thr = _mm256_set1_ps(uniform.strain_threshold);
+        let lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let mut cuts = 0;
+        for s in 0..w {
+            let at = s * 4;
+            let ja = quad(rows_a, at);
+            let jb = quad(rows_b, at);
+            let j = [ja[0], ja[1], ja[2], ja[3], jb[0], jb[1], jb[2], jb[3]];
+            let present = (0..8).fold(0i32, |m, l| m | ((j[l] != NO_PARTNER) as i32) << l);
+            if present == 0 {
+                continue;
+            }
+            // An empty slot reads the bead itself (d = 0) and is masked out below.
+            let pick = |l: usize| {
+                if j[l] == NO_PARTNER {
+                    i0 + l
+                } else {
+                    j[l] as usize
+                }
+            };
+            let jj = [
+                pick(0),
+                pick(1),
+                pick(2),
+                pick(3),
+                pick(4),
+                pick(5),
+                pick(6),
+                pick(7),
+            ];
+            let xj = transpose(
+                [pos[jj[0]], pos[jj[1]], pos[jj[2]], pos[jj[3]]],
+                [pos[jj[4]], pos[jj[5]], pos[jj[6]], pos[jj[7]]],
+            );
+            let vj = transpose(
+                [vel[jj[0]], vel[jj[1]], vel[jj[2]], vel[jj[3]]],
+                [vel[jj[4]], vel[jj[5]], vel[jj[6]], vel[jj[7]]],
+            );
+            let four = |r: &[f32]| -> __m128 { glam::Vec4::from_slice(&r[at..at + 4]).into() };
+            let rest = _mm256_set_m128(four(rests_b), four(rests_a));
+            let d = [
+                _mm256_sub_ps(xj[0], xi[0]),
+                _mm256_sub_ps(xj[1], xi[1]),
+                _mm256_sub_ps(xj[2], xi[2]),
+            ];
+            let len = _mm256_sqrt_ps(dot(&d, &d));
+            let mut cut = if cutting {
+                _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(
+                    len,
+                    _mm256_mul_ps(rest, _mm256_add_ps(one, thr)),
+                ))
+            } else {
+                0
+            };
+            if melt.1 != 0 {
+                for (l, &jl) in j.iter().enumerate() {
+                    if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
+                        cut |= 1 << l;
+                    }
+                }
+            }
+            cut &= present;
+            if cut != 0 {
+                for l in 0..8 {
+                    if cut & (1 << l) != 0 {
+                        if l < 4 {
+                            rows_a[at + l] = NO_PARTNER;
+                        } else {
+                            rows_b[at + l - 4] = NO_PARTNER;
+                        }
+                        cuts += 1;
+                    }
+                }
+            }
+            // Lanes that add a force: present, not cut, and `!(len <= min)`.
+            let long_enough = _mm256_cmp_ps::<_CMP_NLE_UQ>(len, min_len);
+            let live_bits = present & !cut & _mm256_movemask_ps(long_enough);
+            if live_bits == 0 {
+                continue;
+            }
+            let live = if live_bits == 0xFF {
+                long_enough
+            } else {
+                let bits = _mm256_and_si256(_mm256_set1_epi32(live_bits), lane_bit);
+                _mm256_castsi256_ps(_mm256_cmpeq_epi32(bits, lane_bit))
+            };
+            let inv = _mm256_div_ps(one, len);
+            let dv = [
+                _mm256_sub_ps(vj[0], vi[0]),
+                _mm256_sub_ps(vj[1], vi[1]),
+                _mm256_sub_ps(vj[2], vi[2]),
+            ];
+            let magnitude = _mm256_add_ps(
+                _mm256_mul_ps(k, _mm256_sub_ps(len, rest)),
+                _mm256_mul_ps(c, _mm256_mul_ps(dot(&dv, &d), inv)),
+            );
+            let scale = _mm256_mul_ps(magnitude, inv);
+            for a in 0..3 {
+                let added = _mm256_add_ps(f[a], _mm256_mul_ps(d[a], scale));
+                // Blend, not add-zero: keeps a lane's -0.0 exactly as the scalar path would.
+                f[a] = _mm256_blendv_ps(f[a], added, live);
+            }
+        }
+        (untranspose(f), cuts)
+    }
+}
+
+/// Elsewhere the eight lanes are never taken (`wide` is false); this keeps the call compiling.
+#[cfg(not(target_arch = "x86_64"))]
+mod lanes8 {
+    use glam::Vec3A;
+
+    use crate::sim::params::Coefficients;
+
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+    )]
+    pub fn gather(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        coef: &Coefficients,
+        cutting: bool,
+        melt: (u64, u32),
+    ) -> ([Vec3A; 8], u32) {
+        let g = 4 * w;
+        let (rows_a, rows_b) = rows.split_at_mut(g);
+        let material = vec![0u8; pos.len()];
+        let (a, ca) = super::lanes4::gather::<true>(
+            i0,
+            w,
+            rows_a,
+            &rests[..g],
+            pos,
+            vel,
+            &material,
+            coef,
+            cutting,
+            melt,
+        );
+        let (b, cb) = super::lanes4::gather::<true>(
+            i0 + 4,
+            w,
+            rows_b,
+            &rests[g..],
+            pos,
+            vel,
+            &material,
+            coef,
+            cutting,
+            melt,
+        );
+        ([a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]], ca + cb)
     }
 }
 

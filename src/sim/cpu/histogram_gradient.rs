@@ -32,8 +32,9 @@ pub fn histogram_gradient(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Ve
             }
         }
     };
-    // Small grids are faster on one thread than split.
-    if grid.cells() < 1 << 16 {
+    // Small grids are faster on one thread than split (the bunny's 20k beads make 16.6k
+    // cells, which two threads already share with gain).
+    if grid.cells() < 1 << 13 {
         for (z, out) in gradient.chunks_mut(sz).enumerate().take(nz - 1).skip(1) {
             slab(z, out);
         }

@@ -7,11 +7,23 @@ use glam::Vec3A;
 use crate::sim::grid::GridSpec;
 
 /// -k_p ∇ρ at `p`; zero outside the grid.
-#[inline]
+#[inline(always)]
 pub fn pressure_force(grid: &GridSpec, gradient: &[Vec3A], pressure_n_m: f32, p: Vec3A) -> Vec3A {
     let Some((base, _, f)) = grid.locate(p) else {
         return Vec3A::ZERO;
     };
+    pressure_at(grid, gradient, pressure_n_m, base, f)
+}
+
+/// -k_p ∇ρ at a bead that [`GridSpec::locate`] put at cell `base` with offsets `f` (cells).
+#[inline(always)]
+pub fn pressure_at(
+    grid: &GridSpec,
+    gradient: &[Vec3A],
+    pressure_n_m: f32,
+    base: usize,
+    f: Vec3A,
+) -> Vec3A {
     let o = grid.corner_offsets();
     let g = |k: usize| gradient[base + o[k]];
     let x00 = g(0).lerp(g(1), f.x);

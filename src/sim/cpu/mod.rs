@@ -56,11 +56,24 @@ impl Histogram {
     }
 
     /// The same histogram as [`Histogram::update`], splatted by several threads into
-    /// private grids that are then added (integer sums, so the result is identical).
-    pub fn update_parallel(&mut self, pos: &[Vec3A], cell_m: f32, private: &mut Vec<Vec<u32>>) {
+    /// private grids that are then added (integer sums, so the result is identical); also
+    /// records where each bead lies in the grid.
+    pub fn update_parallel(
+        &mut self,
+        pos: &[Vec3A],
+        cell_m: f32,
+        private: &mut Vec<Vec<u32>>,
+        located: &mut histogram_splat::Located,
+    ) {
         let (lo, hi) = grid::cell_bounds(pos, 1.0 / cell_m);
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
-        histogram_splat::histogram_splat_parallel(&self.grid, pos, &mut self.counts, private);
+        histogram_splat::histogram_splat_parallel(
+            &self.grid,
+            pos,
+            &mut self.counts,
+            private,
+            located,
+        );
         histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
     }
 }
@@ -107,10 +120,26 @@ pub fn acceleration_from_spring_force(
     coef: &Coefficients,
     histogram: Option<&Histogram>,
 ) -> Vec3A {
+    let pressure = histogram
+        .map(|h| histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, x));
+    acceleration_with_pressure(spring_force, pressure, v, material, params, coef)
+}
+
+/// [`acceleration_from_spring_force`] with the pressure force already sampled (None: no
+/// pressure term, which differs from adding zero only in the sign of a zero).
+#[inline(always)]
+pub fn acceleration_with_pressure(
+    spring_force: Vec3A,
+    pressure: Option<Vec3A>,
+    v: Vec3A,
+    material: u8,
+    params: &Params,
+    coef: &Coefficients,
+) -> Vec3A {
     let m = material as usize;
     let mut f = spring_force;
-    if let Some(h) = histogram {
-        f += histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, x);
+    if let Some(p) = pressure {
+        f += p;
     }
     f += params.gravity_m_s2 * coef.mass[m];
     f -= v * params.drag_n_s_per_m;
