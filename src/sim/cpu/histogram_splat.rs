@@ -53,31 +53,36 @@ fn splat_each(
     mut located: impl FnMut(usize, Option<(usize, Vec3A)>),
 ) {
     let offsets = grid.corner_offsets();
-    let mut add = |k: usize, p: Vec3A| {
-        let Some((base, q, f)) = grid.locate(p) else {
-            located(k, None);
-            return;
-        };
-        located(k, Some((base, f)));
-        let w = corner_weights(q);
-        for c in 0..8 {
-            let cell = &mut counts[base + offsets[c]];
-            *cell = cell.wrapping_add(w[c]);
-        }
-    };
     // Neighbours in memory are neighbours in space (Morton order) and add to the same cells,
     // which chains each addition behind the previous one. Taking the beads from four
     // quarters in turn keeps four independent chains in flight; integer sums do not care.
     let quarter = pos.len() / 4;
     for k in 0..quarter {
-        add(k, pos[k]);
-        add(k + quarter, pos[k + quarter]);
-        add(k + 2 * quarter, pos[k + 2 * quarter]);
-        add(k + 3 * quarter, pos[k + 3 * quarter]);
+        for k in [k, k + quarter, k + 2 * quarter, k + 3 * quarter] {
+            located(k, splat_one(grid, &offsets, pos[k], counts));
+        }
     }
     for (k, &p) in pos.iter().enumerate().skip(4 * quarter) {
-        add(k, p);
+        located(k, splat_one(grid, &offsets, p, counts));
     }
+}
+
+/// Adds one bead at `p`; returns where it lies. (A function, not a closure: the closure was
+/// left as a call per bead, which costs more than the splat.)
+#[inline(always)]
+fn splat_one(
+    grid: &GridSpec,
+    offsets: &[usize; 8],
+    p: Vec3A,
+    counts: &mut [u32],
+) -> Option<(usize, Vec3A)> {
+    let (base, q, f) = grid.locate(p)?;
+    let w = corner_weights(q);
+    for c in 0..8 {
+        let cell = &mut counts[base + offsets[c]];
+        *cell = cell.wrapping_add(w[c]);
+    }
+    Some((base, f))
 }
 
 /// Where [`GridSpec::locate`] put each bead, kept by the fused step's splat so the pressure
