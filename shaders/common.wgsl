@@ -94,7 +94,7 @@ fn locate(p: vec3<f32>, grid: Grid, inv_cell: f32) -> Located {
 }
 
 // Corner k (0..8) of a located bead's cloud-in-cell stencil: (cell, integer weight); the
-// 8 weights add up to SPLAT_AXIS^3. See splat_weights in src/sim/cpu/histogram_splat.rs.
+// 8 weights add up to SPLAT_AXIS^3. See corner_weights in src/sim/cpu/histogram_splat.rs.
 fn splat_corner(l: Located, k: u32, dims: vec4<u32>) -> vec2<u32> {
     let dx = k & 1u;
     let dy = (k >> 1u) & 1u;

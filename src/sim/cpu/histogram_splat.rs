@@ -9,15 +9,8 @@ use glam::Vec3A;
 
 use crate::sim::grid::{GridSpec, SPLAT_AXIS};
 
-/// The lower corner's index and the 8 weights (corner order of
-/// [`GridSpec::corner_offsets`]) a bead at `p` adds, or None outside the grid.
-#[inline]
-pub fn splat_weights(grid: &GridSpec, p: Vec3A) -> Option<(usize, [u32; 8])> {
-    let (base, q, _) = grid.locate(p)?;
-    Some((base, corner_weights(q)))
-}
-
-/// The 8 cloud-in-cell weights of a bead `q` 64ths of a cell past its lower corner.
+/// The 8 cloud-in-cell weights (corner order of [`GridSpec::corner_offsets`]) of a bead
+/// `q` 64ths of a cell past its lower corner ([`GridSpec::locate`]).
 #[inline(always)]
 pub fn corner_weights(q: glam::UVec3) -> [u32; 8] {
     let (x, y, z) = (
