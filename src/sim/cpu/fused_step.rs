@@ -193,8 +193,6 @@ pub fn fused_euler_step(
     };
     #[cfg(target_arch = "x86_64")]
     let wide = one_material && lanes8::available();
-    #[cfg(not(target_arch = "x86_64"))]
-    let wide = false;
     scratch.measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
     let cuts = partner
         .par_chunks_mut(g * (CHUNK / G))
@@ -209,6 +207,7 @@ pub fn fused_euler_step(
             while k < xs.len() {
                 let i0 = c * CHUNK + k;
                 let q = k / G;
+                #[cfg(target_arch = "x86_64")]
                 if wide && xs.len() - k >= 2 * G {
                     // Two groups in the eight AVX lanes.
                     let (f8, cut) = lanes8::gather(
@@ -762,59 +761,6 @@ mod lanes8 {
             }
         }
         (untranspose(f), cuts)
-    }
-}
-
-/// Elsewhere the eight lanes are never taken (`wide` is false); this keeps the call compiling.
-#[cfg(not(target_arch = "x86_64"))]
-mod lanes8 {
-    use glam::Vec3A;
-
-    use crate::sim::params::Coefficients;
-
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-    )]
-    pub fn gather(
-        i0: usize,
-        w: usize,
-        rows: &mut [u32],
-        rests: &[f32],
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        coef: &Coefficients,
-        cutting: bool,
-        melt: (u64, u32),
-    ) -> ([Vec3A; 8], u32) {
-        let g = 4 * w;
-        let (rows_a, rows_b) = rows.split_at_mut(g);
-        let material = vec![0u8; pos.len()];
-        let (a, ca) = super::lanes4::gather::<true>(
-            i0,
-            w,
-            rows_a,
-            &rests[..g],
-            pos,
-            vel,
-            &material,
-            coef,
-            cutting,
-            melt,
-        );
-        let (b, cb) = super::lanes4::gather::<true>(
-            i0 + 4,
-            w,
-            rows_b,
-            &rests[g..],
-            pos,
-            vel,
-            &material,
-            coef,
-            cutting,
-            melt,
-        );
-        ([a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]], ca + cb)
     }
 }
 
