@@ -148,8 +148,29 @@ pub fn floor_i32(v: Vec3A) -> glam::IVec3 {
 /// absurd positions are left out. Keep in sync with `bounds_beads` in `shaders/grid.wgsl`.
 pub fn cell_bounds(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) {
     use rayon::prelude::*;
-    // Min and max of p / cell first, floored once at the end: floor is monotonic, so this
-    // gives the cells the per-bead floors would.
+    // The bunny's 20k beads already gain from two threads here.
+    if pos.len() < 16_384 {
+        return cell_bounds_serial(pos, inv_cell);
+    }
+    let (lo, hi) = pos
+        .par_chunks(4096)
+        .map(|c| scaled_bounds(c, inv_cell))
+        .reduce(
+            || (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
+    floored_bounds(lo, hi)
+}
+
+/// [`cell_bounds`] on the calling thread alone (for work that runs beside other work).
+pub fn cell_bounds_serial(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) {
+    let (lo, hi) = scaled_bounds(pos, inv_cell);
+    floored_bounds(lo, hi)
+}
+
+/// Min and max of p / cell over the beads within ±1e6 cells. (Min and max first, floored
+/// once at the end: floor is monotonic, so this gives the cells the per-bead floors would.)
+fn scaled_bounds(pos: &[Vec3A], inv_cell: f32) -> (Vec3A, Vec3A) {
     let fold = |(lo, hi): (Vec3A, Vec3A), p: &Vec3A| {
         let c = *p * inv_cell;
         if c.cmplt(Vec3A::splat(1e6)).all() && c.cmpgt(Vec3A::splat(-1e6)).all() {
@@ -159,14 +180,10 @@ pub fn cell_bounds(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) {
         }
     };
     let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    // The bunny's 20k beads already gain from two threads here.
-    let (lo, hi) = if pos.len() < 16_384 {
-        pos.iter().fold(empty, fold)
-    } else {
-        pos.par_chunks(4096)
-            .map(|c| c.iter().fold(empty, fold))
-            .reduce(|| empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
-    };
+    pos.iter().fold(empty, fold)
+}
+
+fn floored_bounds(lo: Vec3A, hi: Vec3A) -> ([i32; 3], [i32; 3]) {
     if lo.cmpgt(hi).any() {
         return (glam::IVec3::MAX.to_array(), glam::IVec3::MIN.to_array());
     }

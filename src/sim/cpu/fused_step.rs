@@ -1,6 +1,9 @@
-//! The fast CPU path for the two Euler methods: one pass over the beads does what the plain
-//! path does in four (strain cutting, springs + pressure + gravity + drag, the integrator's
-//! update, the obstacles), reading each bead's row of the neighbour table once.
+//! The fast CPU path for the two Euler methods: two passes over the beads do what the plain
+//! path does in four besides the histogram's own. The histogram is made on the calling thread while the other threads
+//! start the spring pass (strain cutting and the spring gather, reading each bead's row of
+//! the neighbour table once), which the calling thread joins when the histogram is done;
+//! then one pass adds pressure, gravity and drag and takes the integrator's update and the
+//! obstacles, bead by bead.
 //!
 //! It calls the same per-spring and per-bead functions as the plain stages, in the same
 //! order, so its result is bit-identical to theirs (tested in `tests/fast_path.rs`). The new
@@ -22,7 +25,8 @@ use crate::sim::params::{Coefficients, Params};
 pub struct FusedScratch {
     pos: Vec<Vec3A>,
     vel: Vec<Vec3A>,
-    private_grids: Vec<Vec<u32>>,
+    /// The spring force on each bead, from the first pass to the second.
+    force: Vec<Vec3A>,
     /// Where the histogram's splat found each bead, for the pressure sampling.
     located: super::histogram_splat::Located,
     /// The blow-up guard's measurements of the new state, one per chunk of beads.
@@ -135,80 +139,151 @@ pub fn fused_euler_step(
 ) -> (u64, Option<(f64, f32, bool)>) {
     let t0 = std::time::Instant::now();
     let pressure = params.pressure_n_m > 0.0;
-    if pressure {
-        histogram.update_parallel(
-            &state.pos,
-            params.cell_m,
-            &mut scratch.private_grids,
-            &mut scratch.located,
-        );
-    }
-    let t1 = std::time::Instant::now();
-    times.histogram_ms += (t1 - t0).as_secs_f64() * 1e3;
-    let hist = pressure.then_some(&*histogram);
     let n = state.pos.len();
-    scratch.pos.resize(n, Vec3A::ZERO);
-    scratch.vel.resize(n, Vec3A::ZERO);
+    let FusedScratch {
+        pos: new_pos,
+        vel: new_vel,
+        force,
+        located,
+        measures,
+    } = scratch;
+    new_pos.resize(n, Vec3A::ZERO);
+    new_vel.resize(n, Vec3A::ZERO);
+    force.resize(n, Vec3A::ZERO);
+    measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
+    let (pos, vel) = (&state.pos[..], &state.vel[..]);
+    // The histogram does not need the springs, nor the springs the histogram: it is made
+    // on this thread while the other threads start on the springs, and this thread joins
+    // them when it is done. (Splitting the histogram's own short passes over two threads
+    // cost more in waking the other thread, often 60-100 us on a VM, than it saved.)
+    let mut histogram_ms = 0.0;
+    let ((), cuts) = rayon::join(
+        || {
+            if pressure {
+                histogram.update_serial(pos, params.cell_m, located);
+            }
+            histogram_ms = t0.elapsed().as_secs_f64() * 1e3;
+        },
+        || {
+            spring_pass(
+                table,
+                pos,
+                vel,
+                material,
+                one_material,
+                coef,
+                params,
+                step,
+                force,
+            )
+        },
+    );
+    times.histogram_ms += histogram_ms;
+    let hist = pressure.then_some(&*histogram);
+    let h = params.dt_s;
+    let symplectic = kind == IntegratorKind::SymplecticEuler;
+    let sphere = params.sphere.as_ref();
+    let floor = params.floor.as_ref();
+    let located = &*located;
+    let force = &force[..];
+    // Pressure, gravity and drag, the integrator's update and the obstacles, bead by bead.
+    new_pos
+        .par_chunks_mut(CHUNK)
+        .zip(new_vel.par_chunks_mut(CHUNK))
+        .zip(measures.par_iter_mut())
+        .enumerate()
+        .for_each(|(c, ((xs, vs), measured))| {
+            let mut m = ChunkMeasure::default();
+            for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
+                let i = c * CHUNK + k;
+                // The pressure at the bead's position, located by this step's splat: the
+                // `pressure_force` of the plain path without locating the bead twice.
+                let pressure = hist.map(|h| {
+                    let cell = located.cell[i];
+                    if cell == super::histogram_splat::Located::OUTSIDE {
+                        Vec3A::ZERO
+                    } else {
+                        super::histogram_pressure::pressure_at(
+                            &h.grid,
+                            &h.gradient,
+                            params.pressure_n_m,
+                            cell as usize,
+                            located.frac[i],
+                        )
+                    }
+                });
+                let a = super::acceleration_with_pressure(
+                    force[i],
+                    pressure,
+                    vel[i],
+                    material[i],
+                    params,
+                    coef,
+                );
+                let (mut x, mut v) = (pos[i], vel[i]);
+                if symplectic {
+                    symplectic_euler::update(&mut x, &mut v, a, h);
+                } else {
+                    explicit_euler::update(&mut x, &mut v, a, h);
+                }
+                obstacles::resolve(&mut x, &mut v, sphere, floor);
+                (*xo, *vo) = (x, v);
+                if measure {
+                    m.add(x, v, coef.mass[material[i] as usize]);
+                }
+            }
+            if measure {
+                *measured = m.into();
+            }
+        });
+    std::mem::swap(&mut state.pos, new_pos);
+    std::mem::swap(&mut state.vel, new_vel);
+    // The two overlap: `springs` is the step's wall clock less the histogram's time, so the
+    // stages still add up to the step.
+    times.springs_ms += t0.elapsed().as_secs_f64() * 1e3 - histogram_ms;
+    (cuts, measure.then(|| blowup_guard::total(measures)))
+}
+
+/// Cuts the over-strained and melted springs and writes each bead's spring force to
+/// `force`; returns the slots cut.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the pass takes the simulation's parts one by one so it can borrow them apart"
+)]
+fn spring_pass(
+    table: &mut NeighborTable,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    one_material: bool,
+    coef: &Coefficients,
+    params: &Params,
+    step: u64,
+    force: &mut [Vec3A],
+) -> u64 {
     let w = table.width;
     let melt = (step, springs::melt_cut_threshold(params));
     let cutting = params.cutting;
-    let h = params.dt_s;
-    let symplectic = kind == IntegratorKind::SymplecticEuler;
-    let (pos, vel) = (&state.pos[..], &state.vel[..]);
-    let sphere = params.sphere.as_ref();
-    let floor = params.floor.as_ref();
     const G: usize = NeighborTable::GROUP;
     let g = w * G;
     let NeighborTable {
         partner, rest_m, ..
     } = table;
-    // Pressure, gravity and drag, the integrator's update and the obstacles for bead i.
-    let located = &scratch.located;
-    let finish = |i: usize, f: Vec3A| {
-        // The pressure at the bead's position, located by this step's splat: the
-        // `pressure_force` of the plain path without locating the bead twice.
-        let pressure = hist.map(|h| {
-            let cell = located.cell[i];
-            if cell == super::histogram_splat::Located::OUTSIDE {
-                Vec3A::ZERO
-            } else {
-                super::histogram_pressure::pressure_at(
-                    &h.grid,
-                    &h.gradient,
-                    params.pressure_n_m,
-                    cell as usize,
-                    located.frac[i],
-                )
-            }
-        });
-        let a = super::acceleration_with_pressure(f, pressure, vel[i], material[i], params, coef);
-        let (mut x, mut v) = (pos[i], vel[i]);
-        if symplectic {
-            symplectic_euler::update(&mut x, &mut v, a, h);
-        } else {
-            explicit_euler::update(&mut x, &mut v, a, h);
-        }
-        obstacles::resolve(&mut x, &mut v, sphere, floor);
-        (x, v)
-    };
     #[cfg(target_arch = "x86_64")]
     let wide = one_material && lanes8::available();
-    scratch.measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
-    let cuts = partner
+    partner
         .par_chunks_mut(g * (CHUNK / G))
         .zip(rest_m.par_chunks(g * (CHUNK / G)))
-        .zip(scratch.pos.par_chunks_mut(CHUNK))
-        .zip(scratch.vel.par_chunks_mut(CHUNK))
-        .zip(scratch.measures.par_iter_mut())
+        .zip(force.par_chunks_mut(CHUNK))
         .enumerate()
-        .map(|(c, ((((slots, rests), xs), vs), measured))| {
+        .map(|(c, ((slots, rests), fs))| {
             let mut cuts = 0u64;
             let mut k = 0;
-            while k < xs.len() {
+            while k < fs.len() {
                 let i0 = c * CHUNK + k;
                 let q = k / G;
                 #[cfg(target_arch = "x86_64")]
-                if wide && xs.len() - k >= 2 * G {
+                if wide && fs.len() - k >= 2 * G {
                     // Two groups in the eight AVX lanes.
                     let (f8, cut) = lanes8::gather(
                         i0,
@@ -222,18 +297,13 @@ pub fn fused_euler_step(
                         melt,
                     );
                     cuts += cut as u64;
-                    for (l, &f) in f8.iter().enumerate() {
-                        let (x, v) = finish(i0 + l, f);
-                        xs[k + l] = x;
-                        vs[k + l] = v;
-                    }
+                    fs[k..k + 2 * G].copy_from_slice(&f8);
                     k += 2 * G;
                     continue;
                 }
                 let group = &mut slots[q * g..(q + 1) * g];
                 let group_rest = &rests[q * g..(q + 1) * g];
-                let beads = (xs.len() - k).min(G);
-                let mut forces = [Vec3A::ZERO; G];
+                let beads = (fs.len() - k).min(G);
                 if beads == G {
                     let (f4, cut) = if one_material {
                         lanes4::gather::<true>(
@@ -244,10 +314,10 @@ pub fn fused_euler_step(
                             i0, w, group, group_rest, pos, vel, material, coef, cutting, melt,
                         )
                     };
-                    forces = f4;
+                    fs[k..k + G].copy_from_slice(&f4);
                     cuts += cut as u64;
                 } else {
-                    for (l, f) in forces.iter_mut().enumerate().take(beads) {
+                    for (l, f) in fs[k..k + beads].iter_mut().enumerate() {
                         let (fl, cut) = if one_material {
                             gather_row::<true>(
                                 i0 + l,
@@ -277,30 +347,11 @@ pub fn fused_euler_step(
                         cuts += cut as u64;
                     }
                 }
-                for (l, &f) in forces.iter().enumerate().take(beads) {
-                    let (x, v) = finish(i0 + l, f);
-                    xs[k + l] = x;
-                    vs[k + l] = v;
-                }
                 k += G;
-            }
-            if measure {
-                let mut m = ChunkMeasure::default();
-                for (k, (x, v)) in xs.iter().zip(vs.iter()).enumerate() {
-                    m.add(*x, *v, coef.mass[material[c * CHUNK + k] as usize]);
-                }
-                *measured = m.into();
             }
             cuts
         })
-        .sum();
-    std::mem::swap(&mut state.pos, &mut scratch.pos);
-    std::mem::swap(&mut state.vel, &mut scratch.vel);
-    times.springs_ms += t1.elapsed().as_secs_f64() * 1e3;
-    (
-        cuts,
-        measure.then(|| blowup_guard::total(&scratch.measures)),
-    )
+        .sum()
 }
 
 /// Four beads' rows gathered at once, one bead per SSE lane. Each lane does exactly the
@@ -521,67 +572,13 @@ mod lanes8 {
     use crate::sim::cpu::springs::{MIN_LENGTH_M, melt_cut};
     use crate::sim::params::Coefficients;
 
-    type V3 = [__m256; 3];
-
     #[inline(always)]
     fn quad(r: &[u32], at: usize) -> [u32; 4] {
         [r[at], r[at + 1], r[at + 2], r[at + 3]]
     }
 
-    /// Whether this CPU runs the eight-lane kernel.
-    pub fn available() -> bool {
-        is_x86_feature_detected!("avx2")
-    }
-
-    #[inline(always)]
-    fn reg(v: Vec3A) -> __m128 {
-        v.into()
-    }
-
-    /// Lanes 0-3 from `lo`, 4-7 from `hi`, as x, y, z rows.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn transpose(lo: [Vec3A; 4], hi: [Vec3A; 4]) -> V3 {
-        let r = |k: usize| _mm256_set_m128(reg(hi[k]), reg(lo[k]));
-        let (a, b, c, d) = (r(0), r(1), r(2), r(3));
-        let ab_lo = _mm256_unpacklo_ps(a, b); // a0 b0 a1 b1
-        let cd_lo = _mm256_unpacklo_ps(c, d); // c0 d0 c1 d1
-        let ab_hi = _mm256_unpackhi_ps(a, b); // a2 b2 a3 b3
-        let cd_hi = _mm256_unpackhi_ps(c, d); // c2 d2 c3 d3
-        [
-            _mm256_shuffle_ps::<0b01_00_01_00>(ab_lo, cd_lo),
-            _mm256_shuffle_ps::<0b11_10_11_10>(ab_lo, cd_lo),
-            _mm256_shuffle_ps::<0b01_00_01_00>(ab_hi, cd_hi),
-        ]
-    }
-
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn untranspose([x, y, z]: V3) -> [Vec3A; 8] {
-        let zero = _mm256_setzero_ps();
-        let xy_lo = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1
-        let z0_lo = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0
-        let xy_hi = _mm256_unpackhi_ps(x, y);
-        let z0_hi = _mm256_unpackhi_ps(z, zero);
-        let rows = [
-            _mm256_shuffle_ps::<0b01_00_01_00>(xy_lo, z0_lo),
-            _mm256_shuffle_ps::<0b11_10_11_10>(xy_lo, z0_lo),
-            _mm256_shuffle_ps::<0b01_00_01_00>(xy_hi, z0_hi),
-            _mm256_shuffle_ps::<0b11_10_11_10>(xy_hi, z0_hi),
-        ];
-        let lo = |r: __m256| Vec3A::from(_mm256_castps256_ps128(r));
-        let hi = |r: __m256| Vec3A::from(_mm256_extractf128_ps::<1>(r));
-        [
-            lo(rows[0]),
-            lo(rows[1]),
-            lo(rows[2]),
-            lo(rows[3]),
-            hi(rows[0]),
-            hi(rows[1]),
-            hi(rows[2]),
-            hi(rows[3]),
-        ]
-    }
+    pub use crate::sim::cpu::avx2::available;
+    use crate::sim::cpu::avx2::{V3, transpose, untranspose};
 
     #[inline]
     #[target_feature(enable = "avx2")]

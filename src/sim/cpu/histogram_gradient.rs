@@ -9,6 +9,18 @@ use crate::sim::grid::{GridSpec, SPLAT_ONE};
 /// Writes ∇ρ at every interior cell centre (the border layer stays zero: no bead samples it,
 /// see [`GridSpec::locate`]).
 pub fn histogram_gradient(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>) {
+    // Small grids are faster on one thread than split (the bunny's 20k beads make 16.6k
+    // cells, which two threads already share with gain).
+    gradient_into(grid, counts, gradient, grid.cells() >= 1 << 13);
+}
+
+/// [`histogram_gradient`] on the calling thread alone (for work that runs beside other
+/// work).
+pub fn histogram_gradient_serial(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>) {
+    gradient_into(grid, counts, gradient, false);
+}
+
+fn gradient_into(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>, parallel: bool) {
     gradient.clear();
     gradient.resize(grid.cells(), Vec3A::ZERO);
     let [nx, ny, nz] = grid.dims.map(|d| d as usize);
@@ -32,9 +44,7 @@ pub fn histogram_gradient(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Ve
             }
         }
     };
-    // Small grids are faster on one thread than split (the bunny's 20k beads make 16.6k
-    // cells, which two threads already share with gain).
-    if grid.cells() < 1 << 13 {
+    if !parallel {
         for (z, out) in gradient.chunks_mut(sz).enumerate().take(nz - 1).skip(1) {
             slab(z, out);
         }

@@ -93,7 +93,8 @@ impl Located {
 }
 
 /// [`histogram_splat`] that also records where each bead is (`cell`, `frac` as in
-/// [`Located`], one entry per bead of `pos`).
+/// [`Located`], one entry per bead of `pos`). Eight beads at a time where the CPU has AVX2
+/// (the same counts and places, tested in this file).
 pub fn histogram_splat_located(
     grid: &GridSpec,
     pos: &[Vec3A],
@@ -101,62 +102,244 @@ pub fn histogram_splat_located(
     cell: &mut [u32],
     frac: &mut [Vec3A],
 ) {
-    splat_each(grid, pos, counts, |k, at| match at {
+    #[cfg(target_arch = "x86_64")]
+    if crate::sim::cpu::avx2::available() {
+        lanes8::splat_located(grid, pos, counts, cell, frac);
+        return;
+    }
+    splat_located_scalar(grid, pos, counts, cell, frac);
+}
+
+/// [`histogram_splat_located`] one bead at a time.
+pub fn splat_located_scalar(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    counts: &mut [u32],
+    cell: &mut [u32],
+    frac: &mut [Vec3A],
+) {
+    splat_each(grid, pos, counts, |k, at| record(cell, frac, k, at));
+}
+
+/// Writes where bead k lies (see [`Located`]).
+#[inline(always)]
+fn record(cell: &mut [u32], frac: &mut [Vec3A], k: usize, at: Option<(usize, Vec3A)>) {
+    match at {
         Some((base, f)) => {
             cell[k] = base as u32;
             frac[k] = f;
         }
         None => cell[k] = Located::OUTSIDE,
-    });
+    }
 }
 
-/// Beads per private grid below which one thread splats alone (merging costs a grid pass).
-const BEADS_PER_PRIVATE_GRID: usize = 8_192;
+/// The splat eight beads at a time: [`GridSpec::locate`] and [`corner_weights`] in the eight
+/// AVX lanes, each lane doing the scalar operations in the same order (so the same cells,
+/// weights and offsets), then the additions one by one.
+#[cfg(target_arch = "x86_64")]
+mod lanes8 {
+    use std::arch::x86_64::*;
 
-/// The same counts as `histogram_clear` + [`histogram_splat`] (and `located`, see
-/// [`Located`]), made by several threads: each
-/// splats a contiguous share of the beads into its own grid, then the grids are added cell
-/// by cell. `private` keeps the grids between calls so a warm step does not allocate.
-pub fn histogram_splat_parallel(
-    grid: &GridSpec,
-    pos: &[Vec3A],
-    counts: &mut Vec<u32>,
-    private: &mut Vec<Vec<u32>>,
-    located: &mut Located,
-) {
-    use rayon::prelude::*;
-    let cells = grid.cells();
-    let shares = (pos.len() / BEADS_PER_PRIVATE_GRID).clamp(1, rayon::current_num_threads());
-    counts.clear();
-    counts.resize(cells, 0);
-    located.cell.resize(pos.len(), Located::OUTSIDE);
-    located.frac.resize(pos.len(), Vec3A::ZERO);
-    if shares == 1 {
-        histogram_splat_located(grid, pos, counts, &mut located.cell, &mut located.frac);
-        return;
+    use glam::Vec3A;
+
+    use super::{Located, record, splat_one};
+    use crate::sim::cpu::avx2::{self, transpose, untranspose};
+    use crate::sim::grid::{GridSpec, SPLAT_AXIS};
+
+    /// See [`super::histogram_splat_located`]. The caller checked [`avx2::available`].
+    pub fn splat_located(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        counts: &mut [u32],
+        cell: &mut [u32],
+        frac: &mut [Vec3A],
+    ) {
+        assert!(avx2::available(), "the eight-lane splat needs AVX2");
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; AVX2 was checked just above"
+        )]
+        // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
+        unsafe {
+            splat_avx2(grid, pos, counts, cell, frac)
+        }
     }
-    private.resize_with(shares, Vec::new);
-    let share = pos.len().div_ceil(shares);
-    private
-        .par_iter_mut()
-        .zip(pos.par_chunks(share))
-        .zip(located.cell.par_chunks_mut(share))
-        .zip(located.frac.par_chunks_mut(share))
-        .for_each(|(((target, beads), cell), frac)| {
-            target.clear();
-            target.resize(cells, 0);
-            histogram_splat_located(grid, beads, target, cell, frac);
-        });
-    let private = &private[..shares];
-    counts
-        .par_chunks_mut(4096)
-        .enumerate()
-        .for_each(|(c, out)| {
-            for grid in private {
-                let part = &grid[c * 4096..c * 4096 + out.len()];
-                for (o, &x) in out.iter_mut().zip(part) {
-                    *o = o.wrapping_add(x);
-                }
+
+    /// `floor(v)` per lane as integers, as [`crate::sim::grid::floor_i32`] does it.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn floor_i32(v: __m256) -> __m256i {
+        let t = _mm256_cvttps_epi32(v);
+        let above = _mm256_cmp_ps::<_CMP_GT_OS>(_mm256_cvtepi32_ps(t), v);
+        _mm256_add_epi32(t, _mm256_castps_si256(above))
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn splat_avx2(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        counts: &mut [u32],
+        cell: &mut [u32],
+        frac: &mut [Vec3A],
+    ) {
+        let offsets = grid.corner_offsets();
+        let [_, sy, sz] = grid.strides();
+        let o = grid.origin_m;
+        let origin = [
+            _mm256_set1_ps(o.x),
+            _mm256_set1_ps(o.y),
+            _mm256_set1_ps(o.z),
+        ];
+        let inv = _mm256_set1_ps(grid.inv_cell_m);
+        let (far, near) = (_mm256_set1_ps(1e6), _mm256_set1_ps(-1e6));
+        let (sixty_four, half) = (_mm256_set1_ps(64.0), _mm256_set1_ps(0.5));
+        let axis = _mm256_set1_epi32(SPLAT_AXIS as i32);
+        let last = grid.dims.map(|d| _mm256_set1_epi32(d as i32 - 2));
+        let (stride_y, stride_z) = (_mm256_set1_epi32(sy as i32), _mm256_set1_epi32(sz as i32));
+        // Lane l takes its beads from the l-th eighth of the array: neighbours in memory
+        // add to the same cells, and eight far-apart beads do not wait on each other.
+        let eighth = pos.len() / 8;
+        for k in 0..eighth {
+            let at = |l: usize| k + l * eighth;
+            let p = transpose(
+                [pos[at(0)], pos[at(1)], pos[at(2)], pos[at(3)]],
+                [pos[at(4)], pos[at(5)], pos[at(6)], pos[at(7)]],
+            );
+            let u = [0, 1, 2].map(|a| _mm256_mul_ps(_mm256_sub_ps(p[a], origin[a]), inv));
+            // Within ±1e6 cells on every axis (NaN is not).
+            let mut valid = _mm256_set1_epi32(-1);
+            let mut c = [_mm256_setzero_si256(); 3];
+            let mut q = [_mm256_setzero_si256(); 3];
+            for a in 0..3 {
+                let ok = _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(u[a], far),
+                    _mm256_cmp_ps::<_CMP_GT_OQ>(u[a], near),
+                );
+                let vi = _mm256_sub_epi32(
+                    floor_i32(_mm256_mul_ps(u[a], sixty_four)),
+                    _mm256_set1_epi32(32),
+                );
+                c[a] = _mm256_srai_epi32::<6>(vi);
+                q[a] = _mm256_and_si256(vi, _mm256_set1_epi32(63));
+                // In the grid's interior: 1 <= c < dims - 2.
+                let inside = _mm256_and_si256(
+                    _mm256_cmpgt_epi32(c[a], _mm256_setzero_si256()),
+                    _mm256_cmpgt_epi32(last[a], c[a]),
+                );
+                valid = _mm256_and_si256(valid, _mm256_and_si256(_mm256_castps_si256(ok), inside));
             }
-        });
+            let bits = _mm256_movemask_ps(_mm256_castsi256_ps(valid));
+            let index = _mm256_add_epi32(
+                c[0],
+                _mm256_add_epi32(
+                    _mm256_mullo_epi32(c[1], stride_y),
+                    _mm256_mullo_epi32(c[2], stride_z),
+                ),
+            );
+            let f = untranspose(
+                [0, 1, 2]
+                    .map(|a| _mm256_sub_ps(_mm256_sub_ps(u[a], half), _mm256_cvtepi32_ps(c[a]))),
+            );
+            // corner_weights, lane by lane.
+            let pair = |q: __m256i| [_mm256_sub_epi32(axis, q), q];
+            let (x, y, z) = (pair(q[0]), pair(q[1]), pair(q[2]));
+            let m = _mm256_mullo_epi32;
+            let (yz00, yz10, yz01, yz11) =
+                (m(y[0], z[0]), m(y[1], z[0]), m(y[0], z[1]), m(y[1], z[1]));
+            let weights: [[u32; 8]; 8] = bytemuck::cast([
+                m(x[0], yz00),
+                m(x[1], yz00),
+                m(x[0], yz10),
+                m(x[1], yz10),
+                m(x[0], yz01),
+                m(x[1], yz01),
+                m(x[0], yz11),
+                m(x[1], yz11),
+            ]);
+            let index: [u32; 8] = bytemuck::cast(index);
+            for l in 0..8 {
+                let i = at(l);
+                if bits & (1 << l) == 0 {
+                    cell[i] = Located::OUTSIDE;
+                    continue;
+                }
+                let base = index[l] as usize;
+                for (corner, w) in offsets.iter().zip(&weights) {
+                    let n = &mut counts[base + corner];
+                    *n = n.wrapping_add(w[l]);
+                }
+                cell[i] = index[l];
+                frac[i] = f[l];
+            }
+        }
+        for (i, &p) in pos.iter().enumerate().skip(8 * eighth) {
+            record(cell, frac, i, splat_one(grid, &offsets, p, counts));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3A;
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+    use crate::sim::grid::SPLAT_ONE;
+
+    /// The splat taken by the fast path (eight lanes where the CPU has AVX2) gives the same
+    /// counts as the plain splat and the same places as the scalar one, with beads near the
+    /// grid's edge, outside it, and not finite, and a count that leaves a ragged tail.
+    #[test]
+    fn located_splat_equals_the_scalar_and_plain_splats() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let cell_m = 0.01;
+        let grid = GridSpec::covering(Vec3A::ZERO, Vec3A::splat(0.2), cell_m);
+        let mut pos: Vec<Vec3A> = (0..5003)
+            .map(|_| {
+                // Some beads land past the interior (and outside the grid entirely).
+                Vec3A::new(
+                    rng.random_range(-0.03..0.23),
+                    rng.random_range(-0.03..0.23),
+                    rng.random_range(-0.03..0.23),
+                )
+            })
+            .collect();
+        pos[10] = Vec3A::new(f32::NAN, 0.1, 0.1);
+        pos[2000] = Vec3A::new(0.1, f32::INFINITY, 0.1);
+        pos[4999] = Vec3A::splat(-1e9);
+        let cells = grid.cells();
+        let mut plain = vec![0u32; cells];
+        histogram_splat(&grid, &pos, &mut plain);
+        type Splat = fn(&GridSpec, &[Vec3A], &mut [u32], &mut [u32], &mut [Vec3A]);
+        let run = |f: Splat| {
+            let mut counts = vec![0u32; cells];
+            let mut cell = vec![0u32; pos.len()];
+            let mut frac = vec![Vec3A::ZERO; pos.len()];
+            f(&grid, &pos, &mut counts, &mut cell, &mut frac);
+            (counts, cell, frac)
+        };
+        let (fast_counts, fast_cell, fast_frac) = run(histogram_splat_located);
+        let (counts, cell, frac) = run(splat_located_scalar);
+        assert_eq!(fast_counts, plain);
+        assert_eq!(counts, plain);
+        assert_eq!(fast_cell, cell);
+        let outside = cell.iter().filter(|&&c| c == Located::OUTSIDE).count();
+        assert!(
+            outside > 100 && outside < pos.len() / 2,
+            "{outside} beads outside"
+        );
+        for (i, &c) in cell.iter().enumerate() {
+            if c != Located::OUTSIDE {
+                assert_eq!(
+                    fast_frac[i].to_array().map(f32::to_bits),
+                    frac[i].to_array().map(f32::to_bits),
+                    "bead {i}"
+                );
+            }
+        }
+        assert_eq!(
+            plain.iter().map(|&c| c as u64).sum::<u64>(),
+            (pos.len() - outside) as u64 * SPLAT_ONE as u64
+        );
+    }
 }

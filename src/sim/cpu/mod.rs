@@ -3,6 +3,8 @@
 //! [`CpuForces`] strings them together into the acceleration of every bead, which is all an
 //! integrator asks of the model.
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
 pub mod fused_step;
 pub mod histogram_clear;
 pub mod histogram_gradient;
@@ -55,26 +57,30 @@ impl Histogram {
         histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
     }
 
-    /// The same histogram as [`Histogram::update`], splatted by several threads into
-    /// private grids that are then added (integer sums, so the result is identical); also
-    /// records where each bead lies in the grid.
-    pub fn update_parallel(
+    /// The same histogram as [`Histogram::update`], made on the calling thread alone (so it
+    /// can run beside the spring pass, see [`fused_step`]); also records where each bead lies
+    /// in the grid.
+    pub fn update_serial(
         &mut self,
         pos: &[Vec3A],
         cell_m: f32,
-        private: &mut Vec<Vec<u32>>,
         located: &mut histogram_splat::Located,
     ) {
-        let (lo, hi) = grid::cell_bounds(pos, 1.0 / cell_m);
+        let (lo, hi) = grid::cell_bounds_serial(pos, 1.0 / cell_m);
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
-        histogram_splat::histogram_splat_parallel(
+        histogram_clear(&self.grid, &mut self.counts);
+        located
+            .cell
+            .resize(pos.len(), histogram_splat::Located::OUTSIDE);
+        located.frac.resize(pos.len(), Vec3A::ZERO);
+        histogram_splat::histogram_splat_located(
             &self.grid,
             pos,
             &mut self.counts,
-            private,
-            located,
+            &mut located.cell,
+            &mut located.frac,
         );
-        histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
+        histogram_gradient::histogram_gradient_serial(&self.grid, &self.counts, &mut self.gradient);
     }
 }
 
