@@ -5,8 +5,9 @@
 //! and max of the per-step time of each run. The `step` row is the wall clock of the whole
 //! step (the stages and the blow-up guard's check); the stage rows are the stages' own
 //! timers. The Euler methods are timed on both CPU paths:
-//! `plain` (one pass per stage, each the twin of a shader) and `fused` (one pass for cut,
-//! springs, pressure, integration and obstacles, which the `springs` column then holds).
+//! `plain` (one pass per stage, each the twin of a shader) and `fused` (the histogram made
+//! beside one pass for cut and springs, then one pass for pressure, integration and
+//! obstacles; its `springs` column is the step less the histogram, cut to integration).
 
 use std::path::Path;
 use std::sync::Arc;

@@ -1,5 +1,5 @@
 //! Helpers of the eight-lane (AVX2) kernels: eight beads' vectors as x, y, z rows and back.
-//! Every function here needs AVX2; the kernels check [`available`] before calling in.
+//! Every function here but [`available`] needs AVX2; the kernels check it before calling in.
 
 use std::arch::x86_64::*;
 

@@ -1,9 +1,9 @@
 //! The fast CPU path for the two Euler methods: two passes over the beads do what the plain
-//! path does in four besides the histogram's own. The histogram is made on the calling thread while the other threads
-//! start the spring pass (strain cutting and the spring gather, reading each bead's row of
-//! the neighbour table once), which the calling thread joins when the histogram is done;
-//! then one pass adds pressure, gravity and drag and takes the integrator's update and the
-//! obstacles, bead by bead.
+//! path does in four besides the histogram's own. The histogram is made on one thread (the
+//! one that runs the join) while the other threads start the spring pass (strain cutting and
+//! the spring gather, reading each bead's row of the neighbour table once), which that
+//! thread joins when the histogram is done; then one pass adds pressure, gravity and drag
+//! and takes the integrator's update and the obstacles, bead by bead.
 //!
 //! It calls the same per-spring and per-bead functions as the plain stages, in the same
 //! order, so its result is bit-identical to theirs (tested in `tests/fast_path.rs`). The new
@@ -152,32 +152,38 @@ pub fn fused_euler_step(
     force.resize(n, Vec3A::ZERO);
     measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
     let (pos, vel) = (&state.pos[..], &state.vel[..]);
+    let mut springs = || {
+        spring_pass(
+            table,
+            pos,
+            vel,
+            material,
+            one_material,
+            coef,
+            params,
+            step,
+            force,
+        )
+    };
     // The histogram does not need the springs, nor the springs the histogram: it is made
-    // on this thread while the other threads start on the springs, and this thread joins
-    // them when it is done. (Splitting the histogram's own short passes over two threads
-    // cost more in waking the other thread, often 60-100 us on a VM, than it saved.)
+    // on the thread that runs the join while the other threads start on the springs, and
+    // that thread joins them when it is done. (Splitting the histogram's own short passes
+    // over two threads cost more in waking the other thread, often 60-100 us on a VM, than
+    // it saved.)
     let mut histogram_ms = 0.0;
-    let ((), cuts) = rayon::join(
-        || {
-            if pressure {
+    let cuts = if pressure {
+        let ((), cuts) = rayon::join(
+            || {
+                let t = std::time::Instant::now();
                 histogram.update_serial(pos, params.cell_m, located);
-            }
-            histogram_ms = t0.elapsed().as_secs_f64() * 1e3;
-        },
-        || {
-            spring_pass(
-                table,
-                pos,
-                vel,
-                material,
-                one_material,
-                coef,
-                params,
-                step,
-                force,
-            )
-        },
-    );
+                histogram_ms = t.elapsed().as_secs_f64() * 1e3;
+            },
+            springs,
+        );
+        cuts
+    } else {
+        springs()
+    };
     times.histogram_ms += histogram_ms;
     let hist = pressure.then_some(&*histogram);
     let h = params.dt_s;

@@ -182,6 +182,8 @@ mod lanes8 {
         cell: &mut [u32],
         frac: &mut [Vec3A],
     ) {
+        // The lanes' cell indices are i32: grids are at most `grid::MAX_CELLS` (2^22) cells.
+        debug_assert!(grid.cells() <= i32::MAX as usize);
         let offsets = grid.corner_offsets();
         let [_, sy, sz] = grid.strides();
         let o = grid.origin_m;
@@ -288,7 +290,8 @@ mod tests {
 
     /// The splat taken by the fast path (eight lanes where the CPU has AVX2) gives the same
     /// counts as the plain splat and the same places as the scalar one, with beads near the
-    /// grid's edge, outside it, and not finite, and a count that leaves a ragged tail.
+    /// grid's edge, outside it, and not finite, and a count that leaves a ragged tail. (On a
+    /// CPU without AVX2 both sides are the scalar splat.)
     #[test]
     fn located_splat_equals_the_scalar_and_plain_splats() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);

@@ -159,7 +159,9 @@ pub struct StageTimes {
     pub cut_ms: f64,
     /// Histogram bounds, clear, splat and gradient.
     pub histogram_ms: f64,
-    /// Springs, pressure sampling, gravity and drag per bead.
+    /// Springs, pressure sampling, gravity and drag per bead. On the fused path, whose
+    /// histogram runs beside its spring pass, the step's wall clock less the histogram's
+    /// time (cutting, the update and the obstacles included).
     pub springs_ms: f64,
     /// The integrator's own updates (its total less the force evaluations).
     pub integrate_ms: f64,
