@@ -25,9 +25,9 @@ pub struct Panel {
     pub series: Vec<Series>,
 }
 
-/// Colours by index, distinct on white.
+/// Colours by index, distinct on white (twelve, so the speed chart's eleven lines differ).
 pub fn palette(i: usize) -> RGBColor {
-    const P: [RGBColor; 8] = [
+    const P: [RGBColor; 12] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
@@ -36,6 +36,10 @@ pub fn palette(i: usize) -> RGBColor {
         RGBColor(140, 86, 75),
         RGBColor(227, 119, 194),
         RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+        RGBColor(0, 0, 0),
+        RGBColor(120, 60, 0),
     ];
     P[i % P.len()]
 }
