@@ -114,6 +114,34 @@ fn gather_row<const ONE_MATERIAL: bool>(
     (f, cuts)
 }
 
+/// The lanes (bit l for slot `j[l]` of bead `i0 + l`) whose spring melts this step, as
+/// [`melt_cut`] decides for the scalar path; empty slots never melt.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn melted(j: &[u32], i0: usize, melt: (u64, u32)) -> i32 {
+    let mut bits = 0;
+    for (l, &jl) in j.iter().enumerate() {
+        if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
+            bits |= 1 << l;
+        }
+    }
+    bits
+}
+
+/// Empties the slots `slots[l]` whose bit l is set in `cut`; returns how many.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn clear_cut(slots: &mut [u32], cut: i32) -> u32 {
+    let mut cleared = 0;
+    for (l, slot) in slots.iter_mut().enumerate() {
+        if cut & (1 << l) != 0 {
+            *slot = NO_PARTNER;
+            cleared += 1;
+        }
+    }
+    cleared
+}
+
 /// One fused step of explicit or symplectic Euler; returns the slots cut (twice the
 /// springs) and, with `measure`, the blow-up guard's measurements of the new state (the
 /// same numbers as [`crate::sim::blowup_guard::BlowupGuard::measure`], taken as the beads
@@ -369,7 +397,7 @@ mod lanes4 {
     use safe_arch::*;
 
     use crate::body::NO_PARTNER;
-    use crate::sim::cpu::springs::{MIN_LENGTH_M, melt_cut};
+    use crate::sim::cpu::springs::MIN_LENGTH_M;
     use crate::sim::params::Coefficients;
 
     type V3 = [m128; 3];
@@ -513,20 +541,11 @@ mod lanes4 {
                 0
             };
             if melt.1 != 0 {
-                for (l, &jl) in j.iter().enumerate() {
-                    if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
-                        cut |= 1 << l;
-                    }
-                }
+                cut |= super::melted(&j, i0, melt);
             }
             cut &= present;
             if cut != 0 {
-                for l in 0..4 {
-                    if cut & (1 << l) != 0 {
-                        rows[at + l] = NO_PARTNER;
-                        cuts += 1;
-                    }
-                }
+                cuts += super::clear_cut(&mut rows[at..at + 4], cut);
             }
             // Lanes that add a force: present, not cut, and `!(len <= min)`, which is what
             // the scalar path's `if len <= MIN_LENGTH_M { continue }` keeps.
@@ -575,7 +594,7 @@ mod lanes8 {
     use glam::Vec3A;
 
     use crate::body::NO_PARTNER;
-    use crate::sim::cpu::springs::{MIN_LENGTH_M, melt_cut};
+    use crate::sim::cpu::springs::MIN_LENGTH_M;
     use crate::sim::params::Coefficients;
 
     #[inline(always)]
@@ -715,24 +734,12 @@ mod lanes8 {
                 0
             };
             if melt.1 != 0 {
-                for (l, &jl) in j.iter().enumerate() {
-                    if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
-                        cut |= 1 << l;
-                    }
-                }
+                cut |= super::melted(&j, i0, melt);
             }
             cut &= present;
             if cut != 0 {
-                for l in 0..8 {
-                    if cut & (1 << l) != 0 {
-                        if l < 4 {
-                            rows_a[at + l] = NO_PARTNER;
-                        } else {
-                            rows_b[at + l - 4] = NO_PARTNER;
-                        }
-                        cuts += 1;
-                    }
-                }
+                cuts += super::clear_cut(&mut rows_a[at..at + 4], cut & 0xF);
+                cuts += super::clear_cut(&mut rows_b[at..at + 4], cut >> 4);
             }
             // Lanes that add a force: present, not cut, and `!(len <= min)`.
             let long_enough = _mm256_cmp_ps::<_CMP_NLE_UQ>(len, min_len);
