@@ -1,7 +1,6 @@
 //! The viewer without a person: the panel through egui_kittest, the mouse through winit
 //! events fed to the controls, and (under Xvfb) the real window's screenshot.
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 use egui_kittest::Harness;
@@ -208,36 +207,44 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
 }
 
 /// Starts Xvfb on a free display; None (skipped loudly) where there is none, except in CI.
+///
+/// `-displayfd 1` lets Xvfb pick a free display and write its number to stdout only once it
+/// accepts connections. Waiting for the socket file instead raced: a server killed earlier
+/// leaves its socket behind, so the wait ended before the new server listened.
 fn xvfb() -> Option<(std::process::Child, String)> {
-    let n = 90 + std::process::id() % 400;
+    use std::io::BufRead;
     let child = Command::new("Xvfb")
-        .args([
-            format!(":{n}"),
-            "-screen".into(),
-            "0".into(),
-            "1280x800x24".into(),
-        ])
-        .stdout(Stdio::null())
+        .args(["-displayfd", "1", "-screen", "0", "1280x800x24"])
+        .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn();
-    let Ok(child) = child else {
+    let Ok(mut child) = child else {
         assert!(std::env::var_os("CI").is_none(), "CI must have Xvfb");
         eprintln!("\n*** SKIPPED: no Xvfb; the window is NOT tested on this machine ***\n");
         return None;
     };
-    let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
-    for _ in 0..100 {
-        if socket.exists() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    // Xvfb closes stdout if it fails to start, so this read cannot hang on a dead server.
+    let mut line = String::new();
+    let stdout = child.stdout.take().expect("piped stdout");
+    std::io::BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read Xvfb's display number");
+    let n: u32 = line
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("Xvfb did not start (it printed {line:?})"));
     Some((child, format!(":{n}")))
+}
+
+/// Stops Xvfb with SIGTERM, so it removes its socket and lock file.
+fn stop(mut x: std::process::Child) {
+    let _ = Command::new("kill").arg(x.id().to_string()).status();
+    let _ = x.wait();
 }
 
 #[test]
 fn the_window_under_xvfb_shows_the_panel_and_the_body() {
-    let Some((mut x, display)) = xvfb() else {
+    let Some((x, display)) = xvfb() else {
         return;
     };
     let dir = std::env::temp_dir().join(format!("springbead-view-{}", std::process::id()));
@@ -278,8 +285,7 @@ fn the_window_under_xvfb_shows_the_panel_and_the_body() {
         .env_remove("WAYLAND_DISPLAY")
         .output()
         .expect("springbead runs");
-    let _ = x.kill();
-    let _ = x.wait();
+    stop(x);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "view failed: {err}");
     eprintln!("{err}");
