@@ -3,11 +3,23 @@
 use glam::Vec3A;
 use springbead::body;
 use springbead::scene::registry;
+use springbead::sim::cpu::fused_step::FusedKernel;
 use springbead::sim::{IntegratorKind, Params, Simulation};
 
 /// Runs both paths side by side with both Euler methods; returns the springs cut (the last
 /// method's), so a test can check the run did cut.
 fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params, &[Vec3A])) -> u64 {
+    compare_with(scene_name, beads, steps, None, tweak)
+}
+
+/// [`compare`] with the fused step's spring kernel picked (None: the widest this CPU runs).
+fn compare_with(
+    scene_name: &str,
+    beads: u32,
+    steps: u64,
+    kernel: Option<FusedKernel>,
+    tweak: impl Fn(&mut Params, &[Vec3A]),
+) -> u64 {
     let mut cut = 0;
     let mut scene = registry::scene(scene_name).expect("scene");
     scene.beads = beads;
@@ -22,6 +34,9 @@ fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params,
         plain.fused = false;
         let mut fused = Simulation::new(&b, p, kind).expect("valid");
         assert!(fused.fused);
+        if let Some(k) = kernel {
+            fused.fused_kernel = k;
+        }
         for s in 0..steps {
             plain.step();
             fused.step();
@@ -74,10 +89,7 @@ fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
     // One material: the eight-lane kernel where the CPU has AVX2, with melting and strain
     // cutting writing the table; 6003 beads leave a last chunk that ends in a group of
     // three, taken by the scalar rows.
-    eprintln!(
-        "fused spring kernel: {}",
-        springbead::sim::cpu::fused_step::kernel(true)
-    );
+    eprintln!("fused spring kernel: {}", FusedKernel::best(true).name());
     let cut = compare("bunny", 6003, 600, |p, pos| {
         p.melt_rate_per_s = 0.5;
         let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
@@ -85,4 +97,29 @@ fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
         s.velocity_m_per_s = (centre - s.center_m).normalize() * 1.0;
     });
     assert!(cut > 100, "the run should melt and tear springs, cut {cut}");
+}
+
+#[test]
+fn every_fused_kernel_this_cpu_runs_equals_plain() {
+    // The widest kernel is tested above; here each narrower one this CPU runs (a chunk's
+    // last beads fall to them anyway, but only a few), with melting and strain cutting.
+    let kernels: Vec<_> = FusedKernel::ALL
+        .into_iter()
+        .filter(|k| k.runs(true))
+        .collect();
+    eprintln!("spring kernels on this CPU: {kernels:?}");
+    assert!(kernels.contains(&FusedKernel::Scalar));
+    for k in kernels {
+        let cut = compare_with("bunny", 4001, 300, Some(k), |p, pos| {
+            p.melt_rate_per_s = 2.0;
+            let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
+            let s = p.sphere.as_mut().expect("sphere");
+            s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+        });
+        assert!(
+            cut > 100,
+            "{}: the run should cut springs, cut {cut}",
+            k.name()
+        );
+    }
 }

@@ -180,9 +180,10 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                     let kernel = if fused {
                         format!(
                             " [{}]",
-                            crate::sim::cpu::fused_step::kernel(
+                            crate::sim::cpu::fused_step::FusedKernel::best(
                                 body.material.iter().all(|&m| m == 0)
                             )
+                            .name()
                         )
                     } else {
                         String::new()

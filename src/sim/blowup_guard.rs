@@ -99,8 +99,13 @@ impl Default for ChunkMeasure {
 impl ChunkMeasure {
     #[inline(always)]
     pub fn add(&mut self, x: Vec3A, v: Vec3A, mass_kg: f32) {
-        let v2 = v.length_squared();
-        self.finite &= v.is_finite() && x.is_finite();
+        self.add_parts(v.length_squared(), v.is_finite() && x.is_finite(), mass_kg);
+    }
+
+    /// [`ChunkMeasure::add`] of a bead whose squared speed and finiteness are known.
+    #[inline(always)]
+    pub fn add_parts(&mut self, v2: f32, finite: bool, mass_kg: f32) {
+        self.finite &= finite;
         self.vmax2 = self.vmax2.max(v2);
         self.energy_j += 0.5 * mass_kg as f64 * v2 as f64;
     }

@@ -83,6 +83,9 @@ pub struct Simulation {
     /// bit-identical results to the plain stages; off, every stage runs on its own.
     pub fused: bool,
     fused_scratch: cpu::fused_step::FusedScratch,
+    /// The fused step's spring kernel: the widest this CPU runs on the body unless a test or
+    /// benchmark picks another (one it cannot run gives way to the widest it can).
+    pub fused_kernel: cpu::fused_step::FusedKernel,
     /// Every bead is material 0, so the springs need not look up their partner's material.
     one_material: bool,
     /// Restores the last good state and halves dt when a step goes wrong.
@@ -119,6 +122,7 @@ impl Simulation {
             times: cpu::StageTimes::default(),
             fused: true,
             fused_scratch: Default::default(),
+            fused_kernel: cpu::fused_step::FusedKernel::best(body.material.iter().all(|&m| m == 0)),
             one_material: body.material.iter().all(|&m| m == 0),
             guard: blowup_guard::BlowupGuard::new(blowup_guard::energy_scale(
                 &body.positions,
@@ -222,6 +226,7 @@ impl Simulation {
                 &mut self.table,
                 &self.material,
                 self.one_material,
+                self.fused_kernel,
                 &p,
                 &coef,
                 &mut self.histogram,

@@ -33,21 +33,83 @@ pub struct FusedScratch {
     measures: Vec<(f64, f32, bool)>,
 }
 
-/// The spring kernel the fused step takes for a body of one material or of several: eight
-/// AVX2 lanes, four SSE lanes, or scalar rows (elsewhere than x86-64).
-pub fn kernel(one_material: bool) -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if one_material && lanes8::available() {
-            "avx2 x8"
-        } else {
-            "sse x4"
+/// What the spring kernels read in one pass, beside their group's rows.
+#[derive(Clone, Copy)]
+struct Inputs<'a> {
+    pos: &'a [Vec3A],
+    vel: &'a [Vec3A],
+    material: &'a [u8],
+    coef: &'a Coefficients,
+    cutting: bool,
+    /// The step and the melt threshold, for [`melt_cut`].
+    melt: (u64, u32),
+}
+
+/// The kernels of the fused step, widest first: the spring pass's lanes, and for the widest
+/// the bead pass's too. They give the same state bit for bit; the wide ones take a body of
+/// one material only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FusedKernel {
+    /// Sixteen beads in AVX-512 lanes, in the spring pass and the bead pass.
+    Avx512x16,
+    /// Eight beads in AVX2 lanes.
+    Avx2x8,
+    /// Four beads in SSE lanes (four scalar rows elsewhere than x86-64).
+    Sse4,
+    /// One bead at a time.
+    Scalar,
+}
+
+impl FusedKernel {
+    pub const ALL: [FusedKernel; 4] = [
+        FusedKernel::Avx512x16,
+        FusedKernel::Avx2x8,
+        FusedKernel::Sse4,
+        FusedKernel::Scalar,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FusedKernel::Avx512x16 => "avx512 x16",
+            FusedKernel::Avx2x8 => "avx2 x8",
+            FusedKernel::Sse4 => "sse x4",
+            FusedKernel::Scalar => "scalar",
         }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = one_material;
-        "scalar"
+
+    /// Whether this CPU runs the kernel on a body of one material (`one_material`) or of
+    /// several.
+    pub fn runs(self, one_material: bool) -> bool {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            FusedKernel::Avx512x16 => one_material && lanes16::available(),
+            #[cfg(target_arch = "x86_64")]
+            FusedKernel::Avx2x8 => one_material && lanes8::available(),
+            #[cfg(not(target_arch = "x86_64"))]
+            FusedKernel::Avx512x16 | FusedKernel::Avx2x8 => {
+                let _ = one_material;
+                false
+            }
+            FusedKernel::Sse4 | FusedKernel::Scalar => true,
+        }
+    }
+
+    /// The widest kernel this CPU runs on such a body.
+    pub fn best(one_material: bool) -> Self {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.runs(one_material))
+            .unwrap_or(FusedKernel::Scalar)
+    }
+}
+
+/// The kernel the fused step takes: `kernel`, or where this body or CPU cannot take it, the
+/// widest one it can.
+fn kernel_used(kernel: FusedKernel, one_material: bool) -> FusedKernel {
+    if kernel.runs(one_material) {
+        kernel
+    } else {
+        FusedKernel::best(one_material)
     }
 }
 
@@ -62,21 +124,20 @@ pub fn supports(kind: IntegratorKind) -> bool {
 /// Cuts and gathers one bead's slots (`partner`/`rest_m` are its group's, as in
 /// [`springs::spring_force`]); returns the spring force and the slots cut.
 #[inline(always)]
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-)]
 fn gather_row<const ONE_MATERIAL: bool>(
     i: usize,
     partner: &mut [u32],
     rest_m: &[f32],
-    pos: &[Vec3A],
-    vel: &[Vec3A],
-    material: &[u8],
-    coef: &Coefficients,
-    cutting: bool,
-    melt: (u64, u32),
+    inputs: &Inputs,
 ) -> (Vec3A, u32) {
+    let Inputs {
+        pos,
+        vel,
+        material,
+        coef,
+        cutting,
+        melt,
+    } = *inputs;
     let xi = pos[i];
     let vi = vel[i];
     let pair = &coef.pair[material[i] as usize];
@@ -158,6 +219,7 @@ pub fn fused_euler_step(
     table: &mut NeighborTable,
     material: &[u8],
     one_material: bool,
+    kernel: FusedKernel,
     params: &Params,
     coef: &Coefficients,
     histogram: &mut Histogram,
@@ -187,6 +249,7 @@ pub fn fused_euler_step(
             vel,
             material,
             one_material,
+            kernel,
             coef,
             params,
             step,
@@ -220,7 +283,29 @@ pub fn fused_euler_step(
     let floor = params.floor.as_ref();
     let located = &*located;
     let force = &force[..];
-    // Pressure, gravity and drag, the integrator's update and the obstacles, bead by bead.
+    let t_beads = std::time::Instant::now();
+    // The pressure at bead i, located by this step's splat: the `pressure_force` of the
+    // plain path without locating the bead twice.
+    let pressure_on = |i: usize| {
+        hist.map(|h| {
+            let cell = located.cell[i];
+            if cell == super::histogram_splat::Located::OUTSIDE {
+                Vec3A::ZERO
+            } else {
+                super::histogram_pressure::pressure_at(
+                    &h.grid,
+                    &h.gradient,
+                    params.pressure_n_m,
+                    cell as usize,
+                    located.frac[i],
+                )
+            }
+        })
+    };
+    #[cfg(target_arch = "x86_64")]
+    let wide_beads = one_material && kernel_used(kernel, one_material) == FusedKernel::Avx512x16;
+    // Pressure, gravity and drag, the integrator's update and the obstacles, bead by bead
+    // (sixteen at a time in AVX-512 lanes, with the same operations per lane).
     new_pos
         .par_chunks_mut(CHUNK)
         .zip(new_vel.par_chunks_mut(CHUNK))
@@ -228,27 +313,36 @@ pub fn fused_euler_step(
         .enumerate()
         .for_each(|(c, ((xs, vs), measured))| {
             let mut m = ChunkMeasure::default();
-            for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
+            let mut k = 0;
+            #[cfg(target_arch = "x86_64")]
+            if wide_beads {
+                let block = beads16::Block {
+                    pos,
+                    vel,
+                    force,
+                    h,
+                    symplectic,
+                    sphere,
+                    floor,
+                    measure,
+                    mass: coef.mass[0],
+                    inv_mass: coef.inv_mass[0],
+                    gravity_force: params.gravity_m_s2 * coef.mass[0],
+                    drag: params.drag_n_s_per_m,
+                    pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
+                    located,
+                };
+                while xs.len() - k >= 16 {
+                    let i0 = c * CHUNK + k;
+                    block.advance(i0, &mut xs[k..k + 16], &mut vs[k..k + 16], &mut m);
+                    k += 16;
+                }
+            }
+            for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate().skip(k) {
                 let i = c * CHUNK + k;
-                // The pressure at the bead's position, located by this step's splat: the
-                // `pressure_force` of the plain path without locating the bead twice.
-                let pressure = hist.map(|h| {
-                    let cell = located.cell[i];
-                    if cell == super::histogram_splat::Located::OUTSIDE {
-                        Vec3A::ZERO
-                    } else {
-                        super::histogram_pressure::pressure_at(
-                            &h.grid,
-                            &h.gradient,
-                            params.pressure_n_m,
-                            cell as usize,
-                            located.frac[i],
-                        )
-                    }
-                });
                 let a = super::acceleration_with_pressure(
                     force[i],
-                    pressure,
+                    pressure_on(i),
                     vel[i],
                     material[i],
                     params,
@@ -272,9 +366,11 @@ pub fn fused_euler_step(
         });
     std::mem::swap(&mut state.pos, new_pos);
     std::mem::swap(&mut state.vel, new_vel);
-    // The two overlap: `springs` is the step's wall clock less the histogram's time, so the
-    // stages still add up to the step.
-    times.springs_ms += t0.elapsed().as_secs_f64() * 1e3 - histogram_ms;
+    let beads_ms = t_beads.elapsed().as_secs_f64() * 1e3;
+    times.integrate_ms += beads_ms;
+    // The histogram and the spring pass overlap: `springs` is the step's wall clock less the
+    // histogram's time and the bead pass's, so the stages still add up to the step.
+    times.springs_ms += t0.elapsed().as_secs_f64() * 1e3 - histogram_ms - beads_ms;
     (cuts, measure.then(|| blowup_guard::total(measures)))
 }
 
@@ -290,21 +386,33 @@ fn spring_pass(
     vel: &[Vec3A],
     material: &[u8],
     one_material: bool,
+    kernel: FusedKernel,
     coef: &Coefficients,
     params: &Params,
     step: u64,
     force: &mut [Vec3A],
 ) -> u64 {
     let w = table.width;
-    let melt = (step, springs::melt_cut_threshold(params));
-    let cutting = params.cutting;
+    let inputs = Inputs {
+        pos,
+        vel,
+        material,
+        coef,
+        cutting: params.cutting,
+        melt: (step, springs::melt_cut_threshold(params)),
+    };
     const G: usize = NeighborTable::GROUP;
     let g = w * G;
     let NeighborTable {
         partner, rest_m, ..
     } = table;
+    let kernel = kernel_used(kernel, one_material);
+    // The widest lanes take the chunk's beads while enough are left, then the narrower.
     #[cfg(target_arch = "x86_64")]
-    let wide = one_material && lanes8::available();
+    let wide16 = kernel == FusedKernel::Avx512x16;
+    #[cfg(target_arch = "x86_64")]
+    let wide = (wide16 || kernel == FusedKernel::Avx2x8) && FusedKernel::Avx2x8.runs(one_material);
+    let rows_only = kernel == FusedKernel::Scalar;
     partner
         .par_chunks_mut(g * (CHUNK / G))
         .zip(rest_m.par_chunks(g * (CHUNK / G)))
@@ -317,6 +425,21 @@ fn spring_pass(
                 let i0 = c * CHUNK + k;
                 let q = k / G;
                 #[cfg(target_arch = "x86_64")]
+                if wide16 && fs.len() - k >= 4 * G {
+                    // Four groups in the sixteen AVX-512 lanes.
+                    let (f16, cut) = lanes16::gather(
+                        i0,
+                        w,
+                        &mut slots[q * g..(q + 4) * g],
+                        &rests[q * g..(q + 4) * g],
+                        &inputs,
+                    );
+                    cuts += cut as u64;
+                    fs[k..k + 4 * G].copy_from_slice(&f16);
+                    k += 4 * G;
+                    continue;
+                }
+                #[cfg(target_arch = "x86_64")]
                 if wide && fs.len() - k >= 2 * G {
                     // Two groups in the eight AVX lanes.
                     let (f8, cut) = lanes8::gather(
@@ -324,11 +447,7 @@ fn spring_pass(
                         w,
                         &mut slots[q * g..(q + 2) * g],
                         &rests[q * g..(q + 2) * g],
-                        pos,
-                        vel,
-                        coef,
-                        cutting,
-                        melt,
+                        &inputs,
                     );
                     cuts += cut as u64;
                     fs[k..k + 2 * G].copy_from_slice(&f8);
@@ -338,44 +457,20 @@ fn spring_pass(
                 let group = &mut slots[q * g..(q + 1) * g];
                 let group_rest = &rests[q * g..(q + 1) * g];
                 let beads = (fs.len() - k).min(G);
-                if beads == G {
+                if beads == G && !rows_only {
                     let (f4, cut) = if one_material {
-                        lanes4::gather::<true>(
-                            i0, w, group, group_rest, pos, vel, material, coef, cutting, melt,
-                        )
+                        lanes4::gather::<true>(i0, w, group, group_rest, &inputs)
                     } else {
-                        lanes4::gather::<false>(
-                            i0, w, group, group_rest, pos, vel, material, coef, cutting, melt,
-                        )
+                        lanes4::gather::<false>(i0, w, group, group_rest, &inputs)
                     };
                     fs[k..k + G].copy_from_slice(&f4);
                     cuts += cut as u64;
                 } else {
                     for (l, f) in fs[k..k + beads].iter_mut().enumerate() {
                         let (fl, cut) = if one_material {
-                            gather_row::<true>(
-                                i0 + l,
-                                group,
-                                group_rest,
-                                pos,
-                                vel,
-                                material,
-                                coef,
-                                cutting,
-                                melt,
-                            )
+                            gather_row::<true>(i0 + l, group, group_rest, &inputs)
                         } else {
-                            gather_row::<false>(
-                                i0 + l,
-                                group,
-                                group_rest,
-                                pos,
-                                vel,
-                                material,
-                                coef,
-                                cutting,
-                                melt,
-                            )
+                            gather_row::<false>(i0 + l, group, group_rest, &inputs)
                         };
                         *f = fl;
                         cuts += cut as u64;
@@ -396,9 +491,10 @@ mod lanes4 {
     use glam::Vec3A;
     use safe_arch::*;
 
+    use super::Inputs;
+
     use crate::body::NO_PARTNER;
     use crate::sim::cpu::springs::MIN_LENGTH_M;
-    use crate::sim::params::Coefficients;
 
     type V3 = [m128; 3];
 
@@ -457,22 +553,21 @@ mod lanes4 {
     /// Spring forces on the group of beads i0..i0+4 (its `w` slots each, interleaved, in
     /// `rows`/`rests`) and the slots cut.
     #[inline(always)]
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-    )]
     pub fn gather<const ONE_MATERIAL: bool>(
         i0: usize,
         w: usize,
         rows: &mut [u32],
         rests: &[f32],
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        material: &[u8],
-        coef: &Coefficients,
-        cutting: bool,
-        melt: (u64, u32),
+        inputs: &Inputs,
     ) -> ([Vec3A; 4], u32) {
+        let Inputs {
+            pos,
+            vel,
+            material,
+            coef,
+            cutting,
+            melt,
+        } = *inputs;
         let xi = transpose(pos[i0], pos[i0 + 1], pos[i0 + 2], pos[i0 + 3]);
         let vi = transpose(vel[i0], vel[i0 + 1], vel[i0 + 2], vel[i0 + 3]);
         let mi = [
@@ -591,11 +686,12 @@ mod lanes4 {
 mod lanes8 {
     use std::arch::x86_64::*;
 
+    use super::Inputs;
+
     use glam::Vec3A;
 
     use crate::body::NO_PARTNER;
     use crate::sim::cpu::springs::MIN_LENGTH_M;
-    use crate::sim::params::Coefficients;
 
     #[inline(always)]
     fn quad(r: &[u32], at: usize) -> [u32; 4] {
@@ -617,20 +713,12 @@ mod lanes8 {
 
     /// Spring forces on beads i0..i0+8 (group rows `rows[..4w]` then `rows[4w..]`, rest
     /// lengths alike) and the slots cut. The caller checked [`available`].
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-    )]
     pub fn gather(
         i0: usize,
         w: usize,
         rows: &mut [u32],
         rests: &[f32],
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        coef: &Coefficients,
-        cutting: bool,
-        melt: (u64, u32),
+        inputs: &Inputs,
     ) -> ([Vec3A; 8], u32) {
         assert!(available(), "the eight-lane kernel needs AVX2");
         #[expect(
@@ -639,26 +727,26 @@ mod lanes8 {
         )]
         // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
         unsafe {
-            gather_avx2(i0, w, rows, rests, pos, vel, coef, cutting, melt)
+            gather_avx2(i0, w, rows, rests, inputs)
         }
     }
 
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-    )]
     #[target_feature(enable = "avx2")]
     fn gather_avx2(
         i0: usize,
         w: usize,
         rows: &mut [u32],
         rests: &[f32],
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        coef: &Coefficients,
-        cutting: bool,
-        melt: (u64, u32),
+        inputs: &Inputs,
     ) -> ([Vec3A; 8], u32) {
+        let Inputs {
+            pos,
+            vel,
+            coef,
+            cutting,
+            melt,
+            ..
+        } = *inputs;
         // One length for both, so one bounds check covers a partner's position and velocity.
         let n = pos.len().min(vel.len());
         let (pos, vel) = (&pos[..n], &vel[..n]);
@@ -774,45 +862,443 @@ mod lanes8 {
     }
 }
 
+/// Sixteen beads' rows gathered at once, one bead per AVX-512 lane, with the operations of
+/// [`gather_row`] in its order (so bit-identical to it, like the four and eight lanes).
+#[cfg(target_arch = "x86_64")]
+mod lanes16 {
+    use std::arch::x86_64::*;
+
+    use super::Inputs;
+
+    use glam::Vec3A;
+
+    use crate::body::NO_PARTNER;
+    use crate::sim::cpu::avx512::{V3, dot, transpose16, untranspose16};
+    use crate::sim::cpu::springs::MIN_LENGTH_M;
+
+    pub use crate::sim::cpu::avx512::available;
+
+    /// Loads four slots of a group row as one vector.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn load4(r: &[u32]) -> __m128i {
+        let r: &[u32; 4] = r[..4].try_into().expect("four slots");
+        #[expect(
+            unsafe_code,
+            reason = "an unaligned load of four u32 from a checked array"
+        )]
+        // SAFETY: `r` is sixteen readable bytes; `loadu` takes any alignment.
+        unsafe {
+            _mm_loadu_si128(r.as_ptr().cast())
+        }
+    }
+
+    /// x, y and z of `v[idx[l]]` in lane l. Every index must be below `v.len()`, and
+    /// `4 * v.len()` must fit an i32 (the caller checks both).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn gather3(v: &[Vec3A], idx4: __m512i) -> V3 {
+        let base = v.as_ptr().cast::<f32>();
+        #[expect(unsafe_code, reason = "AVX-512 gathers of checked indices")]
+        // SAFETY: lane l reads the floats 4 * idx[l] + 0..3 of `v`, in bounds as checked by
+        // the caller.
+        unsafe {
+            [
+                _mm512_i32gather_ps::<4>(idx4, base),
+                _mm512_i32gather_ps::<4>(idx4, base.add(1)),
+                _mm512_i32gather_ps::<4>(idx4, base.add(2)),
+            ]
+        }
+    }
+
+    /// Spring forces on beads i0..i0+16 (the rows of four groups, rest lengths alike) and
+    /// the slots cut. The caller checked [`available`].
+    pub fn gather(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        inputs: &Inputs,
+    ) -> ([Vec3A; 16], u32) {
+        assert!(available(), "the sixteen-lane kernel needs AVX-512");
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; AVX-512 was checked just above"
+        )]
+        // SAFETY: the CPU has AVX-512F (asserted above).
+        unsafe {
+            gather_avx512(i0, w, rows, rests, inputs)
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn gather_avx512(
+        i0: usize,
+        w: usize,
+        rows: &mut [u32],
+        rests: &[f32],
+        inputs: &Inputs,
+    ) -> ([Vec3A; 16], u32) {
+        let Inputs {
+            pos,
+            vel,
+            coef,
+            cutting,
+            melt,
+            ..
+        } = *inputs;
+        let n = pos.len().min(vel.len());
+        assert!(
+            n <= (i32::MAX / 4) as usize && i0 + 16 <= n,
+            "sixteen beads, with gather offsets that fit an i32"
+        );
+        let (pos, vel) = (&pos[..n], &vel[..n]);
+        let g = 4 * w;
+        let (rows_a, rest_rows) = rows.split_at_mut(g);
+        let (rows_b, rest_rows) = rest_rows.split_at_mut(g);
+        let (rows_c, rows_d) = rest_rows.split_at_mut(g);
+        let own = _mm512_add_epi32(
+            _mm512_set1_epi32(i0 as i32),
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+        );
+        let sixteen =
+            |v: &[Vec3A]| -> V3 { transpose16(v[i0..i0 + 16].try_into().expect("sixteen beads")) };
+        let xi = sixteen(pos);
+        let vi = sixteen(vel);
+        let mut f = [_mm512_setzero_ps(); 3];
+        let one = _mm512_set1_ps(1.0);
+        let min_len = _mm512_set1_ps(MIN_LENGTH_M);
+        let uniform = coef.pair[0][0];
+        let k = _mm512_set1_ps(uniform.stiffness);
+        let c = _mm512_set1_ps(uniform.damping);
+        let thr = _mm512_set1_ps(uniform.strain_threshold);
+        let empty = _mm512_set1_epi32(NO_PARTNER as i32);
+        let last = _mm512_set1_epi32(n as i32 - 1);
+        let mut cuts = 0;
+        for s in 0..w {
+            let at = s * 4;
+            let j = _mm512_inserti32x4::<3>(
+                _mm512_inserti32x4::<2>(
+                    _mm512_castsi256_si512(_mm256_set_m128i(
+                        load4(&rows_b[at..]),
+                        load4(&rows_a[at..]),
+                    )),
+                    load4(&rows_c[at..]),
+                ),
+                load4(&rows_d[at..]),
+            );
+            let present: u16 = _mm512_cmpneq_epi32_mask(j, empty);
+            if present == 0 {
+                continue;
+            }
+            // An empty slot reads the bead itself (d = 0) and is masked out below.
+            let idx = _mm512_mask_blend_epi32(present, own, j);
+            assert!(
+                _mm512_cmpgt_epu32_mask(idx, last) == 0,
+                "a partner index past the beads"
+            );
+            let idx4 = _mm512_slli_epi32::<2>(idx);
+            let xj = gather3(pos, idx4);
+            let vj = gather3(vel, idx4);
+            let four = |r: &[f32]| -> __m128 { glam::Vec4::from_slice(&r[at..at + 4]).into() };
+            let rest = _mm512_insertf32x4::<3>(
+                _mm512_insertf32x4::<2>(
+                    _mm512_castps256_ps512(_mm256_set_m128(four(&rests[g..]), four(rests))),
+                    four(&rests[2 * g..]),
+                ),
+                four(&rests[3 * g..]),
+            );
+            let d = [
+                _mm512_sub_ps(xj[0], xi[0]),
+                _mm512_sub_ps(xj[1], xi[1]),
+                _mm512_sub_ps(xj[2], xi[2]),
+            ];
+            let len = _mm512_sqrt_ps(dot(&d, &d));
+            let mut cut: u16 = if cutting {
+                _mm512_cmp_ps_mask::<_CMP_GT_OQ>(len, _mm512_mul_ps(rest, _mm512_add_ps(one, thr)))
+            } else {
+                0
+            };
+            if melt.1 != 0 {
+                let mut js = [0u32; 16];
+                for (q, r) in [&*rows_a, &*rows_b, &*rows_c, &*rows_d].iter().enumerate() {
+                    js[4 * q..4 * q + 4].copy_from_slice(&r[at..at + 4]);
+                }
+                cut |= super::melted(&js, i0, melt) as u16;
+            }
+            cut &= present;
+            if cut != 0 {
+                let c = cut as i32;
+                cuts += super::clear_cut(&mut rows_a[at..at + 4], c & 0xF);
+                cuts += super::clear_cut(&mut rows_b[at..at + 4], (c >> 4) & 0xF);
+                cuts += super::clear_cut(&mut rows_c[at..at + 4], (c >> 8) & 0xF);
+                cuts += super::clear_cut(&mut rows_d[at..at + 4], (c >> 12) & 0xF);
+            }
+            // Lanes that add a force: present, not cut, and `!(len <= min)`.
+            let live = present & !cut & _mm512_cmp_ps_mask::<_CMP_NLE_UQ>(len, min_len);
+            if live == 0 {
+                continue;
+            }
+            let inv = _mm512_div_ps(one, len);
+            let dv = [
+                _mm512_sub_ps(vj[0], vi[0]),
+                _mm512_sub_ps(vj[1], vi[1]),
+                _mm512_sub_ps(vj[2], vi[2]),
+            ];
+            let magnitude = _mm512_add_ps(
+                _mm512_mul_ps(k, _mm512_sub_ps(len, rest)),
+                _mm512_mul_ps(c, _mm512_mul_ps(dot(&dv, &d), inv)),
+            );
+            let scale = _mm512_mul_ps(magnitude, inv);
+            for a in 0..3 {
+                // A masked add keeps a dead lane's sum (-0.0 too) as the scalar path would.
+                f[a] = _mm512_mask_add_ps(f[a], live, f[a], _mm512_mul_ps(d[a], scale));
+            }
+        }
+        let mut out = [Vec3A::ZERO; 16];
+        untranspose16(&f, &mut out);
+        (out, cuts)
+    }
+}
+
+/// The bead pass for sixteen beads of one material in AVX-512 lanes: each lane does the
+/// operations of the scalar bead loop in its order (the pressure is sampled per bead, as
+/// there; a bead that touches an obstacle is resolved by [`obstacles::resolve`] itself).
+#[cfg(target_arch = "x86_64")]
+mod beads16 {
+    use std::arch::x86_64::*;
+
+    use glam::Vec3A;
+
+    use crate::sim::blowup_guard::ChunkMeasure;
+    use crate::sim::cpu::avx512::{self, V3};
+    use crate::sim::cpu::histogram_splat::Located;
+    use crate::sim::cpu::obstacles;
+    use crate::sim::grid::GridSpec;
+    use crate::sim::params::{FloorObstacle, SphereObstacle};
+
+    /// `pressure_at` of sixteen beads located at `cell` (OUTSIDE: none, zero) and `frac`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn pressure16(
+        grid: &GridSpec,
+        gradient: &[Vec3A],
+        pressure_n_m: f32,
+        cell: &[u32],
+        frac: &[Vec3A],
+    ) -> V3 {
+        let cell: &[u32; 16] = cell[..16].try_into().expect("sixteen cells");
+        let base = _mm512_setr_epi32(
+            cell[0] as i32,
+            cell[1] as i32,
+            cell[2] as i32,
+            cell[3] as i32,
+            cell[4] as i32,
+            cell[5] as i32,
+            cell[6] as i32,
+            cell[7] as i32,
+            cell[8] as i32,
+            cell[9] as i32,
+            cell[10] as i32,
+            cell[11] as i32,
+            cell[12] as i32,
+            cell[13] as i32,
+            cell[14] as i32,
+            cell[15] as i32,
+        );
+        let inside: u16 =
+            _mm512_cmpneq_epi32_mask(base, _mm512_set1_epi32(Located::OUTSIDE as i32));
+        let o = grid.corner_offsets();
+        assert!(
+            gradient.len() <= (i32::MAX / 4) as usize,
+            "gather offsets must fit an i32"
+        );
+        // Every inside bead's farthest corner is in the gradient.
+        let far = _mm512_add_epi32(base, _mm512_set1_epi32(o[7] as i32));
+        let last = _mm512_set1_epi32(gradient.len() as i32 - 1);
+        assert!(
+            _mm512_mask_cmpgt_epu32_mask(inside, far, last) == 0
+                && _mm512_mask_cmplt_epu32_mask(inside, far, base) == 0,
+            "a located cell past the histogram"
+        );
+        let f = avx512::transpose16(frac[..16].try_into().expect("sixteen offsets"));
+        let zero = _mm512_setzero_ps();
+        let floats = gradient.as_ptr().cast::<f32>();
+        let corner = |k: usize| -> V3 {
+            let at = _mm512_slli_epi32::<2>(_mm512_add_epi32(base, _mm512_set1_epi32(o[k] as i32)));
+            #[expect(unsafe_code, reason = "AVX-512 gathers of checked indices")]
+            // SAFETY: a lane reads only where `inside` is set, the floats 4 * index + 0..3 of
+            // `gradient`, whose indices were checked above to be in it.
+            unsafe {
+                [
+                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats),
+                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats.add(1)),
+                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats.add(2)),
+                ]
+            }
+        };
+        let one = _mm512_set1_ps(1.0);
+        // a.lerp(b, s) = a * (1 - s) + b * s, component by component, as glam's.
+        let lerp = |a: &V3, b: &V3, s: __m512| -> V3 {
+            let r = _mm512_sub_ps(one, s);
+            std::array::from_fn(|c| _mm512_add_ps(_mm512_mul_ps(a[c], r), _mm512_mul_ps(b[c], s)))
+        };
+        let x00 = lerp(&corner(0), &corner(1), f[0]);
+        let x10 = lerp(&corner(2), &corner(3), f[0]);
+        let x01 = lerp(&corner(4), &corner(5), f[0]);
+        let x11 = lerp(&corner(6), &corner(7), f[0]);
+        let y0 = lerp(&x00, &x10, f[1]);
+        let y1 = lerp(&x01, &x11, f[1]);
+        let k = _mm512_set1_ps(-pressure_n_m);
+        // An outside bead's pressure is zero, as the scalar path's.
+        lerp(&y0, &y1, f[2]).map(|c| _mm512_maskz_mov_ps(inside, _mm512_mul_ps(c, k)))
+    }
+
+    /// What every block of the pass shares.
+    pub struct Block<'a> {
+        pub pos: &'a [Vec3A],
+        pub vel: &'a [Vec3A],
+        pub force: &'a [Vec3A],
+        pub h: f32,
+        pub symplectic: bool,
+        pub sphere: Option<&'a SphereObstacle>,
+        pub floor: Option<&'a FloorObstacle>,
+        pub measure: bool,
+        pub mass: f32,
+        pub inv_mass: f32,
+        /// Gravity times the mass, as the scalar path computes it.
+        pub gravity_force: Vec3A,
+        pub drag: f32,
+        /// The histogram's grid and gradient and the pressure coefficient, where the scene
+        /// has pressure; `located`, where the splat put each bead.
+        pub pressure: Option<(&'a GridSpec, &'a [Vec3A], f32)>,
+        pub located: &'a Located,
+    }
+
+    impl Block<'_> {
+        /// Advances beads i0..i0+16 into `xs`, `vs` and adds them to `m`.
+        pub fn advance(&self, i0: usize, xs: &mut [Vec3A], vs: &mut [Vec3A], m: &mut ChunkMeasure) {
+            assert!(
+                avx512::available(),
+                "the sixteen-lane bead pass needs AVX-512"
+            );
+            #[expect(
+                unsafe_code,
+                reason = "a target-feature function; AVX-512 was checked just above"
+            )]
+            // SAFETY: the CPU has AVX-512F (asserted above).
+            unsafe {
+                self.advance_avx512(i0, xs, vs, m)
+            }
+        }
+
+        #[target_feature(enable = "avx512f")]
+        fn advance_avx512(
+            &self,
+            i0: usize,
+            xs: &mut [Vec3A],
+            vs: &mut [Vec3A],
+            m: &mut ChunkMeasure,
+        ) {
+            let sixteen = |v: &[Vec3A]| -> V3 {
+                let v: &[Vec3A; 16] = v[i0..i0 + 16].try_into().expect("sixteen beads");
+                avx512::transpose16(v)
+            };
+            let splat = _mm512_set1_ps;
+            let mul = |a: &V3, s: __m512| a.map(|c| _mm512_mul_ps(c, s));
+            let add = |a: &V3, b: &V3| std::array::from_fn(|k| _mm512_add_ps(a[k], b[k]));
+            let (mut x, mut v) = (sixteen(self.pos), sixteen(self.vel));
+            // acceleration_with_pressure: ((f + p) + g m - v drag) / m, term by term.
+            let mut f = sixteen(self.force);
+            if let Some((grid, gradient, k)) = self.pressure {
+                let at = i0..i0 + 16;
+                let l = self.located;
+                f = add(
+                    &f,
+                    &pressure16(grid, gradient, k, &l.cell[at.clone()], &l.frac[at]),
+                );
+            }
+            let g = self.gravity_force;
+            f = add(&f, &[splat(g.x), splat(g.y), splat(g.z)]);
+            let drag = mul(&v, splat(self.drag));
+            f = std::array::from_fn(|k| _mm512_sub_ps(f[k], drag[k]));
+            let a = mul(&f, splat(self.inv_mass));
+            let h = splat(self.h);
+            if self.symplectic {
+                v = add(&v, &mul(&a, h));
+                x = add(&x, &mul(&v, h));
+            } else {
+                x = add(&x, &mul(&v, h));
+                v = add(&v, &mul(&a, h));
+            }
+            // The lanes that touch an obstacle, as `obstacles::resolve` tests them.
+            let mut touching: u16 = 0;
+            if let Some(s) = self.sphere {
+                let d = [
+                    _mm512_sub_ps(x[0], splat(s.center_m.x)),
+                    _mm512_sub_ps(x[1], splat(s.center_m.y)),
+                    _mm512_sub_ps(x[2], splat(s.center_m.z)),
+                ];
+                let r2 = avx512::dot(&d, &d);
+                touching |= _mm512_cmp_ps_mask::<_CMP_LE_OQ>(r2, splat(s.radius_m * s.radius_m));
+            }
+            if let Some(fl) = self.floor {
+                touching |= _mm512_cmp_ps_mask::<_CMP_LE_OQ>(x[1], splat(fl.height_m));
+            }
+            let v2 = avx512::dot(&v, &v);
+            let finite = avx512::finite_mask(&x) & avx512::finite_mask(&v);
+            avx512::untranspose16(&x, xs);
+            avx512::untranspose16(&v, vs);
+            if touching != 0 {
+                for l in (0..16).filter(|l| touching & (1 << l) != 0) {
+                    obstacles::resolve(&mut xs[l], &mut vs[l], self.sphere, self.floor);
+                }
+            }
+            if !self.measure {
+                return;
+            }
+            if touching != 0 {
+                for (x, v) in xs.iter().zip(vs.iter()) {
+                    m.add(*x, *v, self.mass);
+                }
+            } else {
+                let v2 = avx512::lanes(v2);
+                for (l, v2) in v2.into_iter().enumerate() {
+                    m.add_parts(v2, finite & (1 << l) != 0, self.mass);
+                }
+            }
+        }
+    }
+}
+
 /// Elsewhere the four lanes are four scalar gathers (the same result).
 #[cfg(not(target_arch = "x86_64"))]
 mod lanes4 {
     use glam::Vec3A;
 
-    use crate::sim::params::Coefficients;
+    use super::Inputs;
 
     #[inline(always)]
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-    )]
     pub fn gather<const ONE_MATERIAL: bool>(
         i0: usize,
         w: usize,
         rows: &mut [u32],
         rests: &[f32],
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        material: &[u8],
-        coef: &Coefficients,
-        cutting: bool,
-        melt: (u64, u32),
+        inputs: &Inputs,
     ) -> ([Vec3A; 4], u32) {
+        let Inputs {
+            pos,
+            vel,
+            material,
+            coef,
+            cutting,
+            melt,
+        } = *inputs;
         let mut out = [Vec3A::ZERO; 4];
         let mut cuts = 0;
         let _ = w;
         for (l, f) in out.iter_mut().enumerate() {
-            let (fl, c) = super::gather_row::<ONE_MATERIAL>(
-                i0 + l,
-                rows,
-                rests,
-                pos,
-                vel,
-                material,
-                coef,
-                cutting,
-                melt,
-            );
+            let (fl, c) = super::gather_row::<ONE_MATERIAL>(i0 + l, rows, rests, inputs);
             *f = fl;
             cuts += c;
         }

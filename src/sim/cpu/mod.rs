@@ -5,6 +5,8 @@
 
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx512;
 pub mod fused_step;
 pub mod histogram_clear;
 pub mod histogram_gradient;
@@ -161,9 +163,10 @@ pub struct StageTimes {
     pub histogram_ms: f64,
     /// Springs, pressure sampling, gravity and drag per bead. On the fused path, whose
     /// histogram runs beside its spring pass, the step's wall clock less the histogram's
-    /// time (cutting, the update and the obstacles included).
+    /// time and the bead pass's (so: cutting and the spring forces).
     pub springs_ms: f64,
-    /// The integrator's own updates (its total less the force evaluations).
+    /// The integrator's own updates (its total less the force evaluations). On the fused
+    /// path, its bead pass: pressure sampling, gravity and drag, the update, the obstacles.
     pub integrate_ms: f64,
     /// Sphere and floor.
     pub obstacles_ms: f64,

@@ -1,0 +1,119 @@
+//! Helpers of the sixteen-lane (AVX-512) kernels: sixteen beads' vectors as x, y, z rows and
+//! back. Every function here but [`available`] needs AVX-512F; the kernels check it before
+//! calling in.
+
+use std::arch::x86_64::*;
+
+use glam::Vec3A;
+
+/// Sixteen lanes of x, y and z.
+pub type V3 = [__m512; 3];
+
+/// Whether this CPU runs the sixteen-lane kernels.
+pub fn available() -> bool {
+    is_x86_feature_detected!("avx512f")
+}
+
+/// Four vectors (x, y, z, w each) in one register.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn four(v: &[Vec3A]) -> __m512 {
+    let r = |k: usize| -> __m128 { v[k].into() };
+    let lo = _mm256_set_m128(r(1), r(0));
+    let hi = _mm256_set_m128(r(3), r(2));
+    // (insertf64x4 rather than insertf32x8, which needs AVX-512DQ.)
+    _mm512_castpd_ps(_mm512_insertf64x4::<1>(
+        _mm512_castps_pd(_mm512_castps256_ps512(lo)),
+        _mm256_castps_pd(hi),
+    ))
+}
+
+/// `v` as x, y, z rows (lane l is `v[l]`).
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn transpose16(v: &[Vec3A; 16]) -> V3 {
+    let (a, b, c, d) = (
+        four(&v[0..4]),
+        four(&v[4..8]),
+        four(&v[8..12]),
+        four(&v[12..16]),
+    );
+    // In a pair (p, q) of registers of four vectors, p's float k is index k and q's is 16 + k.
+    let xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 1, 5, 9, 13, 17, 21, 25, 29);
+    let z = _mm512_setr_epi32(2, 6, 10, 14, 18, 22, 26, 30, 2, 6, 10, 14, 18, 22, 26, 30);
+    let ab_xy = _mm512_permutex2var_ps(a, xy, b); // x0..x7 y0..y7
+    let cd_xy = _mm512_permutex2var_ps(c, xy, d); // x8..x15 y8..y15
+    let ab_z = _mm512_permutex2var_ps(a, z, b); // z0..z7 (twice)
+    let cd_z = _mm512_permutex2var_ps(c, z, d); // z8..z15 (twice)
+    let lo = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23);
+    let hi = _mm512_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31);
+    [
+        _mm512_permutex2var_ps(ab_xy, lo, cd_xy),
+        _mm512_permutex2var_ps(ab_xy, hi, cd_xy),
+        _mm512_permutex2var_ps(ab_z, lo, cd_z),
+    ]
+}
+
+/// Writes the rows back as sixteen vectors (lane l to `out[l]`).
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn untranspose16([x, y, z]: &V3, out: &mut [Vec3A]) {
+    let out: &mut [Vec3A; 16] = (&mut out[..16]).try_into().expect("sixteen vectors");
+    // x0 y0 x1 y1 .. x7 y7, and the same for lanes 8-15.
+    let xy_lo = _mm512_unpacklo_ps(*x, *y); // per 128 bits: x0 y0 x1 y1 | x4 y4 x5 y5 | ..
+    let xy_hi = _mm512_unpackhi_ps(*x, *y); // x2 y2 x3 y3 | x6 y6 x7 y7 | ..
+    let z_lo = _mm512_unpacklo_ps(*z, *z); // z0 z0 z1 z1 | z4 z4 z5 z5 | ..
+    let z_hi = _mm512_unpackhi_ps(*z, *z); // z2 z2 z3 z3 | ..
+    // Per 128 bits: lanes 4q, 4q+1 from the lo pair, 4q+2, 4q+3 from the hi pair.
+    let r0 = _mm512_shuffle_ps::<0b01_00_01_00>(xy_lo, z_lo); // x y z z of lanes 4q
+    let r1 = _mm512_shuffle_ps::<0b11_10_11_10>(xy_lo, z_lo); // lanes 4q+1
+    let r2 = _mm512_shuffle_ps::<0b01_00_01_00>(xy_hi, z_hi); // lanes 4q+2
+    let r3 = _mm512_shuffle_ps::<0b11_10_11_10>(xy_hi, z_hi); // lanes 4q+3
+    let part = |r: __m512, q: usize| -> Vec3A {
+        Vec3A::from(match q {
+            0 => _mm512_castps512_ps128(r),
+            1 => _mm512_extractf32x4_ps::<1>(r),
+            2 => _mm512_extractf32x4_ps::<2>(r),
+            _ => _mm512_extractf32x4_ps::<3>(r),
+        })
+    };
+    for q in 0..4 {
+        out[4 * q] = part(r0, q);
+        out[4 * q + 1] = part(r1, q);
+        out[4 * q + 2] = part(r2, q);
+        out[4 * q + 3] = part(r3, q);
+    }
+}
+
+/// (x*x + y*y) + z*z per lane: the order of glam's `Vec3A::dot`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn dot(a: &V3, b: &V3) -> __m512 {
+    _mm512_add_ps(
+        _mm512_add_ps(_mm512_mul_ps(a[0], b[0]), _mm512_mul_ps(a[1], b[1])),
+        _mm512_mul_ps(a[2], b[2]),
+    )
+}
+
+/// The lanes whose three components are finite (`Vec3A::is_finite`).
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn finite_mask(v: &V3) -> u16 {
+    let inf = _mm512_set1_ps(f32::INFINITY);
+    let finite = |c: __m512| _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(c), inf);
+    finite(v[0]) & finite(v[1]) & finite(v[2])
+}
+
+/// The sixteen lanes as floats.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn lanes(v: __m512) -> [f32; 16] {
+    let q = |r: __m128| glam::Vec4::from(r).to_array();
+    let [a, b, c, d] = [
+        q(_mm512_castps512_ps128(v)),
+        q(_mm512_extractf32x4_ps::<1>(v)),
+        q(_mm512_extractf32x4_ps::<2>(v)),
+        q(_mm512_extractf32x4_ps::<3>(v)),
+    ];
+    std::array::from_fn(|l| [a, b, c, d][l / 4][l % 4])
+}
