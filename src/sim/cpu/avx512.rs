@@ -85,6 +85,67 @@ pub fn untranspose16([x, y, z]: &V3, out: &mut [Vec3A]) {
     }
 }
 
+/// x, y and z of `v[idx[l]]` in the lanes l whose bit is set in `mask`, zero in the others
+/// (which read nothing). Panics if an index under the mask is past `v`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn gather3(v: &[Vec3A], idx: __m512i, mask: u16) -> V3 {
+    assert!(
+        v.len() <= (i32::MAX / 16) as usize,
+        "gather offsets must fit an i32"
+    );
+    let last = _mm512_set1_epi32(v.len() as i32 - 1);
+    assert!(
+        mask == 0 || (!v.is_empty() && _mm512_mask_cmpgt_epu32_mask(mask, idx, last) == 0),
+        "a gathered index past the vectors"
+    );
+    let base = v.as_ptr().cast::<f32>();
+    // x and y as one 64-bit element per lane (eight lanes a gather), z on its own: 32 loads
+    // for sixteen vectors instead of 48, and the loads are what the kernels wait on.
+    let bytes = |half: __m256i| _mm256_slli_epi32::<4>(half);
+    let (lo, hi) = (
+        _mm512_castsi512_si256(idx),
+        _mm512_extracti64x4_epi64::<1>(idx),
+    );
+    let (zero_pd, zero) = (_mm512_setzero_pd(), _mm512_setzero_ps());
+    #[expect(unsafe_code, reason = "AVX-512 gathers of checked indices")]
+    // SAFETY: a lane under the mask reads the bytes 16 * idx[l] .. 16 * idx[l] + 12 of `v`,
+    // in bounds as asserted above (and 16 * v.len() fits the i32 offsets); the other lanes
+    // read nothing.
+    let (xy_lo, xy_hi, z) = unsafe {
+        (
+            _mm512_mask_i32gather_pd::<1>(zero_pd, mask as u8, bytes(lo), base.cast::<f64>()),
+            _mm512_mask_i32gather_pd::<1>(
+                zero_pd,
+                (mask >> 8) as u8,
+                bytes(hi),
+                base.cast::<f64>(),
+            ),
+            _mm512_mask_i32gather_ps::<4>(zero, mask, _mm512_slli_epi32::<2>(idx), base.add(2)),
+        )
+    };
+    // xy_lo: x0 y0 x1 y1 .. x7 y7, xy_hi: x8 y8 .. x15 y15.
+    let (a, b) = (_mm512_castpd_ps(xy_lo), _mm512_castpd_ps(xy_hi));
+    let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    [
+        _mm512_permutex2var_ps(a, even, b),
+        _mm512_permutex2var_ps(a, odd, b),
+        z,
+    ]
+}
+
+/// Sixteen u32 in one register.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn load_u32(v: &[u32; 16]) -> __m512i {
+    #[expect(unsafe_code, reason = "an unaligned load of sixteen u32 from an array")]
+    // SAFETY: `v` is 64 readable bytes; `loadu` takes any alignment.
+    unsafe {
+        _mm512_loadu_epi32(v.as_ptr().cast())
+    }
+}
+
 /// (x*x + y*y) + z*z per lane: the order of glam's `Vec3A::dot`.
 #[inline]
 #[target_feature(enable = "avx512f")]

@@ -873,7 +873,7 @@ mod lanes16 {
     use glam::Vec3A;
 
     use crate::body::NO_PARTNER;
-    use crate::sim::cpu::avx512::{V3, dot, transpose16, untranspose16};
+    use crate::sim::cpu::avx512::{V3, dot, gather3, transpose16, untranspose16};
     use crate::sim::cpu::springs::MIN_LENGTH_M;
 
     pub use crate::sim::cpu::avx512::available;
@@ -890,24 +890,6 @@ mod lanes16 {
         // SAFETY: `r` is sixteen readable bytes; `loadu` takes any alignment.
         unsafe {
             _mm_loadu_si128(r.as_ptr().cast())
-        }
-    }
-
-    /// x, y and z of `v[idx[l]]` in lane l. Every index must be below `v.len()`, and
-    /// `4 * v.len()` must fit an i32 (the caller checks both).
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    fn gather3(v: &[Vec3A], idx4: __m512i) -> V3 {
-        let base = v.as_ptr().cast::<f32>();
-        #[expect(unsafe_code, reason = "AVX-512 gathers of checked indices")]
-        // SAFETY: lane l reads the floats 4 * idx[l] + 0..3 of `v`, in bounds as checked by
-        // the caller.
-        unsafe {
-            [
-                _mm512_i32gather_ps::<4>(idx4, base),
-                _mm512_i32gather_ps::<4>(idx4, base.add(1)),
-                _mm512_i32gather_ps::<4>(idx4, base.add(2)),
-            ]
         }
     }
 
@@ -947,20 +929,10 @@ mod lanes16 {
             melt,
             ..
         } = *inputs;
-        let n = pos.len().min(vel.len());
-        assert!(
-            n <= (i32::MAX / 4) as usize && i0 + 16 <= n,
-            "sixteen beads, with gather offsets that fit an i32"
-        );
-        let (pos, vel) = (&pos[..n], &vel[..n]);
         let g = 4 * w;
         let (rows_a, rest_rows) = rows.split_at_mut(g);
         let (rows_b, rest_rows) = rest_rows.split_at_mut(g);
         let (rows_c, rows_d) = rest_rows.split_at_mut(g);
-        let own = _mm512_add_epi32(
-            _mm512_set1_epi32(i0 as i32),
-            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-        );
         let sixteen =
             |v: &[Vec3A]| -> V3 { transpose16(v[i0..i0 + 16].try_into().expect("sixteen beads")) };
         let xi = sixteen(pos);
@@ -973,7 +945,10 @@ mod lanes16 {
         let c = _mm512_set1_ps(uniform.damping);
         let thr = _mm512_set1_ps(uniform.strain_threshold);
         let empty = _mm512_set1_epi32(NO_PARTNER as i32);
-        let last = _mm512_set1_epi32(n as i32 - 1);
+        let own = _mm512_add_epi32(
+            _mm512_set1_epi32(i0 as i32),
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+        );
         let mut cuts = 0;
         for s in 0..w {
             let at = s * 4;
@@ -991,15 +966,11 @@ mod lanes16 {
             if present == 0 {
                 continue;
             }
-            // An empty slot reads the bead itself (d = 0) and is masked out below.
+            // An empty slot reads the bead itself (d = 0) and is masked out below. (Gathering
+            // every lane was faster than leaving the empty ones out of the gather.)
             let idx = _mm512_mask_blend_epi32(present, own, j);
-            assert!(
-                _mm512_cmpgt_epu32_mask(idx, last) == 0,
-                "a partner index past the beads"
-            );
-            let idx4 = _mm512_slli_epi32::<2>(idx);
-            let xj = gather3(pos, idx4);
-            let vj = gather3(vel, idx4);
+            let xj = gather3(pos, idx, 0xFFFF);
+            let vj = gather3(vel, idx, 0xFFFF);
             let four = |r: &[f32]| -> __m128 { glam::Vec4::from_slice(&r[at..at + 4]).into() };
             let rest = _mm512_insertf32x4::<3>(
                 _mm512_insertf32x4::<2>(
@@ -1109,33 +1080,10 @@ mod beads16 {
         let inside: u16 =
             _mm512_cmpneq_epi32_mask(base, _mm512_set1_epi32(Located::OUTSIDE as i32));
         let o = grid.corner_offsets();
-        assert!(
-            gradient.len() <= (i32::MAX / 4) as usize,
-            "gather offsets must fit an i32"
-        );
-        // Every inside bead's farthest corner is in the gradient.
-        let far = _mm512_add_epi32(base, _mm512_set1_epi32(o[7] as i32));
-        let last = _mm512_set1_epi32(gradient.len() as i32 - 1);
-        assert!(
-            _mm512_mask_cmpgt_epu32_mask(inside, far, last) == 0
-                && _mm512_mask_cmplt_epu32_mask(inside, far, base) == 0,
-            "a located cell past the histogram"
-        );
         let f = avx512::transpose16(frac[..16].try_into().expect("sixteen offsets"));
-        let zero = _mm512_setzero_ps();
-        let floats = gradient.as_ptr().cast::<f32>();
         let corner = |k: usize| -> V3 {
-            let at = _mm512_slli_epi32::<2>(_mm512_add_epi32(base, _mm512_set1_epi32(o[k] as i32)));
-            #[expect(unsafe_code, reason = "AVX-512 gathers of checked indices")]
-            // SAFETY: a lane reads only where `inside` is set, the floats 4 * index + 0..3 of
-            // `gradient`, whose indices were checked above to be in it.
-            unsafe {
-                [
-                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats),
-                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats.add(1)),
-                    _mm512_mask_i32gather_ps::<4>(zero, inside, at, floats.add(2)),
-                ]
-            }
+            let at = _mm512_add_epi32(base, _mm512_set1_epi32(o[k] as i32));
+            avx512::gather3(gradient, at, inside)
         };
         let one = _mm512_set1_ps(1.0);
         // a.lerp(b, s) = a * (1 - s) + b * s, component by component, as glam's.

@@ -21,39 +21,214 @@ pub fn histogram_gradient_serial(grid: &GridSpec, counts: &[u32], gradient: &mut
 }
 
 fn gradient_into(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>, parallel: bool) {
-    gradient.clear();
+    // Every cell is written below (the border layer with zero), so the old values need no
+    // clearing: at 1M beads, zeroing the 9 MB first cost as much as the differences.
     gradient.resize(grid.cells(), Vec3A::ZERO);
     let [nx, ny, nz] = grid.dims.map(|d| d as usize);
     let [_, sy, sz] = grid.strides();
     if nx < 3 || ny < 3 || nz < 3 {
+        gradient.fill(Vec3A::ZERO);
         return;
     }
     // Integer differences first, so the result is exact before the one scaling.
     let scale = 1.0 / (SPLAT_ONE as f32 * 2.0 * grid.cell_m);
+    let grid_counts = Counts {
+        counts,
+        sy,
+        sz,
+        scale,
+    };
     let slab = |z: usize, out: &mut [Vec3A]| {
+        if z == 0 || z == nz - 1 {
+            out.fill(Vec3A::ZERO);
+            return;
+        }
+        out[..sy].fill(Vec3A::ZERO);
+        out[(ny - 1) * sy..].fill(Vec3A::ZERO);
         for y in 1..ny - 1 {
             let row = z * sz + y * sy;
-            for x in 1..nx - 1 {
-                let i = row + x;
-                let d = |a: usize, b: usize| counts[a] as i64 - counts[b] as i64;
-                out[y * sy + x] = Vec3A::new(
-                    d(i + 1, i - 1) as f32,
-                    d(i + sy, i - sy) as f32,
-                    d(i + sz, i - sz) as f32,
-                ) * scale;
+            let out = &mut out[y * sy..(y + 1) * sy];
+            out[0] = Vec3A::ZERO;
+            out[nx - 1] = Vec3A::ZERO;
+            #[cfg(target_arch = "x86_64")]
+            let first = lanes16::row(&grid_counts, row, out);
+            #[cfg(not(target_arch = "x86_64"))]
+            let first = 1;
+            for (x, o) in out.iter_mut().enumerate().take(nx - 1).skip(first) {
+                *o = grid_counts.cell(row + x);
             }
         }
     };
     if !parallel {
-        for (z, out) in gradient.chunks_mut(sz).enumerate().take(nz - 1).skip(1) {
+        for (z, out) in gradient.chunks_mut(sz).enumerate() {
             slab(z, out);
         }
     } else {
         gradient
             .par_chunks_mut(sz)
             .enumerate()
-            .take(nz - 1)
-            .skip(1)
             .for_each(|(z, out)| slab(z, out));
+    }
+}
+
+/// The counts with their strides and the scale of their differences.
+struct Counts<'a> {
+    counts: &'a [u32],
+    sy: usize,
+    sz: usize,
+    scale: f32,
+}
+
+impl Counts<'_> {
+    /// The gradient at interior cell `i`.
+    #[inline(always)]
+    fn cell(&self, i: usize) -> Vec3A {
+        let Counts { counts, sy, sz, .. } = *self;
+        let d = |a: usize, b: usize| counts[a] as i64 - counts[b] as i64;
+        Vec3A::new(
+            d(i + 1, i - 1) as f32,
+            d(i + sy, i - sy) as f32,
+            d(i + sz, i - sz) as f32,
+        ) * self.scale
+    }
+}
+
+/// Sixteen cells of a row at a time in AVX-512 lanes, with i32 differences: exact, and equal
+/// to [`cell`]'s i64 ones, while the counts are below 2^31 (a block with a larger count is
+/// left to [`Counts::cell`]).
+#[cfg(target_arch = "x86_64")]
+mod lanes16 {
+    use std::arch::x86_64::*;
+
+    use glam::Vec3A;
+
+    use super::Counts;
+    use crate::sim::cpu::avx512;
+
+    /// Writes `out[x]` for the interior row starting at cell `row` (its `sy` cells in
+    /// `out`), from x = 1 while sixteen cells fit; returns the first x not written.
+    pub fn row(counts: &Counts, row: usize, out: &mut [Vec3A]) -> usize {
+        if !avx512::available() {
+            return 1;
+        }
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; AVX-512 was checked just above"
+        )]
+        // SAFETY: the CPU has AVX-512F (checked above).
+        unsafe {
+            row_avx512(counts, row, out)
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn row_avx512(counts: &Counts, row: usize, out: &mut [Vec3A]) -> usize {
+        let Counts {
+            counts,
+            sy,
+            sz,
+            scale,
+        } = *counts;
+        let nx = out.len().min(sy);
+        let load = |at: usize| avx512::load_u32(counts[at..at + 16].try_into().expect("sixteen"));
+        let scale = _mm512_set1_ps(scale);
+        let mut x = 1;
+        while x + 16 < nx {
+            let i = row + x;
+            let (xp, xm, yp, ym, zp, zm) = (
+                load(i + 1),
+                load(i - 1),
+                load(i + sy),
+                load(i - sy),
+                load(i + sz),
+                load(i - sz),
+            );
+            let any = _mm512_or_si512(
+                _mm512_or_si512(_mm512_or_si512(xp, xm), _mm512_or_si512(yp, ym)),
+                _mm512_or_si512(zp, zm),
+            );
+            if _mm512_cmplt_epi32_mask(any, _mm512_setzero_si512()) != 0 {
+                // A count of 2^31 or more: its i32 difference could overflow.
+                return x;
+            }
+            let d = |a: __m512i, b: __m512i| {
+                _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(a, b)), scale)
+            };
+            avx512::untranspose16(&[d(xp, xm), d(yp, ym), d(zp, zm)], &mut out[x..x + 16]);
+            x += 16;
+        }
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3A;
+    use rand::{Rng, SeedableRng};
+
+    use super::gradient_into;
+    use crate::sim::grid::GridSpec;
+
+    #[test]
+    fn every_cell_is_the_differences_or_zero_on_the_border_whatever_was_there() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut gradient = Vec::new();
+        // Rows long and short against the sixteen lanes; then the same sizes again into a
+        // buffer full of the last grid's values and garbage.
+        for dims in [
+            [37u32, 5, 4],
+            [3, 3, 3],
+            [18, 4, 6],
+            [40, 3, 3],
+            [37, 5, 4],
+            [2, 9, 9],
+        ] {
+            let grid = GridSpec::covering_cells([0; 3], [0; 3], 0.01, 1 << 20);
+            let grid = GridSpec { dims, ..grid };
+            let mut counts: Vec<u32> = (0..grid.cells())
+                .map(|_| rng.random_range(0..1u32 << 20))
+                .collect();
+            // A count past i32 in one block: that block takes the i64 path.
+            if counts.len() > 100 {
+                counts[60] = u32::MAX - 5;
+            }
+            gradient
+                .iter_mut()
+                .for_each(|g| *g = Vec3A::splat(f32::NAN));
+            for parallel in [false, true] {
+                gradient_into(&grid, &counts, &mut gradient, parallel);
+                let [nx, ny, nz] = dims.map(|d| d as usize);
+                let [_, sy, sz] = grid.strides();
+                let scale = 1.0 / (crate::sim::grid::SPLAT_ONE as f32 * 2.0 * grid.cell_m);
+                assert_eq!(gradient.len(), grid.cells());
+                for z in 0..nz {
+                    for y in 0..ny {
+                        for x in 0..nx {
+                            let i = z * sz + y * sy + x;
+                            let border = [x, y, z]
+                                .iter()
+                                .zip([nx, ny, nz])
+                                .any(|(&c, n)| c == 0 || c + 1 == n);
+                            let want = if border || nx < 3 || ny < 3 || nz < 3 {
+                                Vec3A::ZERO
+                            } else {
+                                super::Counts {
+                                    counts: &counts,
+                                    sy,
+                                    sz,
+                                    scale,
+                                }
+                                .cell(i)
+                            };
+                            assert_eq!(
+                                gradient[i].to_array().map(f32::to_bits),
+                                want.to_array().map(f32::to_bits),
+                                "{dims:?} cell {x},{y},{z}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }
