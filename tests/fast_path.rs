@@ -12,7 +12,7 @@ fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params,
     compare_with(scene_name, beads, steps, None, tweak)
 }
 
-/// [`compare`] with the fused step's spring kernel picked (None: the widest this CPU runs).
+/// [`compare`] with the fused step's kernel picked (None: the widest this CPU runs).
 fn compare_with(
     scene_name: &str,
     beads: u32,
@@ -40,10 +40,12 @@ fn compare_with(
         for s in 0..steps {
             plain.step();
             fused.step();
+            // Bits, not float equality: a zero's sign must match too.
+            let bits = |v: Vec3A| v.to_array().map(f32::to_bits);
             let differ = (0..plain.beads())
                 .filter(|&i| {
-                    plain.state.pos[i] != fused.state.pos[i]
-                        || plain.state.vel[i] != fused.state.vel[i]
+                    bits(plain.state.pos[i]) != bits(fused.state.pos[i])
+                        || bits(plain.state.vel[i]) != bits(fused.state.vel[i])
                 })
                 .count();
             let worst = (0..plain.beads())
@@ -86,10 +88,10 @@ fn fused_equals_plain_on_the_egg_with_two_materials_and_melting() {
 
 #[test]
 fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
-    // One material: the eight-lane kernel where the CPU has AVX2, with melting and strain
-    // cutting writing the table; 6003 beads leave a last chunk that ends in a group of
-    // three, taken by the scalar rows.
-    eprintln!("fused spring kernel: {}", FusedKernel::best(true).name());
+    // One material: the widest kernel this CPU runs (sixteen AVX-512 lanes, or eight AVX2),
+    // with melting and strain cutting writing the table; 6003 beads leave a last chunk that
+    // ends in a group of three, taken by the scalar rows.
+    eprintln!("fused kernel: {}", FusedKernel::best(true).name());
     let cut = compare("bunny", 6003, 600, |p, pos| {
         p.melt_rate_per_s = 0.5;
         let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
@@ -105,9 +107,9 @@ fn every_fused_kernel_this_cpu_runs_equals_plain() {
     // last beads fall to them anyway, but only a few), with melting and strain cutting.
     let kernels: Vec<_> = FusedKernel::ALL
         .into_iter()
-        .filter(|k| k.runs(true))
+        .filter(|&k| k.runs(true) && k != FusedKernel::best(true))
         .collect();
-    eprintln!("spring kernels on this CPU: {kernels:?}");
+    eprintln!("narrower kernels on this CPU: {kernels:?}");
     assert!(kernels.contains(&FusedKernel::Scalar));
     for k in kernels {
         let cut = compare_with("bunny", 4001, 300, Some(k), |p, pos| {
@@ -122,4 +124,14 @@ fn every_fused_kernel_this_cpu_runs_equals_plain() {
             k.name()
         );
     }
+}
+
+#[test]
+fn the_scalar_rows_equal_plain_on_two_materials() {
+    // Two materials take the four SSE lanes; the scalar rows, picked here, read each
+    // partner's material one bead at a time.
+    let cut = compare_with("egg", 3001, 300, Some(FusedKernel::Scalar), |p, _| {
+        p.melt_rate_per_s = 2.0
+    });
+    assert!(cut > 0, "melting should cut springs");
 }

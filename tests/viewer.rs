@@ -206,12 +206,28 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
     assert!((v.session.camera.yaw_deg - yaw).abs() > 10.0);
 }
 
+/// A running Xvfb, stopped with SIGTERM when dropped (so it removes its socket and lock
+/// file), also when the test fails.
+struct Xvfb {
+    child: std::process::Child,
+    display: String,
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .arg(self.child.id().to_string())
+            .status();
+        let _ = self.child.wait();
+    }
+}
+
 /// Starts Xvfb on a free display; None (skipped loudly) where there is none, except in CI.
 ///
 /// `-displayfd 1` lets Xvfb pick a free display and write its number to stdout only once it
 /// accepts connections. Waiting for the socket file instead raced: a server killed earlier
 /// leaves its socket behind, so the wait ended before the new server listened.
-fn xvfb() -> Option<(std::process::Child, String)> {
+fn xvfb() -> Option<Xvfb> {
     use std::io::BufRead;
     let child = Command::new("Xvfb")
         .args(["-displayfd", "1", "-screen", "0", "1280x800x24"])
@@ -223,30 +239,37 @@ fn xvfb() -> Option<(std::process::Child, String)> {
         eprintln!("\n*** SKIPPED: no Xvfb; the window is NOT tested on this machine ***\n");
         return None;
     };
-    // Xvfb closes stdout if it fails to start, so this read cannot hang on a dead server.
-    let mut line = String::new();
     let stdout = child.stdout.take().expect("piped stdout");
-    std::io::BufReader::new(stdout)
-        .read_line(&mut line)
+    let mut x = Xvfb {
+        child,
+        display: String::new(),
+    };
+    // Xvfb closes stdout if it fails to start; a server that neither starts nor fails is
+    // given 30 s.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let read = std::io::BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(read.map(|_| line));
+    });
+    let line = rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .expect("Xvfb printed no display number in 30 s")
         .expect("read Xvfb's display number");
     let n: u32 = line
         .trim()
         .parse()
         .unwrap_or_else(|_| panic!("Xvfb did not start (it printed {line:?})"));
-    Some((child, format!(":{n}")))
-}
-
-/// Stops Xvfb with SIGTERM, so it removes its socket and lock file.
-fn stop(mut x: std::process::Child) {
-    let _ = Command::new("kill").arg(x.id().to_string()).status();
-    let _ = x.wait();
+    x.display = format!(":{n}");
+    Some(x)
 }
 
 #[test]
 fn the_window_under_xvfb_shows_the_panel_and_the_body() {
-    let Some((x, display)) = xvfb() else {
+    let Some(x) = xvfb() else {
         return;
     };
+    let display = x.display.clone();
     let dir = std::env::temp_dir().join(format!("springbead-view-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let shot = dir.join("shot.png");
@@ -285,7 +308,7 @@ fn the_window_under_xvfb_shows_the_panel_and_the_body() {
         .env_remove("WAYLAND_DISPLAY")
         .output()
         .expect("springbead runs");
-    stop(x);
+    drop(x);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "view failed: {err}");
     eprintln!("{err}");

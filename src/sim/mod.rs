@@ -83,8 +83,9 @@ pub struct Simulation {
     /// bit-identical results to the plain stages; off, every stage runs on its own.
     pub fused: bool,
     fused_scratch: cpu::fused_step::FusedScratch,
-    /// The fused step's spring kernel: the widest this CPU runs on the body unless a test or
-    /// benchmark picks another (one it cannot run gives way to the widest it can).
+    /// The fused step's kernel (its spring pass's lanes, and with sixteen lanes its bead
+    /// pass's): the widest this CPU runs on the body unless a test or benchmark picks another
+    /// (one it cannot run gives way to the widest it can).
     pub fused_kernel: cpu::fused_step::FusedKernel,
     /// Every bead is material 0, so the springs need not look up their partner's material.
     one_material: bool,
@@ -104,6 +105,7 @@ impl Simulation {
     ) -> Result<Self, ParamError> {
         params.validate()?;
         let n = body.positions.len();
+        let one_material = body.material.iter().all(|&m| m == 0);
         let state = State {
             pos: body.positions.clone(),
             vel: vec![Vec3A::ZERO; n],
@@ -122,8 +124,8 @@ impl Simulation {
             times: cpu::StageTimes::default(),
             fused: true,
             fused_scratch: Default::default(),
-            fused_kernel: cpu::fused_step::FusedKernel::best(body.material.iter().all(|&m| m == 0)),
-            one_material: body.material.iter().all(|&m| m == 0),
+            fused_kernel: cpu::fused_step::FusedKernel::best(one_material),
+            one_material,
             guard: blowup_guard::BlowupGuard::new(blowup_guard::energy_scale(
                 &body.positions,
                 body.material

@@ -86,7 +86,8 @@ pub fn untranspose16([x, y, z]: &V3, out: &mut [Vec3A]) {
 }
 
 /// x, y and z of `v[idx[l]]` in the lanes l whose bit is set in `mask`, zero in the others
-/// (which read nothing). Panics if an index under the mask is past `v`.
+/// (which read nothing). Panics if an index under the mask is past `v`, or if `v` is longer
+/// than `i32::MAX / 16` (the byte offsets are i32).
 #[inline]
 #[target_feature(enable = "avx512f")]
 pub fn gather3(v: &[Vec3A], idx: __m512i, mask: u16) -> V3 {
@@ -94,9 +95,12 @@ pub fn gather3(v: &[Vec3A], idx: __m512i, mask: u16) -> V3 {
         v.len() <= (i32::MAX / 16) as usize,
         "gather offsets must fit an i32"
     );
+    if mask == 0 {
+        return [_mm512_setzero_ps(); 3];
+    }
     let last = _mm512_set1_epi32(v.len() as i32 - 1);
     assert!(
-        mask == 0 || (!v.is_empty() && _mm512_mask_cmpgt_epu32_mask(mask, idx, last) == 0),
+        !v.is_empty() && _mm512_mask_cmpgt_epu32_mask(mask, idx, last) == 0,
         "a gathered index past the vectors"
     );
     let base = v.as_ptr().cast::<f32>();

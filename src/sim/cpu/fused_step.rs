@@ -6,7 +6,8 @@
 //! and takes the integrator's update and the obstacles, bead by bead.
 //!
 //! It calls the same per-spring and per-bead functions as the plain stages, in the same
-//! order, so its result is bit-identical to theirs (tested in `tests/fast_path.rs`). The new
+//! order, or (the lane kernels) does their operations lane by lane in that order, so its
+//! result is bit-identical to theirs (tested in `tests/fast_path.rs`). The new
 //! positions go to a second buffer that is swapped in at the end, since every bead must read
 //! its partners' positions from the start of the step.
 
@@ -303,7 +304,7 @@ pub fn fused_euler_step(
         })
     };
     #[cfg(target_arch = "x86_64")]
-    let wide_beads = one_material && kernel_used(kernel, one_material) == FusedKernel::Avx512x16;
+    let wide_beads = kernel_used(kernel, one_material) == FusedKernel::Avx512x16;
     // Pressure, gravity and drag, the integrator's update and the obstacles, bead by bead
     // (sixteen at a time in AVX-512 lanes, with the same operations per lane).
     new_pos
@@ -1058,25 +1059,7 @@ mod beads16 {
         cell: &[u32],
         frac: &[Vec3A],
     ) -> V3 {
-        let cell: &[u32; 16] = cell[..16].try_into().expect("sixteen cells");
-        let base = _mm512_setr_epi32(
-            cell[0] as i32,
-            cell[1] as i32,
-            cell[2] as i32,
-            cell[3] as i32,
-            cell[4] as i32,
-            cell[5] as i32,
-            cell[6] as i32,
-            cell[7] as i32,
-            cell[8] as i32,
-            cell[9] as i32,
-            cell[10] as i32,
-            cell[11] as i32,
-            cell[12] as i32,
-            cell[13] as i32,
-            cell[14] as i32,
-            cell[15] as i32,
-        );
+        let base = avx512::load_u32(cell[..16].try_into().expect("sixteen cells"));
         let inside: u16 =
             _mm512_cmpneq_epi32_mask(base, _mm512_set1_epi32(Located::OUTSIDE as i32));
         let o = grid.corner_offsets();

@@ -94,7 +94,7 @@ impl Counts<'_> {
 }
 
 /// Sixteen cells of a row at a time in AVX-512 lanes, with i32 differences: exact, and equal
-/// to [`cell`]'s i64 ones, while the counts are below 2^31 (a block with a larger count is
+/// to [`Counts::cell`]'s i64 ones, while the counts are below 2^31 (a block with a larger count is
 /// left to [`Counts::cell`]).
 #[cfg(target_arch = "x86_64")]
 mod lanes16 {
@@ -172,9 +172,7 @@ mod tests {
     #[test]
     fn every_cell_is_the_differences_or_zero_on_the_border_whatever_was_there() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let mut gradient = Vec::new();
-        // Rows long and short against the sixteen lanes; then the same sizes again into a
-        // buffer full of the last grid's values and garbage.
+        // Rows long and short against the sixteen lanes.
         for dims in [
             [37u32, 5, 4],
             [3, 3, 3],
@@ -192,10 +190,15 @@ mod tests {
             if counts.len() > 100 {
                 counts[60] = u32::MAX - 5;
             }
-            gradient
-                .iter_mut()
-                .for_each(|g| *g = Vec3A::splat(f32::NAN));
             for parallel in [false, true] {
+                // NaN in every cell: the whole buffer serially, a shorter one (which grows)
+                // in parallel.
+                let left = if parallel {
+                    grid.cells() / 2
+                } else {
+                    grid.cells()
+                };
+                let mut gradient = vec![Vec3A::splat(f32::NAN); left];
                 gradient_into(&grid, &counts, &mut gradient, parallel);
                 let [nx, ny, nz] = dims.map(|d| d as usize);
                 let [_, sy, sz] = grid.strides();

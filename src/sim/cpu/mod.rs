@@ -87,7 +87,8 @@ impl Histogram {
 }
 
 /// The whole force on bead `i` divided by its mass. Both the plain and the fused paths call
-/// this, so they add the same terms in the same order.
+/// this, so they add the same terms in the same order (the fused path's sixteen-lane bead
+/// pass, `fused_step::beads16`, does these operations lane by lane: keep the two in step).
 #[inline]
 #[expect(
     clippy::too_many_arguments,
@@ -134,7 +135,9 @@ pub fn acceleration_from_spring_force(
 }
 
 /// [`acceleration_from_spring_force`] with the pressure force already sampled (None: no
-/// pressure term, which differs from adding zero only in the sign of a zero).
+/// pressure term, which differs from adding zero only in the sign of a zero). The fused
+/// step's sixteen-lane bead pass (`fused_step::beads16`) does these operations lane by lane:
+/// keep the two in step.
 #[inline(always)]
 pub fn acceleration_with_pressure(
     spring_force: Vec3A,

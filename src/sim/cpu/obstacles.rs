@@ -6,7 +6,9 @@ use glam::Vec3A;
 
 use crate::sim::params::{FloorObstacle, SphereObstacle};
 
-/// Projects one bead out of the obstacles.
+/// Projects one bead out of the obstacles. (The fused step's sixteen-lane bead pass tests
+/// "touching" as this does, `r2 <= radius²` and `y <= height`, and hands those beads here:
+/// keep the tests in step.)
 #[inline]
 pub fn resolve(
     x: &mut Vec3A,
