@@ -412,7 +412,8 @@ fn spring_pass(
     #[cfg(target_arch = "x86_64")]
     let wide16 = kernel == FusedKernel::Avx512x16;
     #[cfg(target_arch = "x86_64")]
-    let wide = (wide16 || kernel == FusedKernel::Avx2x8) && FusedKernel::Avx2x8.runs(one_material);
+    let wide = matches!(kernel, FusedKernel::Avx512x16 | FusedKernel::Avx2x8)
+        && FusedKernel::Avx2x8.runs(one_material);
     let rows_only = kernel == FusedKernel::Scalar;
     partner
         .par_chunks_mut(g * (CHUNK / G))
@@ -700,17 +701,7 @@ mod lanes8 {
     }
 
     pub use crate::sim::cpu::avx2::available;
-    use crate::sim::cpu::avx2::{V3, transpose, untranspose};
-
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn dot(a: &V3, b: &V3) -> __m256 {
-        // (x*x + y*y) + z*z: the order of glam's Vec3A::dot.
-        _mm256_add_ps(
-            _mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
-            _mm256_mul_ps(a[2], b[2]),
-        )
-    }
+    use crate::sim::cpu::avx2::{dot, transpose, untranspose};
 
     /// Spring forces on beads i0..i0+8 (group rows `rows[..4w]` then `rows[4w..]`, rest
     /// lengths alike) and the slots cut. The caller checked [`available`].

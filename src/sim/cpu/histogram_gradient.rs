@@ -129,7 +129,8 @@ mod lanes16 {
             sz,
             scale,
         } = *counts;
-        let nx = out.len().min(sy);
+        // `out` is the row's `sy` cells.
+        let nx = sy;
         let load = |at: usize| avx512::load_u32(counts[at..at + 16].try_into().expect("sixteen"));
         let scale = _mm512_set1_ps(scale);
         let mut x = 1;
