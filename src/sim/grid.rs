@@ -212,3 +212,27 @@ pub fn bounds(pos: &[Vec3A]) -> (Vec3A, Vec3A) {
             |a, b| (a.0.min(b.0), a.1.max(b.1)),
         )
 }
+
+/// `n` random points in the box `lo..hi` grown by `margin` on every side (so some lie past a
+/// grid covering the box), then three that no grid holds: a NaN, an infinity and one far
+/// away, at every third of the array. For the tests of the stages that locate points.
+#[cfg(test)]
+pub fn scattered_points(lo: Vec3A, hi: Vec3A, margin: f32, n: usize, seed: u64) -> Vec<Vec3A> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (lo, hi) = (lo - margin, hi + margin);
+    let mut pos: Vec<Vec3A> = (0..n)
+        .map(|_| {
+            Vec3A::new(
+                rng.random_range(lo.x..hi.x),
+                rng.random_range(lo.y..hi.y),
+                rng.random_range(lo.z..hi.z),
+            )
+        })
+        .collect();
+    let mid = (lo + hi) * 0.5;
+    pos[3] = Vec3A::new(f32::NAN, mid.y, mid.z);
+    pos[n / 3] = Vec3A::new(mid.x, f32::NEG_INFINITY, mid.z);
+    pos[2 * n / 3] = Vec3A::splat(-1e9);
+    pos
+}

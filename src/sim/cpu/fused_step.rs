@@ -28,8 +28,6 @@ pub struct FusedScratch {
     vel: Vec<Vec3A>,
     /// The spring force on each bead, from the first pass to the second.
     force: Vec<Vec3A>,
-    /// Where the histogram's splat found each bead, for the pressure sampling.
-    located: super::histogram_splat::Located,
     /// The blow-up guard's measurements of the new state, one per chunk of beads.
     measures: Vec<(f64, f32, bool)>,
 }
@@ -235,7 +233,6 @@ pub fn fused_euler_step(
         pos: new_pos,
         vel: new_vel,
         force,
-        located,
         measures,
     } = scratch;
     new_pos.resize(n, Vec3A::ZERO);
@@ -267,7 +264,7 @@ pub fn fused_euler_step(
         let ((), cuts) = rayon::join(
             || {
                 let t = std::time::Instant::now();
-                histogram.update_serial(pos, params.cell_m, located);
+                histogram.update_serial(pos, params.cell_m);
                 histogram_ms = t.elapsed().as_secs_f64() * 1e3;
             },
             springs,
@@ -282,25 +279,16 @@ pub fn fused_euler_step(
     let symplectic = kind == IntegratorKind::SymplecticEuler;
     let sphere = params.sphere.as_ref();
     let floor = params.floor.as_ref();
-    let located = &*located;
     let force = &force[..];
     let t_beads = std::time::Instant::now();
-    // The pressure at bead i, located by this step's splat: the `pressure_force` of the
-    // plain path without locating the bead twice.
     let pressure_on = |i: usize| {
         hist.map(|h| {
-            let cell = located.cell[i];
-            if cell == super::histogram_splat::Located::OUTSIDE {
-                Vec3A::ZERO
-            } else {
-                super::histogram_pressure::pressure_at(
-                    &h.grid,
-                    &h.gradient,
-                    params.pressure_n_m,
-                    cell as usize,
-                    located.frac[i],
-                )
-            }
+            super::histogram_pressure::pressure_force(
+                &h.grid,
+                &h.gradient,
+                params.pressure_n_m,
+                pos[i],
+            )
         })
     };
     #[cfg(target_arch = "x86_64")]
@@ -331,7 +319,6 @@ pub fn fused_euler_step(
                     gravity_force: params.gravity_m_s2 * coef.mass[0],
                     drag: params.drag_n_s_per_m,
                     pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
-                    located,
                 };
                 while xs.len() - k >= 16 {
                     let i0 = c * CHUNK + k;
@@ -1035,26 +1022,62 @@ mod beads16 {
 
     use crate::sim::blowup_guard::ChunkMeasure;
     use crate::sim::cpu::avx512::{self, V3};
-    use crate::sim::cpu::histogram_splat::Located;
     use crate::sim::cpu::obstacles;
     use crate::sim::grid::GridSpec;
     use crate::sim::params::{FloorObstacle, SphereObstacle};
 
-    /// `pressure_at` of sixteen beads located at `cell` (OUTSIDE: none, zero) and `frac`.
+    /// [`GridSpec::locate`] of sixteen beads at `p`, lane by lane in its order (keep the two
+    /// in step): the lower corner's index, the lanes it locates, and the offsets in cells
+    /// (the index and offsets of the other lanes mean nothing).
     #[inline]
     #[target_feature(enable = "avx512f")]
-    fn pressure16(
-        grid: &GridSpec,
-        gradient: &[Vec3A],
-        pressure_n_m: f32,
-        cell: &[u32],
-        frac: &[Vec3A],
-    ) -> V3 {
-        let base = avx512::load_u32(cell[..16].try_into().expect("sixteen cells"));
-        let inside: u16 =
-            _mm512_cmpneq_epi32_mask(base, _mm512_set1_epi32(Located::OUTSIDE as i32));
+    fn locate16(grid: &GridSpec, p: &V3) -> (__m512i, u16, V3) {
+        // The lanes' cell indices are i32: grids are at most `grid::MAX_CELLS` (2^22) cells.
+        debug_assert!(grid.cells() <= i32::MAX as usize);
+        let origin = grid.origin_m.to_array();
+        let inv = _mm512_set1_ps(grid.inv_cell_m);
+        let (far, near) = (_mm512_set1_ps(1e6), _mm512_set1_ps(-1e6));
+        let (sixty_four, half) = (_mm512_set1_ps(64.0), _mm512_set1_ps(0.5));
+        let mut inside: u16 = 0xFFFF;
+        let mut u = [_mm512_setzero_ps(); 3];
+        let mut c = [_mm512_setzero_si512(); 3];
+        for a in 0..3 {
+            u[a] = _mm512_mul_ps(_mm512_sub_ps(p[a], _mm512_set1_ps(origin[a])), inv);
+            // Within ±1e6 cells (NaN is not), then floor(u * 64) - 32 (the exact floor, as
+            // `grid::floor_i32`, for the lanes in range).
+            inside &= _mm512_cmp_ps_mask::<_CMP_LT_OQ>(u[a], far)
+                & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(u[a], near);
+            let vi = _mm512_sub_epi32(
+                _mm512_cvt_roundps_epi32::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(
+                    _mm512_mul_ps(u[a], sixty_four),
+                ),
+                _mm512_set1_epi32(32),
+            );
+            c[a] = _mm512_srai_epi32::<6>(vi);
+            // In the grid's interior: 1 <= c < dims - 2.
+            inside &= _mm512_cmpge_epi32_mask(c[a], _mm512_set1_epi32(1))
+                & _mm512_cmplt_epi32_mask(c[a], _mm512_set1_epi32(grid.dims[a] as i32 - 2));
+        }
+        let [_, sy, sz] = grid.strides();
+        let index = _mm512_add_epi32(
+            c[0],
+            _mm512_add_epi32(
+                _mm512_mullo_epi32(c[1], _mm512_set1_epi32(sy as i32)),
+                _mm512_mullo_epi32(c[2], _mm512_set1_epi32(sz as i32)),
+            ),
+        );
+        let frac = std::array::from_fn(|a| {
+            _mm512_sub_ps(_mm512_sub_ps(u[a], half), _mm512_cvtepi32_ps(c[a]))
+        });
+        (index, inside, frac)
+    }
+
+    /// `pressure_force` of sixteen beads at `p` (zero for a bead outside the grid).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn pressure16(grid: &GridSpec, gradient: &[Vec3A], pressure_n_m: f32, p: &V3) -> V3 {
+        let (base, inside, f) = locate16(grid, p);
         let o = grid.corner_offsets();
-        let f = avx512::transpose16(frac[..16].try_into().expect("sixteen offsets"));
         let corner = |k: usize| -> V3 {
             let at = _mm512_add_epi32(base, _mm512_set1_epi32(o[k] as i32));
             avx512::gather3(gradient, at, inside)
@@ -1092,9 +1115,8 @@ mod beads16 {
         pub gravity_force: Vec3A,
         pub drag: f32,
         /// The histogram's grid and gradient and the pressure coefficient, where the scene
-        /// has pressure; `located`, where the splat put each bead.
+        /// has pressure.
         pub pressure: Option<(&'a GridSpec, &'a [Vec3A], f32)>,
-        pub located: &'a Located,
     }
 
     impl Block<'_> {
@@ -1133,12 +1155,7 @@ mod beads16 {
             // acceleration_with_pressure: ((f + p) + g m - v drag) / m, term by term.
             let mut f = sixteen(self.force);
             if let Some((grid, gradient, k)) = self.pressure {
-                let at = i0..i0 + 16;
-                let l = self.located;
-                f = add(
-                    &f,
-                    &pressure16(grid, gradient, k, &l.cell[at.clone()], &l.frac[at]),
-                );
+                f = add(&f, &pressure16(grid, gradient, k, &x));
             }
             let g = self.gravity_force;
             f = add(&f, &[splat(g.x), splat(g.y), splat(g.z)]);
@@ -1189,6 +1206,62 @@ mod beads16 {
                     m.add_parts(v2, finite & (1 << l) != 0, self.mass);
                 }
             }
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use glam::Vec3A;
+
+        use super::*;
+
+        /// The sixteen lanes locate beads as `GridSpec::locate` does: the same lanes inside,
+        /// the same corner indices and the same offsets, bit for bit, with beads near the
+        /// grid's edges, outside it and not finite.
+        #[test]
+        fn sixteen_lanes_locate_as_the_grid_does() {
+            if !avx512::available() {
+                // Nothing to compare: the sixteen-lane pass never runs on this CPU.
+                return;
+            }
+            let size = Vec3A::new(0.2, 0.15, 0.1);
+            let grid = GridSpec::covering(Vec3A::ZERO, size, 0.01);
+            let pos = crate::sim::grid::scattered_points(Vec3A::ZERO, size, 0.03, 4096, 11);
+            let (mut inside, mut outside) = (0, 0);
+            for block in pos.chunks_exact(16) {
+                let block: &[Vec3A; 16] = block.try_into().expect("sixteen beads");
+                #[expect(unsafe_code, reason = "a target-feature function, checked above")]
+                // SAFETY: the CPU has AVX-512F (checked at the top).
+                let (index, lanes, frac) = unsafe {
+                    let (index, lanes, frac) = locate16(&grid, &avx512::transpose16(block));
+                    let mut f = [Vec3A::ZERO; 16];
+                    avx512::untranspose16(&frac, &mut f);
+                    let index: [u32; 16] = std::mem::transmute(index);
+                    (index, lanes, f)
+                };
+                for (l, p) in block.iter().enumerate() {
+                    match grid.locate(*p) {
+                        Some((cell, _, f)) => {
+                            inside += 1;
+                            assert!(lanes & (1 << l) != 0, "{p} not located");
+                            assert_eq!(index[l] as usize, cell, "{p}");
+                            assert_eq!(
+                                frac[l].to_array().map(f32::to_bits),
+                                f.to_array().map(f32::to_bits),
+                                "{p}"
+                            );
+                        }
+                        None => {
+                            outside += 1;
+                            assert!(lanes & (1 << l) == 0, "{p} located outside the grid");
+                        }
+                    }
+                }
+            }
+            assert!(
+                inside > 1000 && outside > 500,
+                "{inside} inside, {outside} outside"
+            );
         }
     }
 }

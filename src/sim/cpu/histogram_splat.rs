@@ -33,18 +33,6 @@ pub fn corner_weights(q: glam::UVec3) -> [u32; 8] {
 
 /// Adds every bead to `counts` (which [`super::histogram_clear`] sized and zeroed).
 pub fn histogram_splat(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
-    splat_each(grid, pos, counts, |_, _| {});
-}
-
-/// Splats every bead of `pos` into `counts` and tells `located(k, where)` where bead k lies
-/// (the lower corner's index and the offsets in cells, or None outside the grid).
-#[inline(always)]
-fn splat_each(
-    grid: &GridSpec,
-    pos: &[Vec3A],
-    counts: &mut [u32],
-    mut located: impl FnMut(usize, Option<(usize, Vec3A)>),
-) {
     let offsets = grid.corner_offsets();
     // Neighbours in memory are neighbours in space (Morton order) and add to the same cells,
     // which chains each addition behind the previous one. Taking the beads from four
@@ -52,108 +40,54 @@ fn splat_each(
     let quarter = pos.len() / 4;
     for k in 0..quarter {
         for k in [k, k + quarter, k + 2 * quarter, k + 3 * quarter] {
-            located(k, splat_one(grid, &offsets, pos[k], counts));
+            splat_one(grid, &offsets, pos[k], counts);
         }
     }
-    for (k, &p) in pos.iter().enumerate().skip(4 * quarter) {
-        located(k, splat_one(grid, &offsets, p, counts));
+    for &p in pos.iter().skip(4 * quarter) {
+        splat_one(grid, &offsets, p, counts);
     }
 }
 
-/// Adds one bead at `p`; returns where it lies. (A function, not a closure: the closure was
-/// left as a call per bead, which costs more than the splat.)
+/// Adds one bead at `p`. (A function, not a closure: the closure was left as a call per
+/// bead, which costs more than the splat.)
 #[inline(always)]
-fn splat_one(
-    grid: &GridSpec,
-    offsets: &[usize; 8],
-    p: Vec3A,
-    counts: &mut [u32],
-) -> Option<(usize, Vec3A)> {
-    let (base, q, f) = grid.locate(p)?;
+fn splat_one(grid: &GridSpec, offsets: &[usize; 8], p: Vec3A, counts: &mut [u32]) {
+    let Some((base, q, _)) = grid.locate(p) else {
+        return;
+    };
     let w = corner_weights(q);
     for c in 0..8 {
         let cell = &mut counts[base + offsets[c]];
         *cell = cell.wrapping_add(w[c]);
     }
-    Some((base, f))
 }
 
-/// Where [`GridSpec::locate`] put each bead, kept by the fused step's splat so the pressure
-/// sampling of the same positions later in the step need not locate them again:
-/// `cell[i]` is the lower corner's index ([`Located::OUTSIDE`] for none), `frac[i]` the
-/// offsets in cells.
-#[derive(Clone, Debug, Default)]
-pub struct Located {
-    pub cell: Vec<u32>,
-    pub frac: Vec<Vec3A>,
-}
-
-impl Located {
-    pub const OUTSIDE: u32 = u32::MAX;
-}
-
-/// [`histogram_splat`] that also records where each bead is (`cell`, `frac` as in
-/// [`Located`], one entry per bead of `pos`). Eight beads at a time where the CPU has AVX2
-/// (the same counts and places, tested in this file).
-pub fn histogram_splat_located(
-    grid: &GridSpec,
-    pos: &[Vec3A],
-    counts: &mut [u32],
-    cell: &mut [u32],
-    frac: &mut [Vec3A],
-) {
+/// [`histogram_splat`] for the fast path: eight beads at a time where the CPU has AVX2 (the
+/// same counts, tested in this file).
+pub fn histogram_splat_fast(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
     if crate::sim::cpu::avx2::available() {
-        lanes8::splat_located(grid, pos, counts, cell, frac);
+        lanes8::splat(grid, pos, counts);
         return;
     }
-    splat_located_scalar(grid, pos, counts, cell, frac);
-}
-
-/// [`histogram_splat_located`] one bead at a time.
-pub fn splat_located_scalar(
-    grid: &GridSpec,
-    pos: &[Vec3A],
-    counts: &mut [u32],
-    cell: &mut [u32],
-    frac: &mut [Vec3A],
-) {
-    splat_each(grid, pos, counts, |k, at| record(cell, frac, k, at));
-}
-
-/// Writes where bead k lies (see [`Located`]).
-#[inline(always)]
-fn record(cell: &mut [u32], frac: &mut [Vec3A], k: usize, at: Option<(usize, Vec3A)>) {
-    match at {
-        Some((base, f)) => {
-            cell[k] = base as u32;
-            frac[k] = f;
-        }
-        None => cell[k] = Located::OUTSIDE,
-    }
+    histogram_splat(grid, pos, counts);
 }
 
 /// The splat eight beads at a time: [`GridSpec::locate`] and [`corner_weights`] in the eight
 /// AVX lanes, each lane doing the scalar operations in the same order (so the same cells,
-/// weights and offsets), then the additions one by one.
+/// weights), then the additions one by one.
 #[cfg(target_arch = "x86_64")]
 mod lanes8 {
     use std::arch::x86_64::*;
 
     use glam::Vec3A;
 
-    use super::{Located, record, splat_one};
-    use crate::sim::cpu::avx2::{self, transpose, untranspose};
+    use super::splat_one;
+    use crate::sim::cpu::avx2::{self, transpose};
     use crate::sim::grid::{GridSpec, SPLAT_AXIS};
 
-    /// See [`super::histogram_splat_located`]. The caller checked [`avx2::available`].
-    pub fn splat_located(
-        grid: &GridSpec,
-        pos: &[Vec3A],
-        counts: &mut [u32],
-        cell: &mut [u32],
-        frac: &mut [Vec3A],
-    ) {
+    /// See [`super::histogram_splat_fast`]. The caller checked [`avx2::available`].
+    pub fn splat(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
         assert!(avx2::available(), "the eight-lane splat needs AVX2");
         #[expect(
             unsafe_code,
@@ -161,7 +95,7 @@ mod lanes8 {
         )]
         // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
         unsafe {
-            splat_avx2(grid, pos, counts, cell, frac)
+            splat_avx2(grid, pos, counts)
         }
     }
 
@@ -175,13 +109,7 @@ mod lanes8 {
     }
 
     #[target_feature(enable = "avx2")]
-    fn splat_avx2(
-        grid: &GridSpec,
-        pos: &[Vec3A],
-        counts: &mut [u32],
-        cell: &mut [u32],
-        frac: &mut [Vec3A],
-    ) {
+    fn splat_avx2(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
         // The lanes' cell indices are i32: grids are at most `grid::MAX_CELLS` (2^22) cells.
         debug_assert!(grid.cells() <= i32::MAX as usize);
         let offsets = grid.corner_offsets();
@@ -194,7 +122,7 @@ mod lanes8 {
         ];
         let inv = _mm256_set1_ps(grid.inv_cell_m);
         let (far, near) = (_mm256_set1_ps(1e6), _mm256_set1_ps(-1e6));
-        let (sixty_four, half) = (_mm256_set1_ps(64.0), _mm256_set1_ps(0.5));
+        let sixty_four = _mm256_set1_ps(64.0);
         let axis = _mm256_set1_epi32(SPLAT_AXIS as i32);
         let last = grid.dims.map(|d| _mm256_set1_epi32(d as i32 - 2));
         let (stride_y, stride_z) = (_mm256_set1_epi32(sy as i32), _mm256_set1_epi32(sz as i32));
@@ -238,10 +166,6 @@ mod lanes8 {
                     _mm256_mullo_epi32(c[2], stride_z),
                 ),
             );
-            let f = untranspose(
-                [0, 1, 2]
-                    .map(|a| _mm256_sub_ps(_mm256_sub_ps(u[a], half), _mm256_cvtepi32_ps(c[a]))),
-            );
             // corner_weights, lane by lane.
             let pair = |q: __m256i| [_mm256_sub_epi32(axis, q), q];
             let (x, y, z) = (pair(q[0]), pair(q[1]), pair(q[2]));
@@ -259,23 +183,16 @@ mod lanes8 {
                 m(x[1], yz11),
             ]);
             let index: [u32; 8] = bytemuck::cast(index);
-            for l in 0..8 {
-                let i = at(l);
-                if bits & (1 << l) == 0 {
-                    cell[i] = Located::OUTSIDE;
-                    continue;
-                }
+            for l in (0..8).filter(|l| bits & (1 << l) != 0) {
                 let base = index[l] as usize;
                 for (corner, w) in offsets.iter().zip(&weights) {
                     let n = &mut counts[base + corner];
                     *n = n.wrapping_add(w[l]);
                 }
-                cell[i] = index[l];
-                frac[i] = f[l];
             }
         }
-        for (i, &p) in pos.iter().enumerate().skip(8 * eighth) {
-            record(cell, frac, i, splat_one(grid, &offsets, p, counts));
+        for &p in pos.iter().skip(8 * eighth) {
+            splat_one(grid, &offsets, p, counts);
         }
     }
 }
@@ -283,63 +200,31 @@ mod lanes8 {
 #[cfg(test)]
 mod tests {
     use glam::Vec3A;
-    use rand::{Rng, SeedableRng};
 
     use super::*;
     use crate::sim::grid::SPLAT_ONE;
 
     /// The splat taken by the fast path (eight lanes where the CPU has AVX2) gives the same
-    /// counts as the plain splat and the same places as the scalar one, with beads near the
-    /// grid's edge, outside it, and not finite, and a count that leaves a ragged tail. (On a
-    /// CPU without AVX2 both sides are the scalar splat.)
+    /// counts as the plain splat, with beads near the grid's edge, outside it, and not
+    /// finite, and a count that leaves a ragged tail. (On a CPU without AVX2 both sides are
+    /// the plain splat.)
     #[test]
-    fn located_splat_equals_the_scalar_and_plain_splats() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    fn fast_splat_equals_the_plain_splat() {
         let cell_m = 0.01;
         let grid = GridSpec::covering(Vec3A::ZERO, Vec3A::splat(0.2), cell_m);
-        let mut pos: Vec<Vec3A> = (0..5003)
-            .map(|_| {
-                // Some beads land past the interior (and outside the grid entirely).
-                Vec3A::new(
-                    rng.random_range(-0.03..0.23),
-                    rng.random_range(-0.03..0.23),
-                    rng.random_range(-0.03..0.23),
-                )
-            })
-            .collect();
-        pos[10] = Vec3A::new(f32::NAN, 0.1, 0.1);
-        pos[2000] = Vec3A::new(0.1, f32::INFINITY, 0.1);
-        pos[4999] = Vec3A::splat(-1e9);
+        // Some beads land past the interior (and outside the grid entirely).
+        let pos = crate::sim::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 7);
         let cells = grid.cells();
         let mut plain = vec![0u32; cells];
         histogram_splat(&grid, &pos, &mut plain);
-        type Splat = fn(&GridSpec, &[Vec3A], &mut [u32], &mut [u32], &mut [Vec3A]);
-        let run = |f: Splat| {
-            let mut counts = vec![0u32; cells];
-            let mut cell = vec![0u32; pos.len()];
-            let mut frac = vec![Vec3A::ZERO; pos.len()];
-            f(&grid, &pos, &mut counts, &mut cell, &mut frac);
-            (counts, cell, frac)
-        };
-        let (fast_counts, fast_cell, fast_frac) = run(histogram_splat_located);
-        let (counts, cell, frac) = run(splat_located_scalar);
-        assert_eq!(fast_counts, plain);
-        assert_eq!(counts, plain);
-        assert_eq!(fast_cell, cell);
-        let outside = cell.iter().filter(|&&c| c == Located::OUTSIDE).count();
+        let mut fast = vec![0u32; cells];
+        histogram_splat_fast(&grid, &pos, &mut fast);
+        assert_eq!(fast, plain);
+        let outside = pos.iter().filter(|&&p| grid.locate(p).is_none()).count();
         assert!(
             outside > 100 && outside < pos.len() / 2,
             "{outside} beads outside"
         );
-        for (i, &c) in cell.iter().enumerate() {
-            if c != Located::OUTSIDE {
-                assert_eq!(
-                    fast_frac[i].to_array().map(f32::to_bits),
-                    frac[i].to_array().map(f32::to_bits),
-                    "bead {i}"
-                );
-            }
-        }
         assert_eq!(
             plain.iter().map(|&c| c as u64).sum::<u64>(),
             (pos.len() - outside) as u64 * SPLAT_ONE as u64

@@ -60,28 +60,12 @@ impl Histogram {
     }
 
     /// The same histogram as [`Histogram::update`], made on the calling thread alone (so it
-    /// can run beside the spring pass, see [`fused_step`]); also records where each bead lies
-    /// in the grid.
-    pub fn update_serial(
-        &mut self,
-        pos: &[Vec3A],
-        cell_m: f32,
-        located: &mut histogram_splat::Located,
-    ) {
+    /// can run beside the spring pass, see [`fused_step`]).
+    pub fn update_serial(&mut self, pos: &[Vec3A], cell_m: f32) {
         let (lo, hi) = grid::cell_bounds_serial(pos, 1.0 / cell_m);
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_clear(&self.grid, &mut self.counts);
-        located
-            .cell
-            .resize(pos.len(), histogram_splat::Located::OUTSIDE);
-        located.frac.resize(pos.len(), Vec3A::ZERO);
-        histogram_splat::histogram_splat_located(
-            &self.grid,
-            pos,
-            &mut self.counts,
-            &mut located.cell,
-            &mut located.frac,
-        );
+        histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
         histogram_gradient::histogram_gradient_serial(&self.grid, &self.counts, &mut self.gradient);
     }
 }
