@@ -69,7 +69,7 @@ impl BlowupGuard {
             .for_each(|(c, (out, (vs, xs)))| {
                 let mut m = ChunkMeasure::default();
                 for (k, (v, x)) in vs.iter().zip(xs).enumerate() {
-                    m.add(*x, *v, mass_of(c * CHUNK + k));
+                    m.add(k, *x, *v, mass_of(c * CHUNK + k));
                 }
                 *out = m.into();
             });
@@ -77,11 +77,16 @@ impl BlowupGuard {
     }
 }
 
-/// The guard's measurements of one chunk of [`CHUNK`] beads, taken in bead order. The fused
-/// step takes them while it writes the new state, so the guard needs no pass of its own.
+/// Partial sums of a chunk's kinetic energy: bead k of the chunk adds to sum `k % LANES`, so
+/// that sixteen beads can add theirs at once, and the sums are added in order at the end.
+pub const LANES: usize = 16;
+
+/// The guard's measurements of one chunk of [`CHUNK`] beads, each bead's energy added to its
+/// partial sum in bead order. The fused step takes them while it writes the new state, so
+/// the guard needs no pass of its own.
 #[derive(Clone, Copy, Debug)]
 pub struct ChunkMeasure {
-    energy_j: f64,
+    energy_j: [f64; LANES],
     vmax2: f32,
     finite: bool,
 }
@@ -89,7 +94,7 @@ pub struct ChunkMeasure {
 impl Default for ChunkMeasure {
     fn default() -> Self {
         Self {
-            energy_j: 0.0,
+            energy_j: [0.0; LANES],
             vmax2: 0.0,
             finite: true,
         }
@@ -97,23 +102,46 @@ impl Default for ChunkMeasure {
 }
 
 impl ChunkMeasure {
+    /// Adds bead `k` of the chunk.
     #[inline(always)]
-    pub fn add(&mut self, x: Vec3A, v: Vec3A, mass_kg: f32) {
-        self.add_parts(v.length_squared(), v.is_finite() && x.is_finite(), mass_kg);
+    pub fn add(&mut self, k: usize, x: Vec3A, v: Vec3A, mass_kg: f32) {
+        self.add_parts(
+            k,
+            v.length_squared(),
+            v.is_finite() && x.is_finite(),
+            mass_kg,
+        );
     }
 
     /// [`ChunkMeasure::add`] of a bead whose squared speed and finiteness are known.
     #[inline(always)]
-    pub fn add_parts(&mut self, v2: f32, finite: bool, mass_kg: f32) {
+    pub fn add_parts(&mut self, k: usize, v2: f32, finite: bool, mass_kg: f32) {
         self.finite &= finite;
         self.vmax2 = self.vmax2.max(v2);
-        self.energy_j += 0.5 * mass_kg as f64 * v2 as f64;
+        self.energy_j[k % LANES] += 0.5 * mass_kg as f64 * v2 as f64;
+    }
+
+    /// [`ChunkMeasure::add_parts`] of sixteen beads of one mass, the chunk's beads
+    /// `16 q .. 16 q + 16` for some q (the lanes' operations are independent, so they
+    /// vectorise).
+    #[inline(always)]
+    pub fn add_sixteen(&mut self, v2: &[f32; LANES], finite: bool, mass_kg: f32) {
+        self.finite &= finite;
+        let half_mass = 0.5 * mass_kg as f64;
+        for (e, &v2) in self.energy_j.iter_mut().zip(v2) {
+            *e += half_mass * v2 as f64;
+        }
+        // Max ignores NaN and is exact, so the lanes' order does not matter: a tree of
+        // lane-wise maxima, which vectorises (a chain of sixteen does not).
+        let m8: [f32; 8] = std::array::from_fn(|l| v2[l].max(v2[l + 8]));
+        let m4: [f32; 4] = std::array::from_fn(|l| m8[l].max(m8[l + 4]));
+        self.vmax2 = self.vmax2.max(m4[0].max(m4[2]).max(m4[1].max(m4[3])));
     }
 }
 
 impl From<ChunkMeasure> for (f64, f32, bool) {
     fn from(m: ChunkMeasure) -> Self {
-        (m.energy_j, m.vmax2, m.finite)
+        (m.energy_j.iter().sum(), m.vmax2, m.finite)
     }
 }
 

@@ -345,7 +345,7 @@ pub fn fused_euler_step(
                 obstacles::resolve(&mut x, &mut v, sphere, floor);
                 (*xo, *vo) = (x, v);
                 if measure {
-                    m.add(x, v, coef.mass[material[i] as usize]);
+                    m.add(k, x, v, coef.mass[material[i] as usize]);
                 }
             }
             if measure {
@@ -1197,14 +1197,13 @@ mod beads16 {
                 return;
             }
             if touching != 0 {
-                for (x, v) in xs.iter().zip(vs.iter()) {
-                    m.add(*x, *v, self.mass);
+                // Lane l is the chunk's bead k with k % 16 == l (blocks start at multiples
+                // of 16 in the chunk).
+                for (l, (x, v)) in xs.iter().zip(vs.iter()).enumerate() {
+                    m.add(l, *x, *v, self.mass);
                 }
             } else {
-                let v2 = avx512::lanes(v2);
-                for (l, v2) in v2.into_iter().enumerate() {
-                    m.add_parts(v2, finite & (1 << l) != 0, self.mass);
-                }
+                m.add_sixteen(&avx512::lanes(v2), finite == 0xFFFF, self.mass);
             }
         }
     }
@@ -1298,5 +1297,73 @@ mod lanes4 {
             cuts += c;
         }
         (out, cuts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3A;
+
+    use super::*;
+    use crate::sim::blowup_guard::BlowupGuard;
+    use crate::sim::params::{FloorObstacle, SphereObstacle};
+
+    /// The measurements the fused step takes while it writes the new state are the blow-up
+    /// guard's own measurements of that state, bit for bit, for every kernel this CPU runs:
+    /// on a body with a ragged last chunk, a sphere inside it and a floor through it, so that
+    /// many lanes touch an obstacle.
+    #[test]
+    fn the_steps_measurements_are_the_guards() {
+        let mut scene = crate::scene::registry::scene("bunny").expect("bunny scene");
+        scene.beads = 3003;
+        let body = crate::body::build(&scene).expect("bunny body");
+        let mut params = Params::from_scene(&scene, &body);
+        let n = body.positions.len() as f32;
+        let centroid = body.positions.iter().fold(Vec3A::ZERO, |a, p| a + *p) / n;
+        params.sphere = Some(SphereObstacle {
+            center_m: centroid,
+            radius_m: 4.0 * body.spacing_m,
+            velocity_m_per_s: Vec3A::ZERO,
+        });
+        let mut ys: Vec<f32> = body.positions.iter().map(|p| p.y).collect();
+        ys.sort_by(f32::total_cmp);
+        params.floor = Some(FloorObstacle {
+            height_m: ys[ys.len() / 10],
+            friction: 0.5,
+        });
+        let coef = Coefficients::new(&params);
+        let mut guard = BlowupGuard::new(1.0);
+        for kernel in FusedKernel::ALL.into_iter().filter(|k| k.runs(true)) {
+            let mut state = State {
+                pos: body.positions.clone(),
+                vel: vec![Vec3A::ZERO; body.positions.len()],
+            };
+            let mut table = body.table.clone();
+            let (mut scratch, mut histogram) = (FusedScratch::default(), Histogram::default());
+            let mut times = super::super::StageTimes::default();
+            for step in 0..40 {
+                let (_, measured) = fused_euler_step(
+                    IntegratorKind::ExplicitEuler,
+                    &mut state,
+                    &mut scratch,
+                    &mut table,
+                    &body.material,
+                    true,
+                    kernel,
+                    &params,
+                    &coef,
+                    &mut histogram,
+                    step,
+                    true,
+                    &mut times,
+                );
+                let (ke, vmax, finite) = measured.expect("measured");
+                let (gke, gvmax, gfinite) = guard.measure(&state, |_| coef.mass[0]);
+                assert!(ke > 0.0, "{kernel:?} step {step}: nothing moves");
+                assert_eq!(ke.to_bits(), gke.to_bits(), "{kernel:?} step {step}");
+                assert_eq!(vmax.to_bits(), gvmax.to_bits(), "{kernel:?} step {step}");
+                assert_eq!(finite, gfinite, "{kernel:?} step {step}");
+            }
+        }
     }
 }
