@@ -171,16 +171,61 @@ pub fn cell_bounds_serial(pos: &[Vec3A], inv_cell: f32) -> ([i32; 3], [i32; 3]) 
 /// Min and max of p / cell over the beads within ±1e6 cells. (Min and max first, floored
 /// once at the end: floor is monotonic, so this gives the cells the per-bead floors would.)
 fn scaled_bounds(pos: &[Vec3A], inv_cell: f32) -> (Vec3A, Vec3A) {
-    let fold = |(lo, hi): (Vec3A, Vec3A), p: &Vec3A| {
-        let c = *p * inv_cell;
-        if c.cmplt(Vec3A::splat(1e6)).all() && c.cmpgt(Vec3A::splat(-1e6)).all() {
-            (lo.min(c), hi.max(c))
-        } else {
-            (lo, hi)
+    let mut b = ScaledBounds::default();
+    for p in pos {
+        b.add(*p, inv_cell);
+    }
+    (b.lo, b.hi)
+}
+
+/// The lowest and highest cell the beads reach on each axis, as [`cell_bounds`] gives them.
+pub type Cells = ([i32; 3], [i32; 3]);
+
+/// A running min and max of p / cell over the positions within ±1e6 cells: [`cell_bounds`]
+/// taken one position (or lane) at a time beside other work. Min and max are exact and
+/// leave out NaN, so the order positions come in does not change [`ScaledBounds::cells`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScaledBounds {
+    pub lo: Vec3A,
+    pub hi: Vec3A,
+}
+
+impl Default for ScaledBounds {
+    fn default() -> Self {
+        Self {
+            lo: Vec3A::splat(f32::INFINITY),
+            hi: Vec3A::splat(f32::NEG_INFINITY),
         }
-    };
-    let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    pos.iter().fold(empty, fold)
+    }
+}
+
+impl ScaledBounds {
+    #[inline(always)]
+    pub fn add(&mut self, p: Vec3A, inv_cell: f32) {
+        let c = p * inv_cell;
+        if c.cmplt(Vec3A::splat(1e6)).all() && c.cmpgt(Vec3A::splat(-1e6)).all() {
+            self.include(c);
+        }
+    }
+
+    /// Widens the bounds to `c` (already p / cell and in range).
+    #[inline(always)]
+    pub fn include(&mut self, c: Vec3A) {
+        self.lo = self.lo.min(c);
+        self.hi = self.hi.max(c);
+    }
+
+    pub fn join(self, other: Self) -> Self {
+        Self {
+            lo: self.lo.min(other.lo),
+            hi: self.hi.max(other.hi),
+        }
+    }
+
+    /// The cells reached, as [`cell_bounds`] gives them.
+    pub fn cells(self) -> Cells {
+        floored_bounds(self.lo, self.hi)
+    }
 }
 
 fn floored_bounds(lo: Vec3A, hi: Vec3A) -> ([i32; 3], [i32; 3]) {

@@ -150,6 +150,17 @@ pub fn load_u32(v: &[u32; 16]) -> __m512i {
     }
 }
 
+/// Sixteen f32 in one register.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub fn load_f32(v: &[f32; 16]) -> __m512 {
+    #[expect(unsafe_code, reason = "an unaligned load of sixteen f32 from an array")]
+    // SAFETY: `v` is 64 readable bytes; `loadu` takes any alignment.
+    unsafe {
+        _mm512_loadu_ps(v.as_ptr())
+    }
+}
+
 /// (x*x + y*y) + z*z per lane: the order of glam's `Vec3A::dot`.
 #[inline]
 #[target_feature(enable = "avx512f")]

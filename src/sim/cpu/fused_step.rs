@@ -18,6 +18,7 @@ use super::springs::{self, MIN_LENGTH_M, melt_cut, over_strained, spring_term};
 use super::{CHUNK, Histogram, obstacles};
 use crate::body::{NO_PARTNER, NeighborTable};
 use crate::sim::blowup_guard::{self, ChunkMeasure};
+use crate::sim::grid::{Cells, ScaledBounds};
 use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
 use crate::sim::params::{Coefficients, Params};
 
@@ -30,6 +31,11 @@ pub struct FusedScratch {
     force: Vec<Vec3A>,
     /// The blow-up guard's measurements of the new state, one per chunk of beads.
     measures: Vec<(f64, f32, bool)>,
+    /// The new positions' bounds for the next step's histogram, one per chunk of beads.
+    bounds: Vec<ScaledBounds>,
+    /// The cells the beads reach, found by the last step's bead pass as it wrote them: the
+    /// next histogram's guess ([`super::Histogram::update_serial`] checks it).
+    guess: Option<Cells>,
 }
 
 /// What the spring kernels read in one pass, beside their group's rows.
@@ -234,11 +240,15 @@ pub fn fused_euler_step(
         vel: new_vel,
         force,
         measures,
+        bounds,
+        guess,
     } = scratch;
     new_pos.resize(n, Vec3A::ZERO);
     new_vel.resize(n, Vec3A::ZERO);
     force.resize(n, Vec3A::ZERO);
     measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
+    bounds.resize(n.div_ceil(CHUNK), ScaledBounds::default());
+    let inv_cell = 1.0 / params.cell_m;
     let (pos, vel) = (&state.pos[..], &state.vel[..]);
     let mut springs = || {
         spring_pass(
@@ -264,7 +274,7 @@ pub fn fused_euler_step(
         let ((), cuts) = rayon::join(
             || {
                 let t = std::time::Instant::now();
-                histogram.update_serial(pos, params.cell_m);
+                histogram.update_serial(pos, params.cell_m, guess.take());
                 histogram_ms = t.elapsed().as_secs_f64() * 1e3;
             },
             springs,
@@ -299,9 +309,11 @@ pub fn fused_euler_step(
         .par_chunks_mut(CHUNK)
         .zip(new_vel.par_chunks_mut(CHUNK))
         .zip(measures.par_iter_mut())
+        .zip(bounds.par_iter_mut())
         .enumerate()
-        .for_each(|(c, ((xs, vs), measured))| {
+        .for_each(|(c, (((xs, vs), measured), found))| {
             let mut m = ChunkMeasure::default();
+            let mut b = ScaledBounds::default();
             let mut k = 0;
             #[cfg(target_arch = "x86_64")]
             if wide_beads {
@@ -319,12 +331,21 @@ pub fn fused_euler_step(
                     gravity_force: params.gravity_m_s2 * coef.mass[0],
                     drag: params.drag_n_s_per_m,
                     pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
+                    inv_cell: pressure.then_some(inv_cell),
                 };
+                let mut lanes = beads16::LaneBounds::default();
                 while xs.len() - k >= 16 {
                     let i0 = c * CHUNK + k;
-                    block.advance(i0, &mut xs[k..k + 16], &mut vs[k..k + 16], &mut m);
+                    block.advance(
+                        i0,
+                        &mut xs[k..k + 16],
+                        &mut vs[k..k + 16],
+                        &mut m,
+                        &mut lanes,
+                    );
                     k += 16;
                 }
+                b = lanes.reduce();
             }
             for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate().skip(k) {
                 let i = c * CHUNK + k;
@@ -343,15 +364,25 @@ pub fn fused_euler_step(
                     explicit_euler::update(&mut x, &mut v, a, h);
                 }
                 obstacles::resolve(&mut x, &mut v, sphere, floor);
+                if pressure {
+                    b.add(x, inv_cell);
+                }
                 (*xo, *vo) = (x, v);
                 if measure {
                     m.add(k, x, v, coef.mass[material[i] as usize]);
                 }
             }
+            *found = b;
             if measure {
                 *measured = m.into();
             }
         });
+    if pressure {
+        let reached = bounds
+            .iter()
+            .fold(ScaledBounds::default(), |a, b| a.join(*b));
+        *guess = Some(reached.cells());
+    }
     std::mem::swap(&mut state.pos, new_pos);
     std::mem::swap(&mut state.vel, new_vel);
     let beads_ms = t_beads.elapsed().as_secs_f64() * 1e3;
@@ -1023,7 +1054,7 @@ mod beads16 {
     use crate::sim::blowup_guard::ChunkMeasure;
     use crate::sim::cpu::avx512::{self, V3};
     use crate::sim::cpu::obstacles;
-    use crate::sim::grid::GridSpec;
+    use crate::sim::grid::{GridSpec, ScaledBounds};
     use crate::sim::params::{FloorObstacle, SphereObstacle};
 
     /// [`GridSpec::locate`] of sixteen beads at `p`, lane by lane in its order (keep the two
@@ -1117,11 +1148,44 @@ mod beads16 {
         /// The histogram's grid and gradient and the pressure coefficient, where the scene
         /// has pressure.
         pub pressure: Option<(&'a GridSpec, &'a [Vec3A], f32)>,
+        /// 1 / cell, to take the new positions' [`ScaledBounds`], where there is a histogram.
+        pub inv_cell: Option<f32>,
+    }
+
+    /// [`ScaledBounds`] lane by lane (x, y, z of lo, then of hi), over blocks of sixteen.
+    #[derive(Clone, Copy)]
+    pub struct LaneBounds([[f32; 16]; 6]);
+
+    impl Default for LaneBounds {
+        fn default() -> Self {
+            let (lo, hi) = ([f32::INFINITY; 16], [f32::NEG_INFINITY; 16]);
+            Self([lo, lo, lo, hi, hi, hi])
+        }
+    }
+
+    impl LaneBounds {
+        /// The bounds over every lane.
+        pub fn reduce(&self) -> ScaledBounds {
+            let [lx, ly, lz, hx, hy, hz] = &self.0;
+            (0..16).fold(ScaledBounds::default(), |b, l| {
+                b.join(ScaledBounds {
+                    lo: Vec3A::new(lx[l], ly[l], lz[l]),
+                    hi: Vec3A::new(hx[l], hy[l], hz[l]),
+                })
+            })
+        }
     }
 
     impl Block<'_> {
         /// Advances beads i0..i0+16 into `xs`, `vs` and adds them to `m`.
-        pub fn advance(&self, i0: usize, xs: &mut [Vec3A], vs: &mut [Vec3A], m: &mut ChunkMeasure) {
+        pub fn advance(
+            &self,
+            i0: usize,
+            xs: &mut [Vec3A],
+            vs: &mut [Vec3A],
+            m: &mut ChunkMeasure,
+            bounds: &mut LaneBounds,
+        ) {
             assert!(
                 avx512::available(),
                 "the sixteen-lane bead pass needs AVX-512"
@@ -1132,7 +1196,7 @@ mod beads16 {
             )]
             // SAFETY: the CPU has AVX-512F (asserted above).
             unsafe {
-                self.advance_avx512(i0, xs, vs, m)
+                self.advance_avx512(i0, xs, vs, m, bounds)
             }
         }
 
@@ -1143,6 +1207,7 @@ mod beads16 {
             xs: &mut [Vec3A],
             vs: &mut [Vec3A],
             m: &mut ChunkMeasure,
+            bounds: &mut LaneBounds,
         ) {
             let sixteen = |v: &[Vec3A]| -> V3 {
                 let v: &[Vec3A; 16] = v[i0..i0 + 16].try_into().expect("sixteen beads");
@@ -1191,6 +1256,28 @@ mod beads16 {
             if touching != 0 {
                 for l in (0..16).filter(|l| touching & (1 << l) != 0) {
                     obstacles::resolve(&mut xs[l], &mut vs[l], self.sphere, self.floor);
+                }
+            }
+            if let Some(inv) = self.inv_cell {
+                // ScaledBounds::add of the new positions, lane by lane.
+                let at = if touching != 0 {
+                    avx512::transpose16(xs[..16].try_into().expect("sixteen beads"))
+                } else {
+                    x
+                };
+                let c = at.map(|v| _mm512_mul_ps(v, splat(inv)));
+                let (far, near) = (splat(1e6), splat(-1e6));
+                let ok = c.iter().fold(0xFFFF_u16, |ok, &c| {
+                    ok & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(c, far)
+                        & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(c, near)
+                });
+                for (a, &c) in c.iter().enumerate() {
+                    let (lo, hi) = (
+                        avx512::load_f32(&bounds.0[a]),
+                        avx512::load_f32(&bounds.0[3 + a]),
+                    );
+                    bounds.0[a] = avx512::lanes(_mm512_mask_min_ps(lo, ok, lo, c));
+                    bounds.0[3 + a] = avx512::lanes(_mm512_mask_max_ps(hi, ok, hi, c));
                 }
             }
             if !self.measure {
@@ -1309,9 +1396,10 @@ mod tests {
     use crate::sim::params::{FloorObstacle, SphereObstacle};
 
     /// The measurements the fused step takes while it writes the new state are the blow-up
-    /// guard's own measurements of that state, bit for bit, for every kernel this CPU runs:
-    /// on a body with a ragged last chunk, a sphere inside it and a floor through it, so that
-    /// many lanes touch an obstacle.
+    /// guard's own measurements of that state, bit for bit, and the cells it finds the new
+    /// positions reach (the next histogram's guess) are the ones `cell_bounds` finds, for
+    /// every kernel this CPU runs: on a body with a ragged last chunk, a sphere inside it and
+    /// a floor through it, so that many lanes touch an obstacle.
     #[test]
     fn the_steps_measurements_are_the_guards() {
         let mut scene = crate::scene::registry::scene("bunny").expect("bunny scene");
@@ -1363,6 +1451,8 @@ mod tests {
                 assert_eq!(ke.to_bits(), gke.to_bits(), "{kernel:?} step {step}");
                 assert_eq!(vmax.to_bits(), gvmax.to_bits(), "{kernel:?} step {step}");
                 assert_eq!(finite, gfinite, "{kernel:?} step {step}");
+                let cells = crate::sim::grid::cell_bounds(&state.pos, 1.0 / params.cell_m);
+                assert_eq!(scratch.guess, Some(cells), "{kernel:?} step {step}");
             }
         }
     }

@@ -7,7 +7,7 @@
 
 use glam::Vec3A;
 
-use crate::sim::grid::{GridSpec, SPLAT_AXIS};
+use crate::sim::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
 
 /// The 8 cloud-in-cell weights (corner order of [`GridSpec::corner_offsets`]) of a bead
 /// `q` 64ths of a cell past its lower corner ([`GridSpec::locate`]).
@@ -67,10 +67,31 @@ fn splat_one(grid: &GridSpec, offsets: &[usize; 8], p: Vec3A, counts: &mut [u32]
 pub fn histogram_splat_fast(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
     if crate::sim::cpu::avx2::available() {
-        lanes8::splat(grid, pos, counts);
+        lanes8::splat::<false>(grid, pos, counts, 0.0);
         return;
     }
     histogram_splat(grid, pos, counts);
+}
+
+/// [`histogram_splat_fast`] that also takes the beads' [`ScaledBounds`] with `inv_cell` as it
+/// goes, so a grid guessed from an earlier step's bounds can be checked without a pass of
+/// its own.
+pub fn histogram_splat_fast_bounded(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    counts: &mut [u32],
+    inv_cell: f32,
+) -> ScaledBounds {
+    #[cfg(target_arch = "x86_64")]
+    if crate::sim::cpu::avx2::available() {
+        return lanes8::splat::<true>(grid, pos, counts, inv_cell);
+    }
+    histogram_splat(grid, pos, counts);
+    let mut b = ScaledBounds::default();
+    for p in pos {
+        b.add(*p, inv_cell);
+    }
+    b
 }
 
 /// The splat eight beads at a time: [`GridSpec::locate`] and [`corner_weights`] in the eight
@@ -84,10 +105,16 @@ mod lanes8 {
 
     use super::splat_one;
     use crate::sim::cpu::avx2::{self, transpose};
-    use crate::sim::grid::{GridSpec, SPLAT_AXIS};
+    use crate::sim::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
 
-    /// See [`super::histogram_splat_fast`]. The caller checked [`avx2::available`].
-    pub fn splat(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
+    /// See [`super::histogram_splat_fast`]; with `BOUNDS`, also the beads' bounds with
+    /// `inv_cell` ([`super::histogram_splat_fast_bounded`]; else the default bounds).
+    pub fn splat<const BOUNDS: bool>(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        counts: &mut [u32],
+        inv_cell: f32,
+    ) -> ScaledBounds {
         assert!(avx2::available(), "the eight-lane splat needs AVX2");
         #[expect(
             unsafe_code,
@@ -95,7 +122,7 @@ mod lanes8 {
         )]
         // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
         unsafe {
-            splat_avx2(grid, pos, counts)
+            splat_avx2::<BOUNDS>(grid, pos, counts, inv_cell)
         }
     }
 
@@ -109,7 +136,12 @@ mod lanes8 {
     }
 
     #[target_feature(enable = "avx2")]
-    fn splat_avx2(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {
+    fn splat_avx2<const BOUNDS: bool>(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        counts: &mut [u32],
+        inv_cell: f32,
+    ) -> ScaledBounds {
         // The lanes' cell indices are i32: grids are at most `grid::MAX_CELLS` (2^22) cells.
         debug_assert!(grid.cells() <= i32::MAX as usize);
         let offsets = grid.corner_offsets();
@@ -126,6 +158,10 @@ mod lanes8 {
         let axis = _mm256_set1_epi32(SPLAT_AXIS as i32);
         let last = grid.dims.map(|d| _mm256_set1_epi32(d as i32 - 2));
         let (stride_y, stride_z) = (_mm256_set1_epi32(sy as i32), _mm256_set1_epi32(sz as i32));
+        // ScaledBounds::add, lane by lane: the lanes' min and max of p / cell.
+        let bounds_inv = _mm256_set1_ps(inv_cell);
+        let mut lo = [_mm256_set1_ps(f32::INFINITY); 3];
+        let mut hi = [_mm256_set1_ps(f32::NEG_INFINITY); 3];
         // Lane l takes its beads from the l-th eighth of the array: neighbours in memory
         // add to the same cells, and eight far-apart beads do not wait on each other.
         let eighth = pos.len() / 8;
@@ -135,6 +171,23 @@ mod lanes8 {
                 [pos[at(0)], pos[at(1)], pos[at(2)], pos[at(3)]],
                 [pos[at(4)], pos[at(5)], pos[at(6)], pos[at(7)]],
             );
+            if BOUNDS {
+                let cs = p.map(|v| _mm256_mul_ps(v, bounds_inv));
+                let mut ok = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+                for c in &cs {
+                    ok = _mm256_and_ps(
+                        ok,
+                        _mm256_and_ps(
+                            _mm256_cmp_ps::<_CMP_LT_OQ>(*c, far),
+                            _mm256_cmp_ps::<_CMP_GT_OQ>(*c, near),
+                        ),
+                    );
+                }
+                for a in 0..3 {
+                    lo[a] = _mm256_blendv_ps(lo[a], _mm256_min_ps(lo[a], cs[a]), ok);
+                    hi[a] = _mm256_blendv_ps(hi[a], _mm256_max_ps(hi[a], cs[a]), ok);
+                }
+            }
             let u = [0, 1, 2].map(|a| _mm256_mul_ps(_mm256_sub_ps(p[a], origin[a]), inv));
             // Within ±1e6 cells on every axis (NaN is not).
             let mut valid = _mm256_set1_epi32(-1);
@@ -191,9 +244,25 @@ mod lanes8 {
                 }
             }
         }
+        let mut bounds = ScaledBounds::default();
         for &p in pos.iter().skip(8 * eighth) {
             splat_one(grid, &offsets, p, counts);
+            if BOUNDS {
+                bounds.add(p, inv_cell);
+            }
         }
+        if BOUNDS {
+            let lanes = |v: __m256| -> [f32; 8] { bytemuck::cast(v) };
+            let (lx, ly, lz) = (lanes(lo[0]), lanes(lo[1]), lanes(lo[2]));
+            let (hx, hy, hz) = (lanes(hi[0]), lanes(hi[1]), lanes(hi[2]));
+            for l in 0..8 {
+                bounds = bounds.join(ScaledBounds {
+                    lo: Vec3A::new(lx[l], ly[l], lz[l]),
+                    hi: Vec3A::new(hx[l], hy[l], hz[l]),
+                });
+            }
+        }
+        bounds
     }
 }
 

@@ -60,9 +60,31 @@ impl Histogram {
     }
 
     /// The same histogram as [`Histogram::update`], made on the calling thread alone (so it
-    /// can run beside the spring pass, see [`fused_step`]).
-    pub fn update_serial(&mut self, pos: &[Vec3A], cell_m: f32) {
-        let (lo, hi) = grid::cell_bounds_serial(pos, 1.0 / cell_m);
+    /// can run beside the spring pass, see [`fused_step`]). `guess` is the cells the beads
+    /// were found to reach (by an earlier step, as they were written); the splat then takes
+    /// the bounds on its way and the histogram is made again from them only where the guess
+    /// was wrong, which saves the pass over the beads that finds them.
+    pub fn update_serial(&mut self, pos: &[Vec3A], cell_m: f32, guess: Option<grid::Cells>) {
+        let inv_cell = 1.0 / cell_m;
+        if let Some((lo, hi)) = guess {
+            self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
+            histogram_clear(&self.grid, &mut self.counts);
+            let found = histogram_splat::histogram_splat_fast_bounded(
+                &self.grid,
+                pos,
+                &mut self.counts,
+                inv_cell,
+            );
+            if found.cells() == (lo, hi) {
+                histogram_gradient::histogram_gradient_serial(
+                    &self.grid,
+                    &self.counts,
+                    &mut self.gradient,
+                );
+                return;
+            }
+        }
+        let (lo, hi) = grid::cell_bounds_serial(pos, inv_cell);
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_clear(&self.grid, &mut self.counts);
         histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
@@ -292,4 +314,46 @@ pub fn cut_springs(
             cuts
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3A;
+
+    use super::*;
+
+    /// A wrong guess of the cells the beads reach costs a second splat, never a different
+    /// histogram: with no guess, the right one, and wrong ones (too small, too large, none
+    /// at all), the serial update makes the histogram the plain update makes.
+    #[test]
+    fn a_guessed_grid_gives_the_histogram_of_the_beads() {
+        let size = Vec3A::new(0.2, 0.15, 0.1);
+        let pos = grid::scattered_points(Vec3A::ZERO, size, 0.0, 3001, 5);
+        let cell_m = 0.01;
+        let mut plain = Histogram::default();
+        plain.update(&pos, cell_m);
+        let right = grid::cell_bounds(&pos, 1.0 / cell_m);
+        let guesses = [
+            None,
+            Some(right),
+            Some(([0, 0, 0], [5, 5, 5])),
+            Some(([-50, -50, -50], [80, 80, 80])),
+            Some(([right.0[0], right.0[1], right.0[2] + 1], right.1)),
+            Some((glam::IVec3::MAX.to_array(), glam::IVec3::MIN.to_array())),
+        ];
+        for guess in guesses {
+            let mut h = Histogram::default();
+            // Twice, so the second update starts from the first one's buffers.
+            for _ in 0..2 {
+                h.update_serial(&pos, cell_m, guess);
+                assert_eq!(h.grid, plain.grid, "{guess:?}");
+                assert_eq!(h.counts, plain.counts, "{guess:?}");
+                let bits = |g: &[Vec3A]| -> Vec<[u32; 3]> {
+                    g.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
+                };
+                assert_eq!(bits(&h.gradient), bits(&plain.gradient), "{guess:?}");
+            }
+        }
+        assert!(plain.counts.iter().any(|&c| c > 0));
+    }
 }
