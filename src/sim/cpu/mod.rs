@@ -66,29 +66,32 @@ impl Histogram {
     /// was wrong, which saves the pass over the beads that finds them.
     pub fn update_serial(&mut self, pos: &[Vec3A], cell_m: f32, guess: Option<grid::Cells>) {
         let inv_cell = 1.0 / cell_m;
-        if let Some((lo, hi)) = guess {
-            self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
-            histogram_clear(&self.grid, &mut self.counts);
-            let found = histogram_splat::histogram_splat_fast_bounded(
-                &self.grid,
-                pos,
-                &mut self.counts,
-                inv_cell,
-            );
-            if found.cells() == (lo, hi) {
-                histogram_gradient::histogram_gradient_serial(
+        let cells = match guess {
+            Some(guess) => {
+                self.cover(cell_m, guess);
+                let found = histogram_splat::histogram_splat_fast_bounded(
                     &self.grid,
-                    &self.counts,
-                    &mut self.gradient,
-                );
-                return;
+                    pos,
+                    &mut self.counts,
+                    inv_cell,
+                )
+                .cells();
+                (found != guess).then_some(found)
             }
+            None => Some(grid::cell_bounds_serial(pos, inv_cell)),
+        };
+        // The cells the beads reach, where the splat above did not already use them.
+        if let Some(cells) = cells {
+            self.cover(cell_m, cells);
+            histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
         }
-        let (lo, hi) = grid::cell_bounds_serial(pos, inv_cell);
+        histogram_gradient::histogram_gradient_serial(&self.grid, &self.counts, &mut self.gradient);
+    }
+
+    /// Sets the grid that covers the cells `(lo, hi)` and clears its counts, for a splat.
+    fn cover(&mut self, cell_m: f32, (lo, hi): grid::Cells) {
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_clear(&self.grid, &mut self.counts);
-        histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
-        histogram_gradient::histogram_gradient_serial(&self.grid, &self.counts, &mut self.gradient);
     }
 }
 
