@@ -115,13 +115,13 @@ impl ChunkMeasure {
 
     /// [`ChunkMeasure::add`] of a bead whose squared speed and finiteness are known.
     #[inline(always)]
-    pub fn add_parts(&mut self, k: usize, v2: f32, finite: bool, mass_kg: f32) {
+    fn add_parts(&mut self, k: usize, v2: f32, finite: bool, mass_kg: f32) {
         self.finite &= finite;
         self.vmax2 = self.vmax2.max(v2);
         self.energy_j[k % LANES] += 0.5 * mass_kg as f64 * v2 as f64;
     }
 
-    /// [`ChunkMeasure::add_parts`] of sixteen beads of one mass, the chunk's beads
+    /// [`ChunkMeasure::add`] of sixteen beads of one mass, the chunk's beads
     /// `16 q .. 16 q + 16` for some q (the lanes' operations are independent, so they
     /// vectorise).
     #[inline(always)]

@@ -210,7 +210,7 @@ impl ScaledBounds {
 
     /// Widens the bounds to `c` (already p / cell and in range).
     #[inline(always)]
-    pub fn include(&mut self, c: Vec3A) {
+    fn include(&mut self, c: Vec3A) {
         self.lo = self.lo.min(c);
         self.hi = self.hi.max(c);
     }

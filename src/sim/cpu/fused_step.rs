@@ -331,7 +331,7 @@ pub fn fused_euler_step(
                     gravity_force: params.gravity_m_s2 * coef.mass[0],
                     drag: params.drag_n_s_per_m,
                     pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
-                    inv_cell: pressure.then_some(inv_cell),
+                    inv_cell,
                 };
                 let mut lanes = beads16::LaneBounds::default();
                 while xs.len() - k >= 16 {
@@ -1148,8 +1148,8 @@ mod beads16 {
         /// The histogram's grid and gradient and the pressure coefficient, where the scene
         /// has pressure.
         pub pressure: Option<(&'a GridSpec, &'a [Vec3A], f32)>,
-        /// 1 / cell, to take the new positions' [`ScaledBounds`], where there is a histogram.
-        pub inv_cell: Option<f32>,
+        /// 1 / cell, to take the new positions' [`ScaledBounds`] where there is a histogram.
+        pub inv_cell: f32,
     }
 
     /// [`ScaledBounds`] lane by lane (x, y, z of lo, then of hi), over blocks of sixteen.
@@ -1258,14 +1258,14 @@ mod beads16 {
                     obstacles::resolve(&mut xs[l], &mut vs[l], self.sphere, self.floor);
                 }
             }
-            if let Some(inv) = self.inv_cell {
+            if self.pressure.is_some() {
                 // ScaledBounds::add of the new positions, lane by lane.
                 let at = if touching != 0 {
                     avx512::transpose16(xs[..16].try_into().expect("sixteen beads"))
                 } else {
                     x
                 };
-                let c = at.map(|v| _mm512_mul_ps(v, splat(inv)));
+                let c = at.map(|v| _mm512_mul_ps(v, splat(self.inv_cell)));
                 let (far, near) = (splat(1e6), splat(-1e6));
                 let ok = c.iter().fold(0xFFFF_u16, |ok, &c| {
                     ok & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(c, far)
