@@ -60,13 +60,19 @@ fn bunny_has_the_papers_counts_and_one_chain() {
     // The table is symmetric and its alive count matches the report.
     assert!(b.table.is_symmetric());
     assert_eq!(b.table.alive(), r.alpha_springs + r.beta_springs);
-    // Rest length is the initial distance.
+    // Rest length is the initial distance, rounded to a half float (ten bits after the
+    // point, so within 2^-11 of it) times the table's power of two.
+    let scale = b.table.rest_scale();
+    assert_eq!(scale.to_bits() & 0x007f_ffff, 0, "a power of two");
     for i in (0..r.beads).step_by(97) {
         for slot in b.table.row(i) {
             let j = b.table.partner[slot];
             if j != NO_PARTNER {
                 let d = b.positions[i].distance(b.positions[j as usize]);
-                assert_eq!(d, b.table.rest_m[slot]);
+                let rest = b.table.rest_m[slot];
+                assert!((rest - d).abs() <= d * 2f32.powi(-11), "{rest} for {d}");
+                let half = half::f16::from_f32(rest / scale);
+                assert_eq!(half.to_f32() * scale, rest, "{rest} is no half float");
             }
         }
     }

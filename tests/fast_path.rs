@@ -3,7 +3,7 @@
 use glam::Vec3A;
 use springbead::body;
 use springbead::scene::registry;
-use springbead::sim::cpu::fused_step::FusedKernel;
+use springbead::sim::cpu::fused_step::{self, FusedKernel};
 use springbead::sim::{IntegratorKind, Params, Simulation};
 
 /// Runs both paths side by side with both Euler methods; returns the springs cut (the last
@@ -37,9 +37,13 @@ fn compare_with(
         if let Some(k) = kernel {
             fused.fused_kernel = k;
         }
+        // The bunny's table packs (its rest lengths are rounded to half floats): where the
+        // widest kernel reads the packing, it must be what this test compares.
+        let packs = kernel.is_none() && fused_step::packed_kernel_runs(fused.one_material());
         for s in 0..steps {
             plain.step();
             fused.step();
+            assert_eq!(fused.fused_table_packed(), packs, "packed at step {s}");
             // Bits, not float equality: a zero's sign must match too.
             let bits = |v: Vec3A| v.to_array().map(f32::to_bits);
             let differ = (0..plain.beads())
@@ -61,7 +65,7 @@ fn compare_with(
             );
         }
         assert_eq!(plain.state, fused.state);
-        assert_eq!(plain.table, fused.table);
+        assert_eq!(plain.table(), fused.table());
         assert_eq!(plain.springs_cut, fused.springs_cut);
         assert!(plain.finite());
         cut = fused.springs_cut;
@@ -134,4 +138,62 @@ fn the_scalar_rows_equal_plain_on_two_materials() {
         p.melt_rate_per_s = 2.0
     });
     assert!(cut > 0, "melting should cut springs");
+}
+
+#[test]
+fn the_packed_table_follows_the_changes_made_between_steps() {
+    // The fast path keeps a packed copy of the table; every change made to the table from
+    // outside the step must reach it: cuts near a point, a slot emptied through
+    // `table_mut`, steps by a kernel that cuts the table alone, and a reset.
+    let mut scene = registry::scene("bunny").expect("scene");
+    scene.beads = 4003;
+    let b = body::build(&scene).expect("builds");
+    let mut p = Params::from_scene(&scene, &b);
+    let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
+    let s = p.sphere.as_mut().expect("sphere");
+    s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+    let kind = IntegratorKind::ExplicitEuler;
+    let mut plain = Simulation::new(&b, p, kind).expect("valid");
+    plain.fused = false;
+    let mut fused = Simulation::new(&b, p, kind).expect("valid");
+    let packs = fused_step::packed_kernel_runs(true);
+    eprintln!("packed kernel on this CPU: {packs}");
+    for step in 0..400 {
+        match step {
+            100 => {
+                for sim in [&mut plain, &mut fused] {
+                    assert!(sim.cut_springs_near(centre, 0.02) > 0);
+                }
+            }
+            150 => fused.fused_kernel = FusedKernel::Avx2x8,
+            200 => fused.fused_kernel = FusedKernel::best(true),
+            250 => {
+                for sim in [&mut plain, &mut fused] {
+                    // Empty both slots of bead 7's first alive spring.
+                    let t = sim.table_mut();
+                    let a = t.row(7).find(|&a| t.partner[a] != body::NO_PARTNER);
+                    let a = a.expect("bead 7 has a spring");
+                    let j = t.partner[a] as usize;
+                    let b = t.row(j).find(|&b| t.partner[b] == 7).expect("mirrored");
+                    (t.partner[a], t.partner[b]) = (body::NO_PARTNER, body::NO_PARTNER);
+                }
+            }
+            300 => {
+                assert!(plain.springs_cut > 0, "the sphere and the cuts cut springs");
+                plain.reset();
+                fused.reset();
+            }
+            _ => {}
+        }
+        plain.step();
+        fused.step();
+        assert!(
+            plain.state == fused.state && plain.table() == fused.table(),
+            "the paths part at step {step}"
+        );
+        if step == 120 {
+            assert_eq!(fused.fused_table_packed(), packs);
+        }
+    }
+    assert!(plain.finite());
 }

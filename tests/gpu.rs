@@ -129,7 +129,7 @@ fn gpu_cuts_the_same_springs_as_the_cpu() {
         cpu.springs_cut
     );
     let cut = |s: &Simulation| -> Vec<usize> {
-        s.table
+        s.table()
             .partner
             .iter()
             .enumerate()
@@ -142,7 +142,7 @@ fn gpu_cuts_the_same_springs_as_the_cpu() {
         "cut counts differ (positions differ by {rel:e})"
     );
     assert!(cut(&g) == cut(&cpu), "cut-spring sets differ");
-    assert!(g.table.is_symmetric());
+    assert!(g.table().is_symmetric());
 }
 
 #[test]
@@ -160,5 +160,5 @@ fn two_gpu_runs_are_bit_identical() {
     };
     let (a, c) = (run(), run());
     assert!(a.state == c.state, "two GPU runs differ");
-    assert_eq!(a.table, c.table);
+    assert_eq!(a.table(), c.table());
 }

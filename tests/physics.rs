@@ -181,9 +181,9 @@ fn sphere_driven_into_the_bunny_cuts_springs_on_both_ends() {
     let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
     sphere.velocity_m_per_s = (centre - sphere.center_m).normalize() * 0.6;
     let mut sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
-    let alive0 = sim.table.alive();
+    let alive0 = sim.table().alive();
     let empty0 = sim
-        .table
+        .table()
         .partner
         .iter()
         .filter(|&&j| j == NO_PARTNER)
@@ -195,13 +195,13 @@ fn sphere_driven_into_the_bunny_cuts_springs_on_both_ends() {
     assert_eq!(s.springs_alive as u64 + s.springs_cut, alive0 as u64);
     // Both ends agree: every cut spring left two empty slots, and the table is symmetric.
     let empty = sim
-        .table
+        .table()
         .partner
         .iter()
         .filter(|&&j| j == NO_PARTNER)
         .count();
     assert_eq!(empty - empty0, 2 * s.springs_cut as usize);
-    assert!(sim.table.is_symmetric());
+    assert!(sim.table().is_symmetric());
     // No bead is inside the sphere or under the floor.
     let sp = sim.params.sphere.expect("sphere");
     let r = sp.radius_m * (1.0 - 1e-5);
@@ -222,7 +222,7 @@ fn melting_cuts_springs_over_time_on_both_ends() {
     // Strain cutting off, so every cut is the melt's.
     p.cutting = false;
     let mut sim = Simulation::new(&b, p, IntegratorKind::SymplecticEuler).expect("valid");
-    let alive0 = sim.table.alive() as f64;
+    let alive0 = sim.table().alive() as f64;
     sim.run(500);
     // Each spring survives a step with probability 1 - rate × dt, so the cut fraction after
     // time t is 1 - exp(-rate × t) (the hash draws are uniform; 5 % covers their spread).
@@ -232,7 +232,7 @@ fn melting_cuts_springs_over_time_on_both_ends() {
         (cut - expected).abs() < 0.05,
         "cut fraction {cut}, expected {expected}"
     );
-    assert!(sim.table.is_symmetric());
+    assert!(sim.table().is_symmetric());
 }
 
 #[test]
@@ -245,7 +245,7 @@ fn cpu_runs_are_bit_identical_and_reset_restores() {
         a.run(300);
         c.run(300);
         assert_eq!(a.state, c.state, "{kind}");
-        assert_eq!(a.table, c.table);
+        assert_eq!(a.table(), c.table());
         a.reset();
         assert_eq!(a.state.pos, b.positions);
         assert_eq!(a.steps, 0);
@@ -296,17 +296,20 @@ fn cutting_near_a_point_cuts_both_ends_and_counts_each_spring_once() {
     let (scene, b) = bunny(3000);
     let mut sim =
         Simulation::for_scene(&scene, &b, IntegratorKind::ExplicitEuler).expect("simulation");
-    let before = sim.table.alive();
+    let before = sim.table().alive();
     let center = b.positions[b.positions.len() / 2];
     let cut = sim.cut_springs_near(center, 0.15);
     assert!(cut > 100, "cut only {cut}");
-    assert!(sim.table.is_symmetric(), "a cut spring is left in one row");
-    assert_eq!(sim.table.alive() + cut as usize, before);
+    assert!(
+        sim.table().is_symmetric(),
+        "a cut spring is left in one row"
+    );
+    assert_eq!(sim.table().alive() + cut as usize, before);
     assert_eq!(sim.springs_cut, cut);
     // No spring with an end that near is left.
     for i in 0..sim.beads() {
-        for slot in sim.table.row(i) {
-            let j = sim.table.partner[slot];
+        for slot in sim.table().row(i) {
+            let j = sim.table().partner[slot];
             if j != NO_PARTNER {
                 assert!(b.positions[i].distance(center) > 0.15);
                 assert!(b.positions[j as usize].distance(center) > 0.15);
@@ -315,5 +318,5 @@ fn cutting_near_a_point_cuts_both_ends_and_counts_each_spring_once() {
     }
     let all = sim.cut_all_springs();
     assert_eq!(all as usize, before - cut as usize);
-    assert_eq!(sim.table.alive(), 0);
+    assert_eq!(sim.table().alive(), 0);
 }

@@ -228,7 +228,7 @@ fn small_demo(name: &str, beads: u32) -> (Session, Replay) {
 #[test]
 fn demo_bunny_poke_tears_springs() {
     let (mut s, r) = small_demo("bunny_poke", 3000);
-    let alive = s.sim.table.alive();
+    let alive = s.sim.table().alive();
     run(&mut s, r.frames);
     assert!(s.sim.finite());
     assert!(
@@ -236,17 +236,20 @@ fn demo_bunny_poke_tears_springs() {
         "the sphere cut only {} springs",
         s.sim.springs_cut
     );
-    assert_eq!(s.sim.table.alive() as u64 + s.sim.springs_cut, alive as u64);
+    assert_eq!(
+        s.sim.table().alive() as u64 + s.sim.springs_cut,
+        alive as u64
+    );
 }
 
 #[test]
 fn demo_bunny_melt_flows_out() {
     let (mut s, r) = small_demo("bunny_melt", 3000);
-    let alive = s.sim.table.alive();
+    let alive = s.sim.table().alive();
     let y0 = s.sim.centroid()[1];
     run(&mut s, r.frames);
     assert!(s.sim.finite());
-    let left = s.sim.table.alive();
+    let left = s.sim.table().alive();
     assert!(
         left * 2 < alive,
         "most springs should be cut: {left} of {alive} alive"

@@ -45,7 +45,7 @@ fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
 /// Writes the simulation's current beads, springs and parameters into `dir`.
 pub fn write(dir: &Path, sim: &Simulation) -> anyhow::Result<()> {
     let n = sim.beads();
-    let t = &sim.table;
+    let t = sim.table();
     let pos: Vec<f32> = sim.state.pos.iter().flat_map(|p| p.to_array()).collect();
     let mut partner = Vec::with_capacity(n * t.width);
     let mut rest = Vec::with_capacity(n * t.width);

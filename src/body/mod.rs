@@ -74,6 +74,39 @@ impl NeighborTable {
         self.partner.iter().filter(|&&p| p != NO_PARTNER).count() / 2
     }
 
+    /// The power of two that the rest lengths are held in half floats of: the one that puts
+    /// the longest alive spring's rest length in [1, 2) (1 where no spring is alive).
+    pub fn rest_scale(&self) -> f32 {
+        let max = (0..self.beads)
+            .flat_map(|i| self.row(i))
+            .filter(|&a| self.partner[a] != NO_PARTNER)
+            .map(|a| self.rest_m[a])
+            .fold(0.0f32, f32::max);
+        if max > 0.0 && max.is_finite() {
+            f32::from_bits(max.to_bits() & 0x7f80_0000)
+        } else {
+            1.0
+        }
+    }
+
+    /// Rounds every rest length to a half float times [`NeighborTable::rest_scale`]: eleven
+    /// significant bits, a relative change of at most 2^-12, far below the randomness of the
+    /// beads' own spacing. The packed table of the fast CPU path holds such rest lengths
+    /// exactly (see `sim::cpu::packed_rows`); every backend reads the same rounded values.
+    pub fn round_rest_lengths(&mut self) {
+        loop {
+            let scale = self.rest_scale();
+            for r in &mut self.rest_m {
+                *r = half::f16::from_f32(*r / scale).to_f32() * scale;
+            }
+            // The longest may have rounded up to the next power of two: round again in
+            // that one (at most once more, as the rounding at one scale is idempotent).
+            if self.rest_scale() == scale {
+                break;
+            }
+        }
+    }
+
     /// Whether every alive slot i→j has a matching alive slot j→i with the same rest length.
     pub fn is_symmetric(&self) -> bool {
         (0..self.beads).all(|i| {
@@ -295,6 +328,13 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             table.partner[slot] = new_of_old[j as usize];
             table.rest_m[slot] = positions[old].distance(positions[j as usize]);
         }
+    }
+    // The rest lengths of beads placed at random are rounded to half floats, so the fast
+    // path's packed table holds them (a change far below the placement's own randomness).
+    // A straight chain's springs start exactly at rest, which the analytic tests measure
+    // against: its rest lengths stay as they are (and its table is not packed).
+    if straight_chains.is_empty() {
+        table.round_rest_lengths();
     }
     let degree: Vec<u8> = order.iter().map(|&o| links.degree[o as usize]).collect();
     let body_positions: Vec<Vec3A> = order.iter().map(|&o| positions[o as usize]).collect();

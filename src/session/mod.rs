@@ -531,7 +531,7 @@ impl Session {
             self.frame,
             s.time_s,
             s.steps,
-            s.table.alive(),
+            s.table().alive(),
             s.springs_cut,
             s.kinetic_energy(),
             s.spring_energy(),
@@ -566,7 +566,7 @@ impl Session {
                 out.extend_from_slice(&c.to_le_bytes());
             }
         }
-        for p in &self.sim.table.partner {
+        for p in &self.sim.table().partner {
             out.extend_from_slice(&p.to_le_bytes());
         }
         out

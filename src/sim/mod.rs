@@ -66,7 +66,9 @@ pub enum SimError {
 pub struct Simulation {
     pub params: Params,
     pub state: State,
-    pub table: NeighborTable,
+    /// The springs; read through [`Simulation::table`] and changed through
+    /// [`Simulation::table_mut`], so the fast path knows when its packed copy is stale.
+    table: NeighborTable,
     pub material: Vec<u8>,
     /// Seconds simulated so far.
     pub time_s: f64,
@@ -206,6 +208,7 @@ impl Simulation {
         let (state, table, params) = self.initial.clone();
         self.state = state;
         self.table = table;
+        self.fused_scratch.table_changed();
         self.params = params;
         self.time_s = 0.0;
         self.steps = 0;
@@ -213,6 +216,29 @@ impl Simulation {
         self.times = cpu::StageTimes::default();
         self.guard.snapshot = None;
         self.integrator.invalidate();
+    }
+
+    /// The springs.
+    pub fn table(&self) -> &NeighborTable {
+        &self.table
+    }
+
+    /// The springs, to change (the fast path packs them again at its next step).
+    pub fn table_mut(&mut self) -> &mut NeighborTable {
+        self.fused_scratch.table_changed();
+        &mut self.table
+    }
+
+    /// Whether every bead is of material 0.
+    pub fn one_material(&self) -> bool {
+        self.one_material
+    }
+
+    /// Whether the last fused step read the springs from the packed table (see
+    /// [`cpu::packed_rows`]): the sixteen-lane kernel on a CPU with AVX-512 VBMI, and a table
+    /// that packs exactly.
+    pub fn fused_table_packed(&self) -> bool {
+        self.fused_scratch.packed()
     }
 
     /// Advances the simulation by one step of `params.dt_s`.
@@ -287,6 +313,7 @@ impl Simulation {
             };
             self.state.clone_from(&snap.state);
             self.table.clone_from(&snap.table);
+            self.fused_scratch.table_changed();
             self.time_s = snap.time_s;
             self.steps = snap.steps;
             self.springs_cut = snap.springs_cut;
@@ -342,6 +369,7 @@ impl Simulation {
         if cut_slots > 0 {
             self.springs_cut += cut_slots / 2;
             self.integrator.invalidate();
+            self.fused_scratch.table_changed();
         }
         let t1 = Instant::now();
         self.times.cut_ms += (t1 - t0).as_secs_f64() * 1e3;
@@ -438,6 +466,7 @@ impl Simulation {
         }
         self.springs_cut += cut;
         self.integrator.invalidate();
+        self.fused_scratch.table_changed();
         cut
     }
 
@@ -445,6 +474,7 @@ impl Simulation {
     pub fn cut_all_springs(&mut self) -> u64 {
         let alive = self.table.alive() as u64;
         self.table.partner.fill(NO_PARTNER);
+        self.fused_scratch.table_changed();
         self.springs_cut += alive;
         self.integrator.invalidate();
         alive

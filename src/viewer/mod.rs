@@ -181,7 +181,7 @@ impl Viewer {
     /// Estimates the bound again when the parameters or 2 % of the springs changed.
     fn refresh_bound(&mut self) {
         let sim = &self.session.sim;
-        let alive = sim.table.alive();
+        let alive = sim.table().alive();
         let stale = match &self.bound_key {
             None => true,
             Some((p, a)) => {

@@ -455,7 +455,7 @@ fn stats(ui: &mut Ui, v: &mut Viewer) {
     ui.label(format!(
         "{} beads, {} springs alive, {} cut",
         s.beads(),
-        s.table.alive(),
+        s.table().alive(),
         s.springs_cut
     ));
     ui.label(format!(

@@ -14,6 +14,7 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
+use super::packed_rows::{self, PackedRows};
 use super::springs::{self, MIN_LENGTH_M, melt_cut, over_strained, spring_term};
 use super::{CHUNK, Histogram, obstacles};
 use crate::body::{NO_PARTNER, NeighborTable};
@@ -36,6 +37,32 @@ pub struct FusedScratch {
     /// The cells the beads reach, found by the last step's bead pass as it wrote them: the
     /// next histogram's guess ([`super::Histogram::update_serial`] checks it).
     guess: Option<Cells>,
+    /// The neighbour table packed for the sixteen-lane spring kernel, kept in step with the
+    /// table by the kernel; [`FusedScratch::table_changed`] drops it.
+    packing: Packing,
+}
+
+/// Whether the table is packed.
+#[derive(Default)]
+enum Packing {
+    /// Not yet, or the table has changed since.
+    #[default]
+    Stale,
+    Packed(PackedRows),
+    /// Its rest lengths do not pack (see [`PackedRows::pack`]).
+    Unpackable,
+}
+
+impl FusedScratch {
+    /// The neighbour table was changed other than by the fused step: pack it again.
+    pub fn table_changed(&mut self) {
+        self.packing = Packing::Stale;
+    }
+
+    /// Whether the last step read the packed table.
+    pub fn packed(&self) -> bool {
+        matches!(self.packing, Packing::Packed(_))
+    }
 }
 
 /// What the spring kernels read in one pass, beside their group's rows.
@@ -106,6 +133,17 @@ impl FusedKernel {
             .find(|k| k.runs(one_material))
             .unwrap_or(FusedKernel::Scalar)
     }
+}
+
+/// Whether the fused step reads the packed table ([`PackedRows`]) on this CPU, for a body of
+/// one material (`one_material`) or of several, where its table packs: the sixteen-lane
+/// kernel with the byte permutes of AVX-512 VBMI.
+pub fn packed_kernel_runs(one_material: bool) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return FusedKernel::best(one_material) == FusedKernel::Avx512x16
+        && lanes16::packed_available();
+    #[cfg(not(target_arch = "x86_64"))]
+    return false;
 }
 
 /// The kernel the fused step takes: `kernel`, or where this body or CPU cannot take it, the
@@ -242,7 +280,26 @@ pub fn fused_euler_step(
         measures,
         bounds,
         guess,
+        packing,
     } = scratch;
+    #[cfg(target_arch = "x86_64")]
+    let packs =
+        kernel_used(kernel, one_material) == FusedKernel::Avx512x16 && lanes16::packed_available();
+    #[cfg(not(target_arch = "x86_64"))]
+    let packs = false;
+    if !packs {
+        // Another kernel cuts the table alone.
+        *packing = Packing::Stale;
+    } else if matches!(packing, Packing::Stale) {
+        *packing = match PackedRows::pack(table, CHUNK) {
+            Some(p) => Packing::Packed(p),
+            None => Packing::Unpackable,
+        };
+    }
+    let packed = match packing {
+        Packing::Packed(p) => Some(p),
+        _ => None,
+    };
     new_pos.resize(n, Vec3A::ZERO);
     new_vel.resize(n, Vec3A::ZERO);
     force.resize(n, Vec3A::ZERO);
@@ -250,7 +307,7 @@ pub fn fused_euler_step(
     bounds.resize(n.div_ceil(CHUNK), ScaledBounds::default());
     let inv_cell = 1.0 / params.cell_m;
     let (pos, vel) = (&state.pos[..], &state.vel[..]);
-    let mut springs = || {
+    let springs = || {
         spring_pass(
             table,
             pos,
@@ -262,6 +319,7 @@ pub fn fused_euler_step(
             params,
             step,
             force,
+            packed,
         )
     };
     // The histogram does not need the springs, nor the springs the histogram: it is made
@@ -410,6 +468,7 @@ fn spring_pass(
     params: &Params,
     step: u64,
     force: &mut [Vec3A],
+    packed: Option<&mut PackedRows>,
 ) -> u64 {
     let w = table.width;
     let inputs = Inputs {
@@ -433,17 +492,46 @@ fn spring_pass(
     let wide = matches!(kernel, FusedKernel::Avx512x16 | FusedKernel::Avx2x8)
         && FusedKernel::Avx2x8.runs(one_material);
     let rows_only = kernel == FusedKernel::Scalar;
+    // The packed table's chunks (each takes a full chunk's room), or none.
+    let chunks = force.len().div_ceil(CHUNK);
+    let scale = packed.as_ref().map_or(1.0, |p| p.scale);
+    let packed_chunks = match packed {
+        Some(p) => rayon::iter::Either::Left(
+            p.partner
+                .par_chunks_mut(CHUNK * w * packed_rows::PARTNER_BYTES)
+                .zip(p.rest.par_chunks(CHUNK * w))
+                .map(Some),
+        ),
+        None => rayon::iter::Either::Right((0..chunks).into_par_iter().map(|_| None)),
+    };
     partner
         .par_chunks_mut(g * (CHUNK / G))
         .zip(rest_m.par_chunks(g * (CHUNK / G)))
         .zip(force.par_chunks_mut(CHUNK))
+        .zip(packed_chunks)
         .enumerate()
-        .map(|(c, ((slots, rests), fs))| {
+        .map(|(c, (((slots, rests), fs), mut packed))| {
             let mut cuts = 0u64;
             let mut k = 0;
             while k < fs.len() {
                 let i0 = c * CHUNK + k;
                 let q = k / G;
+                #[cfg(target_arch = "x86_64")]
+                if let Some((partner, rest)) = packed.as_mut().filter(|_| fs.len() - k >= 16) {
+                    // Sixteen lanes reading the packed slots.
+                    let at = k * w;
+                    let (f16, cut) = lanes16::gather_packed(
+                        i0,
+                        w,
+                        (&mut partner[at * 3..], &rest[at..], scale),
+                        &mut slots[q * g..(q + 4) * g],
+                        &inputs,
+                    );
+                    cuts += cut as u64;
+                    fs[k..k + 16].copy_from_slice(&f16);
+                    k += 16;
+                    continue;
+                }
                 #[cfg(target_arch = "x86_64")]
                 if wide16 && fs.len() - k >= 4 * G {
                     // Four groups in the sixteen AVX-512 lanes.
@@ -884,6 +972,7 @@ mod lanes16 {
 
     use crate::body::NO_PARTNER;
     use crate::sim::cpu::avx512::{V3, dot, gather3, transpose16, untranspose16};
+    use crate::sim::cpu::packed_rows::{EMPTY, PARTNER_BYTES, SLOT_BYTES};
     use crate::sim::cpu::springs::MIN_LENGTH_M;
 
     pub use crate::sim::cpu::avx512::available;
@@ -900,6 +989,112 @@ mod lanes16 {
         // SAFETY: `r` is sixteen readable bytes; `loadu` takes any alignment.
         unsafe {
             _mm_loadu_si128(r.as_ptr().cast())
+        }
+    }
+
+    /// [`super::melted`] of the partners `j` of beads `i0..i0 + 16`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn melted16(j: __m512i, i0: usize, melt: (u64, u32)) -> u16 {
+        let mut js = [0u32; 16];
+        #[expect(unsafe_code, reason = "an unaligned store of sixteen u32")]
+        // SAFETY: `js` is 64 writable bytes; `storeu` takes any alignment.
+        unsafe {
+            _mm512_storeu_epi32(js.as_mut_ptr().cast(), j);
+        }
+        super::melted(&js, i0, melt) as u16
+    }
+
+    /// What the sixteen-lane spring kernels share: the block's beads and the material's
+    /// coefficients, and the per-spring operations of [`super::gather_row`], lane by lane.
+    struct Block16 {
+        i0: usize,
+        xi: V3,
+        vi: V3,
+        k: __m512,
+        c: __m512,
+        thr: __m512,
+    }
+
+    impl Block16 {
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn new(i0: usize, inputs: &Inputs) -> Self {
+            let sixteen = |v: &[Vec3A]| -> V3 {
+                transpose16(v[i0..i0 + 16].try_into().expect("sixteen beads"))
+            };
+            let uniform = inputs.coef.pair[0][0];
+            Self {
+                i0,
+                xi: sixteen(inputs.pos),
+                vi: sixteen(inputs.vel),
+                k: _mm512_set1_ps(uniform.stiffness),
+                c: _mm512_set1_ps(uniform.damping),
+                thr: _mm512_set1_ps(uniform.strain_threshold),
+            }
+        }
+
+        /// x_j - x_i, its length and v_j of the partners `j` in the lanes of `present` (an
+        /// empty slot reads the bead itself, d = 0, and is masked out by the caller: gathering
+        /// every lane was faster than leaving the empty ones out of the gather).
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn reach(
+            &self,
+            pos: &[Vec3A],
+            vel: &[Vec3A],
+            j: __m512i,
+            present: u16,
+        ) -> (V3, __m512, V3) {
+            let own = _mm512_add_epi32(
+                _mm512_set1_epi32(self.i0 as i32),
+                _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+            );
+            let idx = _mm512_mask_blend_epi32(present, own, j);
+            let xj = gather3(pos, idx, 0xFFFF);
+            let vj = gather3(vel, idx, 0xFFFF);
+            let d = [
+                _mm512_sub_ps(xj[0], self.xi[0]),
+                _mm512_sub_ps(xj[1], self.xi[1]),
+                _mm512_sub_ps(xj[2], self.xi[2]),
+            ];
+            (d, _mm512_sqrt_ps(dot(&d, &d)), vj)
+        }
+
+        /// The lanes whose spring is over-strained ([`super::over_strained`]).
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn over_strained(&self, len: __m512, rest: __m512) -> u16 {
+            let one = _mm512_set1_ps(1.0);
+            _mm512_cmp_ps_mask::<_CMP_GT_OQ>(len, _mm512_mul_ps(rest, _mm512_add_ps(one, self.thr)))
+        }
+
+        /// Adds [`super::spring_term`] to `f` in the lanes of `alive` whose spring is longer
+        /// than [`MIN_LENGTH_M`].
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn add(&self, f: &mut V3, alive: u16, (d, len, vj): (&V3, __m512, &V3), rest: __m512) {
+            // Lanes that add a force: alive and `!(len <= min)`.
+            let min_len = _mm512_set1_ps(MIN_LENGTH_M);
+            let live = alive & _mm512_cmp_ps_mask::<_CMP_NLE_UQ>(len, min_len);
+            if live == 0 {
+                return;
+            }
+            let inv = _mm512_div_ps(_mm512_set1_ps(1.0), len);
+            let dv = [
+                _mm512_sub_ps(vj[0], self.vi[0]),
+                _mm512_sub_ps(vj[1], self.vi[1]),
+                _mm512_sub_ps(vj[2], self.vi[2]),
+            ];
+            let magnitude = _mm512_add_ps(
+                _mm512_mul_ps(self.k, _mm512_sub_ps(len, rest)),
+                _mm512_mul_ps(self.c, _mm512_mul_ps(dot(&dv, d), inv)),
+            );
+            let scale = _mm512_mul_ps(magnitude, inv);
+            for a in 0..3 {
+                // A masked add keeps a dead lane's sum (-0.0 too) as the scalar path would.
+                f[a] = _mm512_mask_add_ps(f[a], live, f[a], _mm512_mul_ps(d[a], scale));
+            }
         }
     }
 
@@ -934,7 +1129,6 @@ mod lanes16 {
         let Inputs {
             pos,
             vel,
-            coef,
             cutting,
             melt,
             ..
@@ -943,22 +1137,9 @@ mod lanes16 {
         let (rows_a, rest_rows) = rows.split_at_mut(g);
         let (rows_b, rest_rows) = rest_rows.split_at_mut(g);
         let (rows_c, rows_d) = rest_rows.split_at_mut(g);
-        let sixteen =
-            |v: &[Vec3A]| -> V3 { transpose16(v[i0..i0 + 16].try_into().expect("sixteen beads")) };
-        let xi = sixteen(pos);
-        let vi = sixteen(vel);
+        let block = Block16::new(i0, inputs);
         let mut f = [_mm512_setzero_ps(); 3];
-        let one = _mm512_set1_ps(1.0);
-        let min_len = _mm512_set1_ps(MIN_LENGTH_M);
-        let uniform = coef.pair[0][0];
-        let k = _mm512_set1_ps(uniform.stiffness);
-        let c = _mm512_set1_ps(uniform.damping);
-        let thr = _mm512_set1_ps(uniform.strain_threshold);
         let empty = _mm512_set1_epi32(NO_PARTNER as i32);
-        let own = _mm512_add_epi32(
-            _mm512_set1_epi32(i0 as i32),
-            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-        );
         let mut cuts = 0;
         for s in 0..w {
             let at = s * 4;
@@ -976,11 +1157,7 @@ mod lanes16 {
             if present == 0 {
                 continue;
             }
-            // An empty slot reads the bead itself (d = 0) and is masked out below. (Gathering
-            // every lane was faster than leaving the empty ones out of the gather.)
-            let idx = _mm512_mask_blend_epi32(present, own, j);
-            let xj = gather3(pos, idx, 0xFFFF);
-            let vj = gather3(vel, idx, 0xFFFF);
+            let (d, len, vj) = block.reach(pos, vel, j, present);
             let four = |r: &[f32]| -> __m128 { glam::Vec4::from_slice(&r[at..at + 4]).into() };
             let rest = _mm512_insertf32x4::<3>(
                 _mm512_insertf32x4::<2>(
@@ -989,23 +1166,13 @@ mod lanes16 {
                 ),
                 four(&rests[3 * g..]),
             );
-            let d = [
-                _mm512_sub_ps(xj[0], xi[0]),
-                _mm512_sub_ps(xj[1], xi[1]),
-                _mm512_sub_ps(xj[2], xi[2]),
-            ];
-            let len = _mm512_sqrt_ps(dot(&d, &d));
             let mut cut: u16 = if cutting {
-                _mm512_cmp_ps_mask::<_CMP_GT_OQ>(len, _mm512_mul_ps(rest, _mm512_add_ps(one, thr)))
+                block.over_strained(len, rest)
             } else {
                 0
             };
             if melt.1 != 0 {
-                let mut js = [0u32; 16];
-                for (q, r) in [&*rows_a, &*rows_b, &*rows_c, &*rows_d].iter().enumerate() {
-                    js[4 * q..4 * q + 4].copy_from_slice(&r[at..at + 4]);
-                }
-                cut |= super::melted(&js, i0, melt) as u16;
+                cut |= melted16(j, i0, melt);
             }
             cut &= present;
             if cut != 0 {
@@ -1015,26 +1182,134 @@ mod lanes16 {
                 cuts += super::clear_cut(&mut rows_c[at..at + 4], (c >> 8) & 0xF);
                 cuts += super::clear_cut(&mut rows_d[at..at + 4], (c >> 12) & 0xF);
             }
-            // Lanes that add a force: present, not cut, and `!(len <= min)`.
-            let live = present & !cut & _mm512_cmp_ps_mask::<_CMP_NLE_UQ>(len, min_len);
-            if live == 0 {
+            block.add(&mut f, present & !cut, (&d, len, &vj), rest);
+        }
+        let mut out = [Vec3A::ZERO; 16];
+        untranspose16(&f, &mut out);
+        (out, cuts)
+    }
+
+    /// Whether this CPU runs [`gather_packed`]: the byte permute of AVX-512 VBMI spreads
+    /// the packed partners into lanes.
+    pub fn packed_available() -> bool {
+        available()
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512vbmi")
+    }
+
+    /// [`gather`] reading a block's packed slots (its part of
+    /// [`crate::sim::cpu::packed_rows::PackedRows`]' `partner` and `rest`, from its slot 0,
+    /// and the packing's scale) in place of the table's rows; it empties a slot it cuts in
+    /// both.
+    pub fn gather_packed(
+        i0: usize,
+        w: usize,
+        (partner, rest, scale): (&mut [u8], &[u16], f32),
+        rows: &mut [u32],
+        inputs: &Inputs,
+    ) -> ([Vec3A; 16], u32) {
+        assert!(packed_available(), "the packed kernel needs AVX-512 VBMI");
+        assert!(
+            partner.len() >= SLOT_BYTES * w && rest.len() >= 16 * w && rows.len() >= 16 * w,
+            "a block's slots"
+        );
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; its features were checked just above"
+        )]
+        // SAFETY: the CPU has AVX-512F, BW and VBMI (asserted above).
+        unsafe {
+            gather_packed_avx512(i0, w, partner, rest, scale, rows, inputs)
+        }
+    }
+
+    /// How many slots ahead the packed kernel prefetches its slots: two blocks of twenty.
+    /// Without it, a million beads' spring pass took 2-3 ms longer than the table's (in
+    /// alternate runs of one process), while it took 1-2 ms less with it.
+    const PREFETCH_SLOTS: usize = 40;
+
+    /// Byte k of lane l of the packed partners: 3l + k for k < 3 (byte 3 is masked off).
+    const SPREAD: [u8; 64] = {
+        let mut a = [0u8; 64];
+        let mut i = 0;
+        while i < 64 {
+            a[i] = ((i / 4) * 3 + i % 4) as u8;
+            i += 1;
+        }
+        a
+    };
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
+    fn gather_packed_avx512(
+        i0: usize,
+        w: usize,
+        partner: &mut [u8],
+        rest_h: &[u16],
+        scale: f32,
+        rows: &mut [u32],
+        inputs: &Inputs,
+    ) -> ([Vec3A; 16], u32) {
+        let Inputs {
+            pos,
+            vel,
+            cutting,
+            melt,
+            ..
+        } = *inputs;
+        let g = 4 * w;
+        let block = Block16::new(i0, inputs);
+        let mut f = [_mm512_setzero_ps(); 3];
+        let scale = _mm512_set1_ps(scale);
+        let empty = _mm512_set1_epi32(NO_PARTNER as i32);
+        let empty24 = _mm512_set1_epi32(EMPTY as i32);
+        #[expect(unsafe_code, reason = "an unaligned load of a 64-byte array")]
+        // SAFETY: `SPREAD` is 64 readable bytes; `loadu` takes any alignment.
+        let spread = unsafe { _mm512_loadu_si512(SPREAD.as_ptr().cast()) };
+        let mut cuts = 0;
+        for s in 0..w {
+            let bytes: &[u8; SLOT_BYTES] = partner[SLOT_BYTES * s..SLOT_BYTES * (s + 1)]
+                .try_into()
+                .expect("a slot's partners");
+            let halves: &[u16; 16] = rest_h[16 * s..16 * s + 16].try_into().expect("16 slots");
+            let ahead = PREFETCH_SLOTS;
+            _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().wrapping_add(SLOT_BYTES * ahead).cast());
+            _mm_prefetch::<_MM_HINT_T0>(halves.as_ptr().wrapping_add(16 * ahead).cast());
+            #[expect(unsafe_code, reason = "unaligned loads of the slot's packed arrays")]
+            // SAFETY: the first 48 of 64 bytes (the others are masked off: not read) and 32
+            // bytes, all readable; these loads take any alignment.
+            let (raw, h) = unsafe {
+                (
+                    _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, bytes.as_ptr().cast()),
+                    _mm256_loadu_si256(halves.as_ptr().cast()),
+                )
+            };
+            let j24 = _mm512_maskz_permutexvar_epi8(0x7777_7777_7777_7777, spread, raw);
+            let j = _mm512_mask_mov_epi32(j24, _mm512_cmpeq_epi32_mask(j24, empty24), empty);
+            let present: u16 = _mm512_cmpneq_epi32_mask(j, empty);
+            if present == 0 {
                 continue;
             }
-            let inv = _mm512_div_ps(one, len);
-            let dv = [
-                _mm512_sub_ps(vj[0], vi[0]),
-                _mm512_sub_ps(vj[1], vi[1]),
-                _mm512_sub_ps(vj[2], vi[2]),
-            ];
-            let magnitude = _mm512_add_ps(
-                _mm512_mul_ps(k, _mm512_sub_ps(len, rest)),
-                _mm512_mul_ps(c, _mm512_mul_ps(dot(&dv, &d), inv)),
-            );
-            let scale = _mm512_mul_ps(magnitude, inv);
-            for a in 0..3 {
-                // A masked add keeps a dead lane's sum (-0.0 too) as the scalar path would.
-                f[a] = _mm512_mask_add_ps(f[a], live, f[a], _mm512_mul_ps(d[a], scale));
+            let (d, len, vj) = block.reach(pos, vel, j, present);
+            let rest = _mm512_mul_ps(_mm512_cvtph_ps(h), scale);
+            let mut cut: u16 = if cutting {
+                block.over_strained(len, rest)
+            } else {
+                0
+            };
+            if melt.1 != 0 {
+                cut |= melted16(j, i0, melt);
             }
+            cut &= present;
+            if cut != 0 {
+                for l in (0..16).filter(|l| cut & (1 << l) != 0) {
+                    let at = SLOT_BYTES * s + PARTNER_BYTES * l;
+                    partner[at..at + PARTNER_BYTES]
+                        .copy_from_slice(&EMPTY.to_le_bytes()[..PARTNER_BYTES]);
+                    rows[(l / 4) * g + s * 4 + l % 4] = NO_PARTNER;
+                    cuts += 1;
+                }
+            }
+            block.add(&mut f, present & !cut, (&d, len, &vj), rest);
         }
         let mut out = [Vec3A::ZERO; 16];
         untranspose16(&f, &mut out);
@@ -1216,6 +1491,15 @@ mod beads16 {
             let splat = _mm512_set1_ps;
             let mul = |a: &V3, s: __m512| a.map(|c| _mm512_mul_ps(c, s));
             let add = |a: &V3, b: &V3| std::array::from_fn(|k| _mm512_add_ps(a[k], b[k]));
+            // The block eight blocks on, line by line (sixteen beads are four lines of each
+            // array): at a million beads this took the pass 0.3-0.5 ms less (alternate runs
+            // in one process); the hardware's own prefetch fell behind.
+            for a in [self.pos, self.vel, self.force] {
+                let ahead = a.as_ptr().wrapping_add(i0 + 8 * 16).cast::<i8>();
+                for line in 0..4 {
+                    _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
+                }
+            }
             let (mut x, mut v) = (sixteen(self.pos), sixteen(self.vel));
             // acceleration_with_pressure: ((f + p) + g m - v drag) / m, term by term.
             let mut f = sixteen(self.force);

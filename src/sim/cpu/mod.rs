@@ -13,6 +13,7 @@ pub mod histogram_gradient;
 pub mod histogram_pressure;
 pub mod histogram_splat;
 pub mod obstacles;
+pub mod packed_rows;
 pub mod springs;
 
 use glam::Vec3A;

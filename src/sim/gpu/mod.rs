@@ -18,7 +18,6 @@ use wgpu::util::DeviceExt as _;
 use super::grid::{MAX_CELLS, SPLAT_ONE};
 use super::integrators::{IntegratorKind, State};
 use super::{Coefficients, Params, Simulation};
-use crate::body::NeighborTable;
 use crate::scene::MAX_MATERIALS;
 use layout::{
     Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, Grid, Pair, SimParams, WORKGROUP,
@@ -385,7 +384,7 @@ impl GpuSolver {
             return Err(GpuError::Unsupported { integrator: kind });
         }
         let beads = sim.beads() as u32;
-        let width = sim.table.width as u32;
+        let width = sim.table().width as u32;
         // The grid may grow to four times the body's first grid (and at most to what one
         // dispatch covers); past that it shrinks around the middle, like the CPU's at
         // MAX_CELLS. A run that stays within it has the CPU's grid exactly.
@@ -394,7 +393,7 @@ impl GpuSolver {
         let capacity = (first.cells() * 4).clamp(1 << 16, MAX_CELLS.min(max_dispatch)) as u32;
         let limit = ctx.limits.max_storage_buffer_binding_size;
         for (what, bytes) in [
-            ("neighbour table", sim.table.partner.len() as u64 * 4),
+            ("neighbour table", sim.table().partner.len() as u64 * 4),
             ("positions", beads as u64 * 16),
             ("gradient grid", capacity as u64 * 16),
         ] {
@@ -463,12 +462,12 @@ impl GpuSolver {
                 acc: zeroed("accelerations", beads as u64 * 16),
                 partner: init(
                     "partners",
-                    bytemuck::cast_slice(&sim.table.partner),
+                    bytemuck::cast_slice(&sim.table().partner),
                     storage,
                 ),
                 rest: init(
                     "rest lengths",
-                    bytemuck::cast_slice(&sim.table.rest_m),
+                    bytemuck::cast_slice(&sim.table().rest_m),
                     storage,
                 ),
                 material: init("materials", bytemuck::cast_slice(&material), storage),
@@ -889,10 +888,7 @@ impl GpuSolver {
     /// Writes the GPU's state, springs, clock and sphere back into `sim`.
     pub fn download_into(&self, sim: &mut Simulation) -> Result<(), GpuError> {
         sim.state = self.download_state()?;
-        sim.table = NeighborTable {
-            partner: self.download_partners()?,
-            ..sim.table.clone()
-        };
+        sim.table_mut().partner = self.download_partners()?;
         let clock = self.download_clock()?;
         sim.springs_cut = self.springs_cut_before + clock.springs_cut as u64 / 2;
         sim.steps = self.steps;
