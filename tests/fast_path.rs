@@ -9,21 +9,33 @@ use springbead::sim::{IntegratorKind, Params, Simulation};
 /// Runs both paths side by side with both Euler methods; returns the springs cut (the last
 /// method's), so a test can check the run did cut.
 fn compare(scene_name: &str, beads: u32, steps: u64, tweak: impl Fn(&mut Params, &[Vec3A])) -> u64 {
-    compare_with(scene_name, beads, steps, None, tweak)
+    compare_with(scene_name, beads, steps, None, false, tweak)
 }
 
-/// [`compare`] with the fused step's kernel picked (None: the widest this CPU runs).
+/// [`compare`] with the fused step's kernel picked (None: the widest this CPU runs), and
+/// with `unpackable` one spring's rest length nudged off the half floats, so that the
+/// sixteen-lane kernel reads the table itself rather than its packed copy.
 fn compare_with(
     scene_name: &str,
     beads: u32,
     steps: u64,
     kernel: Option<FusedKernel>,
+    unpackable: bool,
     tweak: impl Fn(&mut Params, &[Vec3A]),
 ) -> u64 {
     let mut cut = 0;
     let mut scene = registry::scene(scene_name).expect("scene");
     scene.beads = beads;
-    let b = body::build(&scene).expect("builds");
+    let mut b = body::build(&scene).expect("builds");
+    if unpackable {
+        let t = &mut b.table;
+        let a = t.row(5).find(|&a| t.partner[a] != body::NO_PARTNER);
+        let a = a.expect("bead 5 has a spring");
+        let j = t.partner[a] as usize;
+        let back = t.row(j).find(|&q| t.partner[q] == 5).expect("mirrored");
+        let r = t.rest_m[a] * (1.0 + 1e-6);
+        (t.rest_m[a], t.rest_m[back]) = (r, r);
+    }
     let mut p = Params::from_scene(&scene, &b);
     tweak(&mut p, &b.positions);
     for kind in [
@@ -39,7 +51,8 @@ fn compare_with(
         }
         // The bunny's table packs (its rest lengths are rounded to half floats): where the
         // widest kernel reads the packing, it must be what this test compares.
-        let packs = kernel.is_none() && fused_step::packed_kernel_runs(fused.one_material());
+        let packs =
+            kernel.is_none() && !unpackable && fused_step::packed_kernel_runs(fused.one_material());
         for s in 0..steps {
             plain.step();
             fused.step();
@@ -106,6 +119,20 @@ fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
 }
 
 #[test]
+fn the_widest_kernel_on_a_table_that_does_not_pack_equals_plain() {
+    // Where the CPU reads the packed table (AVX-512 VBMI), the tests above take the packed
+    // copy; this one makes the table unpackable, so the sixteen-lane kernel that reads the
+    // table's own rows is compared too (on other CPUs it is the widest kernel anyway).
+    let cut = compare_with("bunny", 4001, 300, None, true, |p, pos| {
+        p.melt_rate_per_s = 2.0;
+        let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
+        let s = p.sphere.as_mut().expect("sphere");
+        s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+    });
+    assert!(cut > 100, "the run should cut springs, cut {cut}");
+}
+
+#[test]
 fn every_fused_kernel_this_cpu_runs_equals_plain() {
     // The widest kernel is tested above; here each narrower one this CPU runs (a chunk's
     // last beads fall to them anyway, but only a few), with melting and strain cutting.
@@ -116,7 +143,7 @@ fn every_fused_kernel_this_cpu_runs_equals_plain() {
     eprintln!("narrower kernels on this CPU: {kernels:?}");
     assert!(kernels.contains(&FusedKernel::Scalar));
     for k in kernels {
-        let cut = compare_with("bunny", 4001, 300, Some(k), |p, pos| {
+        let cut = compare_with("bunny", 4001, 300, Some(k), false, |p, pos| {
             p.melt_rate_per_s = 2.0;
             let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
             let s = p.sphere.as_mut().expect("sphere");
@@ -134,9 +161,14 @@ fn every_fused_kernel_this_cpu_runs_equals_plain() {
 fn the_scalar_rows_equal_plain_on_two_materials() {
     // Two materials take the four SSE lanes; the scalar rows, picked here, read each
     // partner's material one bead at a time.
-    let cut = compare_with("egg", 3001, 300, Some(FusedKernel::Scalar), |p, _| {
-        p.melt_rate_per_s = 2.0
-    });
+    let cut = compare_with(
+        "egg",
+        3001,
+        300,
+        Some(FusedKernel::Scalar),
+        false,
+        |p, _| p.melt_rate_per_s = 2.0,
+    );
     assert!(cut > 0, "melting should cut springs");
 }
 
@@ -152,12 +184,14 @@ fn the_packed_table_follows_the_changes_made_between_steps() {
     let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
     let s = p.sphere.as_mut().expect("sphere");
     s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+    p.melt_rate_per_s = 1.0; // springs melt every few steps, whichever kernel runs
     let kind = IntegratorKind::ExplicitEuler;
     let mut plain = Simulation::new(&b, p, kind).expect("valid");
     plain.fused = false;
     let mut fused = Simulation::new(&b, p, kind).expect("valid");
     let packs = fused_step::packed_kernel_runs(true);
     eprintln!("packed kernel on this CPU: {packs}");
+    let mut cut_before_avx2 = 0;
     for step in 0..400 {
         match step {
             100 => {
@@ -185,10 +219,24 @@ fn the_packed_table_follows_the_changes_made_between_steps() {
             }
             _ => {}
         }
+        if step == 150 {
+            cut_before_avx2 = fused.springs_cut;
+        }
+        if step == 200 {
+            assert!(
+                fused.springs_cut > cut_before_avx2,
+                "the AVX2 kernel cut springs while it ran"
+            );
+        }
         plain.step();
         fused.step();
+        let bits = |s: &Simulation| -> Vec<[u32; 3]> {
+            (s.state.pos.iter().chain(&s.state.vel))
+                .map(|v| v.to_array().map(f32::to_bits))
+                .collect()
+        };
         assert!(
-            plain.state == fused.state && plain.table() == fused.table(),
+            bits(&plain) == bits(&fused) && plain.table() == fused.table(),
             "the paths part at step {step}"
         );
         if step == 120 {

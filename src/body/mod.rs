@@ -75,14 +75,15 @@ impl NeighborTable {
     }
 
     /// The power of two that the rest lengths are held in half floats of: the one that puts
-    /// the longest alive spring's rest length in [1, 2) (1 where no spring is alive).
+    /// the longest alive spring's rest length in [1, 2) (1 where no spring is alive, or the
+    /// longest is not a normal float).
     pub fn rest_scale(&self) -> f32 {
         let max = (0..self.beads)
             .flat_map(|i| self.row(i))
             .filter(|&a| self.partner[a] != NO_PARTNER)
             .map(|a| self.rest_m[a])
             .fold(0.0f32, f32::max);
-        if max > 0.0 && max.is_finite() {
+        if max >= f32::MIN_POSITIVE && max.is_finite() {
             f32::from_bits(max.to_bits() & 0x7f80_0000)
         } else {
             1.0
@@ -90,8 +91,9 @@ impl NeighborTable {
     }
 
     /// Rounds every rest length to a half float times [`NeighborTable::rest_scale`]: eleven
-    /// significant bits, a relative change of at most 2^-12, far below the randomness of the
-    /// beads' own spacing. The packed table of the fast CPU path holds such rest lengths
+    /// significant bits, a relative change of at most 2^-11 for lengths down to 2^-14 of the
+    /// longest (shorter ones keep fewer bits), far below the randomness of the beads' own
+    /// spacing. The packed table of the fast CPU path holds such rest lengths
     /// exactly (see `sim::cpu::packed_rows`); every backend reads the same rounded values.
     pub fn round_rest_lengths(&mut self) {
         loop {

@@ -4,8 +4,8 @@
 //!
 //! A slot keeps its partner in three bytes and its rest length as a half float over one
 //! power of two, which holds the builder's rest lengths exactly
-//! ([`NeighborTable::round_rest_lengths`]). A table that does not pack exactly (over 2^24 - 1
-//! beads, or rest lengths made another way) is left unpacked, so the kernel that reads the
+//! ([`NeighborTable::round_rest_lengths`]). A table that does not pack exactly (2^24 - 1
+//! beads or more, or rest lengths made another way) is left unpacked, so the kernel that reads the
 //! packing always does what the one reading the table does, bit for bit.
 
 use half::f16;
@@ -20,7 +20,9 @@ pub const PARTNER_BYTES: usize = 3;
 pub const SLOT_BYTES: usize = LANES * PARTNER_BYTES;
 /// The partner of an empty (or cut) slot, and one more than the most beads that pack.
 pub const EMPTY: u32 = (1 << (8 * PARTNER_BYTES)) - 1;
-/// Bytes after the last slot, so that a whole-vector load of it stays in the allocation.
+/// Bytes after the last slot: the kernel's 64-byte masked load of a slot's 48 bytes reads
+/// nothing past them, but where those masked-off bytes are not mapped memory the CPU takes a
+/// slow assist; this keeps them inside the allocation.
 const TAIL_BYTES: usize = 64;
 
 /// The neighbour table packed, chunk by chunk of beads and block by block of sixteen in a
@@ -85,8 +87,8 @@ impl PackedRows {
         })
     }
 
-    /// Partner and rest length of slot `s` of bead `i` (`None` for a bead left to the
-    /// table); the rest length of an empty slot is 0.
+    /// Partner and rest length of slot `s` (below the width) of bead `i` (`None` for a bead
+    /// left to the table); the rest length of a slot that never had a spring is 0.
     pub fn get(&self, i: usize, s: usize) -> Option<(u32, f32)> {
         if i >= self.beads / LANES * LANES {
             return None;
