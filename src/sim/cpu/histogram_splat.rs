@@ -145,6 +145,7 @@ mod lanes8 {
         // The lanes' cell indices are i32: grids are at most `grid::MAX_CELLS` (2^22) cells.
         debug_assert!(grid.cells() <= i32::MAX as usize);
         let offsets = grid.corner_offsets();
+        debug_assert!((0..4).all(|p| offsets[2 * p + 1] == offsets[2 * p] + 1));
         let [_, sy, sz] = grid.strides();
         let o = grid.origin_m;
         let origin = [
@@ -238,9 +239,13 @@ mod lanes8 {
             let index: [u32; 8] = bytemuck::cast(index);
             for l in (0..8).filter(|l| bits & (1 << l) != 0) {
                 let base = index[l] as usize;
-                for (corner, w) in offsets.iter().zip(&weights) {
-                    let n = &mut counts[base + corner];
-                    *n = n.wrapping_add(w[l]);
+                // The corners come in pairs of neighbours along x: one two-cell update each
+                // (at 1M beads the histogram took 7.0-7.2 against 7.6-7.8 ms).
+                for pair in 0..4 {
+                    let at = base + offsets[2 * pair];
+                    let n: &mut [u32; 2] = (&mut counts[at..at + 2]).try_into().expect("x pair");
+                    n[0] = n[0].wrapping_add(weights[2 * pair][l]);
+                    n[1] = n[1].wrapping_add(weights[2 * pair + 1][l]);
                 }
             }
         }
