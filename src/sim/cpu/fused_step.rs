@@ -496,12 +496,13 @@ fn spring_pass(
     let chunks = force.len().div_ceil(CHUNK);
     let scale = packed.as_ref().map_or(1.0, |p| p.scale);
     let packed_chunks = match packed {
-        Some(p) => rayon::iter::Either::Left(
+        Some(p) => rayon::iter::Either::Left({
+            assert_eq!(p.chunk, CHUNK, "the table packed for the pass's chunks");
             p.partner
-                .par_chunks_mut(CHUNK * w * packed_rows::PARTNER_BYTES)
-                .zip(p.rest.par_chunks(CHUNK * w))
-                .map(Some),
-        ),
+                .par_chunks_mut(p.chunk * w * packed_rows::PARTNER_BYTES)
+                .zip(p.rest.par_chunks(p.chunk * w))
+                .map(Some)
+        }),
         None => rayon::iter::Either::Right((0..chunks).into_par_iter().map(|_| None)),
     };
     partner
