@@ -234,7 +234,9 @@ impl Simulation {
         self.one_material
     }
 
-    /// Whether the last fused step read the springs from the packed table (see
+    /// Whether the fused step holds the springs packed, as after a step that read them from
+    /// the packed table (a change through [`Simulation::table_mut`] and the like clears it
+    /// until the next step; see
     /// [`cpu::packed_rows`]): the sixteen-lane kernel on a CPU with AVX-512 VBMI, and a table
     /// that packs exactly.
     pub fn fused_table_packed(&self) -> bool {

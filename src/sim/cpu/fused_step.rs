@@ -59,7 +59,8 @@ impl FusedScratch {
         self.packing = Packing::Stale;
     }
 
-    /// Whether the last step read the packed table.
+    /// Whether the table is held packed: after a step that read the packed copy, until the
+    /// table is changed from outside the step.
     pub fn packed(&self) -> bool {
         matches!(self.packing, Packing::Packed(_))
     }
