@@ -57,8 +57,27 @@ fn bunny_has_the_papers_counts_and_one_chain() {
         assert!(!seen[i], "bead {i} is on the chain twice");
         seen[i] = true;
     }
-    // The table is symmetric and its alive count matches the report.
+    // The table is symmetric and its alive count matches the report; each bead's beta
+    // slots come after its alpha ones, in their partners' order (what the spring kernels'
+    // gathers are fastest on).
     assert!(b.table.is_symmetric());
+    let mut beta_slots = 0;
+    for i in 0..r.beads {
+        let betas: Vec<u32> = (b.alpha_count[i] as usize..b.table.width)
+            .map(|s| b.table.partner[b.table.slot(i, s)])
+            .filter(|&j| j != NO_PARTNER)
+            .collect();
+        assert!(
+            betas.windows(2).all(|w| w[0] < w[1]),
+            "bead {i}'s beta partners out of order: {betas:?}"
+        );
+        beta_slots += betas.len();
+    }
+    assert_eq!(
+        beta_slots,
+        2 * r.beta_springs,
+        "a beta spring has two slots"
+    );
     assert_eq!(b.table.alive(), r.alpha_springs + r.beta_springs);
     // Rest length is the initial distance, rounded to a half float (ten bits after the
     // point, so within 2^-11 of it) times the table's power of two.

@@ -173,7 +173,8 @@ pub struct Body {
     /// Index into `materials` per bead.
     pub material: Vec<u8>,
     pub table: NeighborTable,
-    /// The first `alpha_count[i]` slots of row i are alpha (chain) springs.
+    /// The first `alpha_count[i]` slots of row i are alpha (chain) springs; the beta slots
+    /// after them are in their partners' order.
     pub alpha_count: Vec<u8>,
     /// Index of each bead before the Morton renumbering (the order the builder made them).
     pub original_id: Vec<u32>,
@@ -323,12 +324,21 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         new_of_old[old as usize] = new as u32;
     }
     let mut table = NeighborTable::new(n, width);
+    let mut row = Vec::with_capacity(width);
     for (new, &old) in order.iter().enumerate() {
         let old = old as usize;
-        for (s, &j) in links.row(old).iter().enumerate() {
+        row.clear();
+        row.extend(links.row(old).iter().map(|&j| new_of_old[j as usize]));
+        // The beta slots in their partners' order. The spring kernels take one slot of
+        // sixteen neighbouring beads at a time, so a slot's partners then lie close
+        // together, and each slot's a little further on than the one before: at a million
+        // beads the fused step took 9-11 % less (27.1-27.9 against 30.4-30.8 ms, median of
+        // 20 alternating runs in one process), at 20k and 100k beads the same.
+        row[alpha_count[old] as usize..].sort_unstable();
+        for (s, &j) in row.iter().enumerate() {
             let slot = table.slot(new, s);
-            table.partner[slot] = new_of_old[j as usize];
-            table.rest_m[slot] = positions[old].distance(positions[j as usize]);
+            table.partner[slot] = j;
+            table.rest_m[slot] = positions[old].distance(positions[order[j as usize] as usize]);
         }
     }
     // The rest lengths of beads placed at random are rounded to half floats, so the fast

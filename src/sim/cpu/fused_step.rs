@@ -522,30 +522,30 @@ fn spring_pass(
                 if let Some((partner, rest)) = packed.as_mut().filter(|_| fs.len() - k >= 16) {
                     // Sixteen lanes reading the packed slots.
                     let at = k * w;
-                    let (f16, cut) = lanes16::gather_packed(
+                    let cut = lanes16::gather_packed(
                         i0,
                         w,
                         (&mut partner[at * 3..], &rest[at..], scale),
                         &mut slots[q * g..(q + 4) * g],
                         &inputs,
+                        &mut fs[k..k + 16],
                     );
                     cuts += cut as u64;
-                    fs[k..k + 16].copy_from_slice(&f16);
                     k += 16;
                     continue;
                 }
                 #[cfg(target_arch = "x86_64")]
                 if wide16 && fs.len() - k >= 4 * G {
                     // Four groups in the sixteen AVX-512 lanes.
-                    let (f16, cut) = lanes16::gather(
+                    let cut = lanes16::gather(
                         i0,
                         w,
                         &mut slots[q * g..(q + 4) * g],
                         &rests[q * g..(q + 4) * g],
                         &inputs,
+                        &mut fs[k..k + 4 * G],
                     );
                     cuts += cut as u64;
-                    fs[k..k + 4 * G].copy_from_slice(&f16);
                     k += 4 * G;
                     continue;
                 }
@@ -1100,15 +1100,16 @@ mod lanes16 {
         }
     }
 
-    /// Spring forces on beads i0..i0+16 (the rows of four groups, rest lengths alike) and
-    /// the slots cut. The caller checked [`available`].
+    /// Spring forces on beads i0..i0+16 (the rows of four groups, rest lengths alike), into
+    /// the first sixteen of `out`; returns the slots cut. The caller checked [`available`].
     pub fn gather(
         i0: usize,
         w: usize,
         rows: &mut [u32],
         rests: &[f32],
         inputs: &Inputs,
-    ) -> ([Vec3A; 16], u32) {
+        out: &mut [Vec3A],
+    ) -> u32 {
         assert!(available(), "the sixteen-lane kernel needs AVX-512");
         #[expect(
             unsafe_code,
@@ -1116,7 +1117,7 @@ mod lanes16 {
         )]
         // SAFETY: the CPU has AVX-512F (asserted above).
         unsafe {
-            gather_avx512(i0, w, rows, rests, inputs)
+            gather_avx512(i0, w, rows, rests, inputs, out)
         }
     }
 
@@ -1127,7 +1128,8 @@ mod lanes16 {
         rows: &mut [u32],
         rests: &[f32],
         inputs: &Inputs,
-    ) -> ([Vec3A; 16], u32) {
+        out: &mut [Vec3A],
+    ) -> u32 {
         let Inputs {
             pos,
             vel,
@@ -1186,9 +1188,10 @@ mod lanes16 {
             }
             block.add(&mut f, present & !cut, (&d, len, &vj), rest);
         }
-        let mut out = [Vec3A::ZERO; 16];
-        untranspose16(&f, &mut out);
-        (out, cuts)
+        // Straight into the force buffer: returning the array cost a copy through memmove
+        // (1.5 % of a million beads' step).
+        untranspose16(&f, out);
+        cuts
     }
 
     /// Whether this CPU runs [`gather_packed`]: the byte permute of AVX-512 VBMI spreads
@@ -1209,7 +1212,8 @@ mod lanes16 {
         (partner, rest, scale): (&mut [u8], &[u16], f32),
         rows: &mut [u32],
         inputs: &Inputs,
-    ) -> ([Vec3A; 16], u32) {
+        out: &mut [Vec3A],
+    ) -> u32 {
         assert!(packed_available(), "the packed kernel needs AVX-512 VBMI");
         assert!(
             partner.len() >= SLOT_BYTES * w && rest.len() >= 16 * w && rows.len() >= 16 * w,
@@ -1221,7 +1225,7 @@ mod lanes16 {
         )]
         // SAFETY: the CPU has AVX-512F, BW and VBMI (asserted above).
         unsafe {
-            gather_packed_avx512(i0, w, partner, rest, scale, rows, inputs)
+            gather_packed_avx512(i0, w, (partner, rest, scale), rows, inputs, out)
         }
     }
 
@@ -1245,12 +1249,11 @@ mod lanes16 {
     fn gather_packed_avx512(
         i0: usize,
         w: usize,
-        partner: &mut [u8],
-        rest_h: &[u16],
-        scale: f32,
+        (partner, rest_h, scale): (&mut [u8], &[u16], f32),
         rows: &mut [u32],
         inputs: &Inputs,
-    ) -> ([Vec3A; 16], u32) {
+        out: &mut [Vec3A],
+    ) -> u32 {
         let Inputs {
             pos,
             vel,
@@ -1313,9 +1316,10 @@ mod lanes16 {
             }
             block.add(&mut f, present & !cut, (&d, len, &vj), rest);
         }
-        let mut out = [Vec3A::ZERO; 16];
-        untranspose16(&f, &mut out);
-        (out, cuts)
+        // Straight into the force buffer: returning the array cost a copy through memmove
+        // (1.5 % of a million beads' step).
+        untranspose16(&f, out);
+        cuts
     }
 }
 
