@@ -332,8 +332,9 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         // The beta slots in their partners' order. The spring kernels take one slot of
         // sixteen neighbouring beads at a time, so a slot's partners then lie close
         // together, and each slot's a little further on than the one before: at a million
-        // beads the fused step took 9-11 % less (27.1-27.9 against 30.4-30.8 ms, median of
-        // 20 alternating runs in one process), at 20k and 100k beads the same.
+        // beads the fused step took 9 % less (median 27.9 against 30.8 ms over 20
+        // alternating runs in one process; sorting the alpha slots in too, 27.1-28.1
+        // against 30.4-30.6), at 20k and 100k beads the same.
         row[alpha_count[old] as usize..].sort_unstable();
         for (s, &j) in row.iter().enumerate() {
             let slot = table.slot(new, s);
