@@ -252,6 +252,70 @@ fn cpu_runs_are_bit_identical_and_reset_restores() {
     }
 }
 
+/// The blow-up guard copies the table into its snapshot, and back, only where it changed in
+/// between: a restore after springs were cut brings back the snapshot's uncut table, and a
+/// snapshot taken after the cuts keeps them (on the fast path, which cuts its packed copy
+/// too, and on the plain one).
+#[test]
+fn the_guard_restores_the_table_of_its_snapshot() {
+    let (scene, b) = bunny(3000);
+    let p = Params::from_scene(&scene, &b);
+    let center = b.positions[b.positions.len() / 2];
+    for fused in [true, false] {
+        let mut sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+        sim.fused = fused;
+        sim.run(1); // the first step is snapshotted
+        let uncut = sim.table().clone();
+        assert!(sim.cut_springs_near(center, 0.15) > 0);
+        let blow_up = |sim: &mut Simulation| {
+            let restores = sim.guard.restores;
+            sim.run(2);
+            sim.state.vel[7] = Vec3A::NAN;
+            sim.step();
+            assert_eq!(
+                sim.guard.restores,
+                restores + 1,
+                "fused {fused}: not restored"
+            );
+            assert!(sim.state.vel.iter().all(|v| v.is_finite()));
+        };
+        blow_up(&mut sim);
+        assert!(sim.table() == &uncut, "fused {fused}: the cut table kept");
+        sim.cut_springs_near(center, 0.15);
+        // Back at the snapshot's step: on to the next snapshot.
+        sim.step();
+        while sim.steps % sim.guard.every != 1 {
+            sim.step();
+        }
+        let snapshotted = sim.table().clone();
+        assert!(snapshotted.alive() < uncut.alive());
+        blow_up(&mut sim);
+        assert!(
+            sim.table() == &snapshotted,
+            "fused {fused}: the snapshot's cuts lost"
+        );
+        assert_eq!(sim.guard.restores, 2);
+    }
+    // Springs the step itself cuts (melting) are restored too.
+    let mut p = p;
+    p.melt_rate_per_s = 20.0;
+    for fused in [true, false] {
+        let mut sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+        sim.fused = fused;
+        sim.run(1);
+        let snapshotted = sim.table().clone();
+        sim.run(30);
+        assert!(sim.table().alive() < snapshotted.alive(), "nothing melted");
+        sim.state.vel[7] = Vec3A::NAN;
+        sim.step();
+        assert_eq!(sim.guard.restores, 1);
+        assert!(
+            sim.table() == &snapshotted,
+            "fused {fused}: the melted springs stayed cut"
+        );
+    }
+}
+
 #[test]
 fn the_bunny_stands_on_the_floor_at_rest() {
     let (scene, b) = bunny(20_000);

@@ -31,12 +31,32 @@ pub const NO_PARTNER: u32 = u32::MAX;
 /// contiguous (one SIMD load on the CPU, coalesced reads on the GPU). [`NeighborTable::slot`]
 /// gives the index of slot `s` of bead `i` in `partner` and `rest_m`. Every spring appears
 /// in both of its beads' rows; a cut or empty slot is [`NO_PARTNER`] in both.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct NeighborTable {
     pub width: usize,
     pub beads: usize,
     pub partner: Vec<u32>,
     pub rest_m: Vec<f32>,
+}
+
+impl Clone for NeighborTable {
+    fn clone(&self) -> Self {
+        Self {
+            width: self.width,
+            beads: self.beads,
+            partner: self.partner.clone(),
+            rest_m: self.rest_m.clone(),
+        }
+    }
+
+    /// Into the buffers `self` already has (the derived one allocates new ones: the blow-up
+    /// guard's snapshot of a million beads' table then took 0.2-0.5 s of page faults).
+    fn clone_from(&mut self, source: &Self) {
+        self.width = source.width;
+        self.beads = source.beads;
+        self.partner.clone_from(&source.partner);
+        self.rest_m.clone_from(&source.rest_m);
+    }
 }
 
 impl NeighborTable {

@@ -20,6 +20,9 @@ use crate::sim::cpu::CHUNK;
 pub struct Snapshot {
     pub state: State,
     pub table: NeighborTable,
+    /// [`crate::sim::Simulation`]'s count of table changes when `table` was taken: the
+    /// table is copied again only when that count has moved on.
+    pub table_changes: u64,
     pub time_s: f64,
     pub steps: u64,
     pub springs_cut: u64,

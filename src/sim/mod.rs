@@ -69,6 +69,10 @@ pub struct Simulation {
     /// The springs; read through [`Simulation::table`] and changed through
     /// [`Simulation::table_mut`], so the fast path knows when its packed copy is stale.
     table: NeighborTable,
+    /// Changes made to the table so far (cuts, edits, restores): the blow-up guard copies
+    /// the table into its snapshot, or back, only where this count differs from the
+    /// snapshot's. (A million beads' table is 160 MB; the bunny at rest cuts nothing.)
+    table_changes: u64,
     pub material: Vec<u8>,
     /// Seconds simulated so far.
     pub time_s: f64,
@@ -117,6 +121,7 @@ impl Simulation {
             initial: (state.clone(), body.table.clone(), params),
             state,
             table: body.table.clone(),
+            table_changes: 0,
             material: body.material.clone(),
             time_s: 0.0,
             steps: 0,
@@ -208,7 +213,7 @@ impl Simulation {
         let (state, table, params) = self.initial.clone();
         self.state = state;
         self.table = table;
-        self.fused_scratch.table_changed();
+        self.table_changed();
         self.params = params;
         self.time_s = 0.0;
         self.steps = 0;
@@ -225,8 +230,15 @@ impl Simulation {
 
     /// The springs, to change (the fast path packs them again at its next step).
     pub fn table_mut(&mut self) -> &mut NeighborTable {
-        self.fused_scratch.table_changed();
+        self.table_changed();
         &mut self.table
+    }
+
+    /// The table was changed other than by the fast path's own cuts: count the change, and
+    /// the fast path packs the table again.
+    fn table_changed(&mut self) {
+        self.table_changes += 1;
+        self.fused_scratch.table_changed();
     }
 
     /// Whether every bead is of material 0.
@@ -265,6 +277,10 @@ impl Simulation {
                 &mut self.times,
             );
             self.springs_cut += cut_slots / 2;
+            if cut_slots > 0 {
+                // The fast path cut its packed copy too: it stays packed.
+                self.table_changes += 1;
+            }
             measured = m;
         } else {
             self.plain_step(&p, &coef);
@@ -302,7 +318,7 @@ impl Simulation {
         };
         let p = self.params;
         if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
-            let Some(snap) = self.guard.snapshot.clone() else {
+            let Some(snap) = self.guard.snapshot.take() else {
                 // Nothing good to go back to: start over from the initial state.
                 let dt = self.params.dt_s * 0.5;
                 self.reset();
@@ -314,8 +330,11 @@ impl Simulation {
                 return;
             };
             self.state.clone_from(&snap.state);
-            self.table.clone_from(&snap.table);
-            self.fused_scratch.table_changed();
+            if self.table_changes != snap.table_changes {
+                self.table.clone_from(&snap.table);
+                self.fused_scratch.table_changed();
+                self.table_changes = snap.table_changes;
+            }
             self.time_s = snap.time_s;
             self.steps = snap.steps;
             self.springs_cut = snap.springs_cut;
@@ -328,6 +347,7 @@ impl Simulation {
                 snap.steps,
                 self.params.dt_s
             );
+            self.guard.snapshot = Some(snap);
         } else if snapshot_now
             || self.steps % self.guard.every == 1
             || self.guard.snapshot.is_none()
@@ -339,6 +359,7 @@ impl Simulation {
                 .get_or_insert_with(|| blowup_guard::Snapshot {
                     state: State::default(),
                     table: self.table.clone(),
+                    table_changes: self.table_changes,
                     time_s: 0.0,
                     steps: 0,
                     springs_cut: 0,
@@ -346,7 +367,10 @@ impl Simulation {
                     kinetic_energy: 0.0,
                 });
             snap.state.clone_from(&self.state);
-            snap.table.clone_from(&self.table);
+            if snap.table_changes != self.table_changes {
+                snap.table.clone_from(&self.table);
+                snap.table_changes = self.table_changes;
+            }
             snap.time_s = self.time_s;
             snap.steps = self.steps;
             snap.springs_cut = self.springs_cut;
@@ -371,7 +395,7 @@ impl Simulation {
         if cut_slots > 0 {
             self.springs_cut += cut_slots / 2;
             self.integrator.invalidate();
-            self.fused_scratch.table_changed();
+            self.table_changed();
         }
         let t1 = Instant::now();
         self.times.cut_ms += (t1 - t0).as_secs_f64() * 1e3;
@@ -468,7 +492,7 @@ impl Simulation {
         }
         self.springs_cut += cut;
         self.integrator.invalidate();
-        self.fused_scratch.table_changed();
+        self.table_changed();
         cut
     }
 
@@ -476,7 +500,7 @@ impl Simulation {
     pub fn cut_all_springs(&mut self) -> u64 {
         let alive = self.table.alive() as u64;
         self.table.partner.fill(NO_PARTNER);
-        self.fused_scratch.table_changed();
+        self.table_changed();
         self.springs_cut += alive;
         self.integrator.invalidate();
         alive

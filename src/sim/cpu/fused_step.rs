@@ -27,9 +27,12 @@ use crate::sim::params::{Coefficients, Params};
 #[derive(Default)]
 pub struct FusedScratch {
     pos: Vec<Vec3A>,
+    /// The new velocities; from the spring pass to the bead pass, the spring force on each
+    /// bead, which the bead pass reads where it writes the bead's velocity. A buffer of its
+    /// own for the forces (16 bytes a bead more) took a million beads' step about 3 % longer:
+    /// 28.4 against 27.6 ms, the mean of seven simulations' medians of 8-12 alternating
+    /// runs in one process (the bead pass 4.0 against 3.8 ms, the mean of their minima).
     vel: Vec<Vec3A>,
-    /// The spring force on each bead, from the first pass to the second.
-    force: Vec<Vec3A>,
     /// The blow-up guard's measurements of the new state, one per chunk of beads.
     measures: Vec<(f64, f32, bool)>,
     /// The new positions' bounds for the next step's histogram, one per chunk of beads.
@@ -277,7 +280,6 @@ pub fn fused_euler_step(
     let FusedScratch {
         pos: new_pos,
         vel: new_vel,
-        force,
         measures,
         bounds,
         guess,
@@ -303,7 +305,6 @@ pub fn fused_euler_step(
     };
     new_pos.resize(n, Vec3A::ZERO);
     new_vel.resize(n, Vec3A::ZERO);
-    force.resize(n, Vec3A::ZERO);
     measures.resize(n.div_ceil(CHUNK), (0.0, 0.0, true));
     bounds.resize(n.div_ceil(CHUNK), ScaledBounds::default());
     let inv_cell = 1.0 / params.cell_m;
@@ -319,7 +320,7 @@ pub fn fused_euler_step(
             coef,
             params,
             step,
-            force,
+            new_vel,
             packed,
         )
     };
@@ -348,7 +349,6 @@ pub fn fused_euler_step(
     let symplectic = kind == IntegratorKind::SymplecticEuler;
     let sphere = params.sphere.as_ref();
     let floor = params.floor.as_ref();
-    let force = &force[..];
     let t_beads = std::time::Instant::now();
     let pressure_on = |i: usize| {
         hist.map(|h| {
@@ -379,7 +379,6 @@ pub fn fused_euler_step(
                 let block = beads16::Block {
                     pos,
                     vel,
-                    force,
                     h,
                     symplectic,
                     sphere,
@@ -408,8 +407,9 @@ pub fn fused_euler_step(
             }
             for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate().skip(k) {
                 let i = c * CHUNK + k;
+                // The spring force, which the new velocity replaces.
                 let a = super::acceleration_with_pressure(
-                    force[i],
+                    *vo,
                     pressure_on(i),
                     vel[i],
                     material[i],
@@ -1415,7 +1415,6 @@ mod beads16 {
     pub struct Block<'a> {
         pub pos: &'a [Vec3A],
         pub vel: &'a [Vec3A],
-        pub force: &'a [Vec3A],
         pub h: f32,
         pub symplectic: bool,
         pub sphere: Option<&'a SphereObstacle>,
@@ -1458,7 +1457,8 @@ mod beads16 {
     }
 
     impl Block<'_> {
-        /// Advances beads i0..i0+16 into `xs`, `vs` and adds them to `m`.
+        /// Advances beads i0..i0+16 into `xs`, `vs` and adds them to `m`; `vs` holds their
+        /// spring forces until then.
         pub fn advance(
             &self,
             i0: usize,
@@ -1500,15 +1500,20 @@ mod beads16 {
             // The block eight blocks on, line by line (sixteen beads are four lines of each
             // array): at a million beads this took the pass 0.3-0.5 ms less (alternate runs
             // in one process); the hardware's own prefetch fell behind.
-            for a in [self.pos, self.vel, self.force] {
-                let ahead = a.as_ptr().wrapping_add(i0 + 8 * 16).cast::<i8>();
+            let forces_ahead = vs.as_ptr().wrapping_add(8 * 16);
+            for ahead in [
+                self.pos.as_ptr().wrapping_add(i0 + 8 * 16),
+                self.vel.as_ptr().wrapping_add(i0 + 8 * 16),
+                forces_ahead,
+            ] {
+                let ahead = ahead.cast::<i8>();
                 for line in 0..4 {
                     _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
                 }
             }
             let (mut x, mut v) = (sixteen(self.pos), sixteen(self.vel));
             // acceleration_with_pressure: ((f + p) + g m - v drag) / m, term by term.
-            let mut f = sixteen(self.force);
+            let mut f = avx512::transpose16((&vs[..16]).try_into().expect("sixteen forces"));
             if let Some((grid, gradient, k)) = self.pressure {
                 f = add(&f, &pressure16(grid, gradient, k, &x));
             }
