@@ -50,7 +50,8 @@ impl Clone for NeighborTable {
     }
 
     /// Into the buffers `self` already has (the derived one allocates new ones: the blow-up
-    /// guard's snapshot of a million beads' table then took 0.2-0.5 s of page faults).
+    /// guard's snapshot of a million beads then took 0.1-0.6 s, its 200 MB faulted in page by
+    /// page).
     fn clone_from(&mut self, source: &Self) {
         self.width = source.width;
         self.beads = source.beads;
