@@ -318,7 +318,7 @@ impl Simulation {
         };
         let p = self.params;
         if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
-            let Some(snap) = self.guard.snapshot.take() else {
+            let Some(mut snap) = self.guard.snapshot.take() else {
                 // Nothing good to go back to: start over from the initial state.
                 let dt = self.params.dt_s * 0.5;
                 self.reset();
@@ -332,8 +332,10 @@ impl Simulation {
             self.state.clone_from(&snap.state);
             if self.table_changes != snap.table_changes {
                 self.table.clone_from(&snap.table);
-                self.fused_scratch.table_changed();
-                self.table_changes = snap.table_changes;
+                // A change like any other (the count never goes back), and the snapshot
+                // holds this table.
+                self.table_changed();
+                snap.table_changes = self.table_changes;
             }
             self.time_s = snap.time_s;
             self.steps = snap.steps;
