@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand};
 use glam::Vec3A;
 
 use springbead::body;
+use springbead::output::{OutputDir, Progress};
 use springbead::scene::{BodyDesc, Scene, ShapeDesc, registry};
 use springbead::sim::gpu::{GpuContext, GpuSolver};
 use springbead::sim::{IntegratorKind, Simulation};
@@ -42,6 +43,10 @@ enum Command {
         /// other tools and the peer benchmarks in benches/peers.
         #[arg(long)]
         raw_out: Option<PathBuf>,
+        /// Replace an existing output folder even when it holds files springbead did not
+        /// write (that folder is kept beside it under another name, never deleted).
+        #[arg(long)]
+        force: bool,
     },
     /// Simulate a body on the CPU and report what happened.
     Sim(SimArgs),
@@ -72,6 +77,10 @@ enum BenchCommand {
         /// Fewer steps, smaller bodies, shorter runs (for CI).
         #[arg(long)]
         quick: bool,
+        /// Replace an existing output folder even when it holds files springbead did not
+        /// write (that folder is kept beside it under another name, never deleted).
+        #[arg(long)]
+        force: bool,
     },
     /// Measured against predicted critical time step over stiffness and connections
     /// (stability.csv, stability.png).
@@ -80,6 +89,10 @@ enum BenchCommand {
         out: PathBuf,
         #[arg(long)]
         quick: bool,
+        /// Replace an existing output folder even when it holds files springbead did not
+        /// write (that folder is kept beside it under another name, never deleted).
+        #[arg(long)]
+        force: bool,
     },
     /// Milliseconds per full step and per stage at several bead counts (speed.csv).
     Speed {
@@ -102,6 +115,10 @@ enum BenchCommand {
         /// Leave the GPU columns out.
         #[arg(long)]
         no_gpu: bool,
+        /// Replace an existing output folder even when it holds files springbead did not
+        /// write (that folder is kept beside it under another name, never deleted).
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -162,9 +179,14 @@ struct RenderArgs {
     /// light and shadows, instead of the volume slices (--slices and --opacity unused).
     #[arg(long)]
     offline: bool,
-    /// Output folder (written as DIR.partial, renamed to DIR when complete).
+    /// Output folder (written beside it under a temporary name, renamed to DIR when
+    /// complete).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing output folder even when it holds files springbead did not
+    /// write (that folder is kept beside it under another name, never deleted).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -192,9 +214,14 @@ struct ExportArgs {
     frame_time: f32,
     #[arg(long, value_enum)]
     format: ExportFormat,
-    /// Output folder (created if missing; each file is written atomically).
+    /// Output folder (written beside it under a temporary name, renamed to DIR when
+    /// complete).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing output folder even when it holds files springbead did not
+    /// write (that folder is kept beside it under another name, never deleted).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args)]
@@ -231,10 +258,16 @@ struct ViewArgs {
 struct ReplayArgs {
     /// The replay file (.toml; see README, "Replays").
     file: PathBuf,
-    /// Output folder for frames, stats.csv, summary.json and state.bin (written as
-    /// DIR.partial, renamed to DIR when complete). Without it only the summary is printed.
+    /// Output folder for frames, stats.csv, summary.json and state.bin (written beside it
+    /// under a temporary name, renamed to DIR when complete). Without it only the summary
+    /// is printed.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace an existing output folder even when it holds files springbead did not
+    /// write (that folder is kept beside it under another name, never deleted).
+    #[arg(long)]
+    force: bool,
+
     #[arg(long, default_value_t = 640)]
     width: u32,
     #[arg(long, default_value_t = 360)]
@@ -342,14 +375,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             body,
             json,
             raw_out,
+            force,
         }) => {
             let scene = load_scene(&body)?;
+            let dir = raw_out
+                .as_deref()
+                .map(|out| OutputDir::create("--raw-out", out, force))
+                .transpose()?;
             let built = body::build(&scene)?;
-            if let Some(out) = &raw_out {
-                let partial = partial_dir(out)?;
+            if let Some(dir) = dir {
                 let sim = Simulation::for_scene(&scene, &built, IntegratorKind::ExplicitEuler)?;
-                springbead::bench::raw_body::write(&partial, &sim)?;
-                finish_dir(&partial, out)?;
+                springbead::bench::raw_body::write(dir.path(), &sim)?;
+                dir.finish()?;
             }
             let r = &built.report;
             if json {
@@ -381,19 +418,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
             }
-            Ok(())
+            match summary.halted {
+                Some(why) => bail!("{why}"),
+                None => Ok(()),
+            }
         }
         Some(Command::Bench { which }) => match which {
-            BenchCommand::Accuracy { out, quick } => {
+            BenchCommand::Accuracy { out, quick, force } => {
+                let dir = OutputDir::create("--out", &out, force)?;
                 let cfg = springbead::bench::accuracy::AccuracyConfig { quick };
                 let rows = springbead::bench::accuracy::run(cfg, |l| log::info!("{l}"));
-                springbead::bench::accuracy::write_outputs(&rows, &out)?;
+                springbead::bench::accuracy::write_outputs(&rows, dir.path())?;
+                dir.finish()?;
                 log::info!("wrote {}/accuracy.csv and accuracy.png", out.display());
                 Ok(())
             }
-            BenchCommand::Stability { out, quick } => {
+            BenchCommand::Stability { out, quick, force } => {
+                let dir = OutputDir::create("--out", &out, force)?;
                 let rows = springbead::bench::stability::run(quick, |l| log::info!("{l}"));
-                springbead::bench::stability::write_outputs(&rows, &out)?;
+                springbead::bench::stability::write_outputs(&rows, dir.path())?;
+                dir.finish()?;
                 log::info!("wrote {}/stability.csv and stability.png", out.display());
                 Ok(())
             }
@@ -405,7 +449,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 repeats,
                 integrator,
                 no_gpu,
+                force,
             } => {
+                if steps == 0 || repeats == 0 || sizes.contains(&0) {
+                    bail!(
+                        "--steps {steps}, --repeats {repeats}, --sizes {sizes:?}: out of range (allowed: 1 or more each)"
+                    );
+                }
+                let dir = OutputDir::create("--out", &out, force)?;
                 let cfg = springbead::bench::speed::SpeedConfig {
                     sizes,
                     connections,
@@ -425,9 +476,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     cfg.repeats
                 );
                 let rows = springbead::bench::speed::run(&cfg, |line| log::info!("{line}"))?;
-                let path = springbead::bench::speed::write_csv(&rows, &out)?;
-                springbead::bench::speed::write_chart(&rows, &out)?;
-                log::info!("wrote {} and speed.png", path.display());
+                springbead::bench::speed::write_csv(&rows, dir.path())?;
+                springbead::bench::speed::write_chart(&rows, dir.path())?;
+                dir.finish()?;
+                log::info!("wrote {}/speed.csv and speed.png", out.display());
                 Ok(())
             }
         },
@@ -555,8 +607,9 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
             }
         },
     };
+    let mut progress = Progress::new("sim: steps", args.steps);
     let Some(ctx) = gpu else {
-        sim.run(args.steps);
+        sim.run_with(args.steps, |_, _| progress.inc(1));
         return Ok(sim.summary_with_bound());
     };
     log::info!(
@@ -567,19 +620,21 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     );
     let mut solver = GpuSolver::new(std::sync::Arc::new(ctx), &sim)?;
     let t = std::time::Instant::now();
-    // Several steps per submission; nothing is read back until the end.
-    let per_submission = 200;
-    let mut left = args.steps;
-    while left > 0 {
-        let n = left.min(per_submission);
+    // Several steps per submission, then the CPU's blow-up guard on the state they made (as
+    // a replay does once a frame): a run that went wrong goes back to its last good state.
+    let per_check = 200;
+    while sim.steps < args.steps && sim.halted().is_none() {
+        let n = (args.steps - sim.steps).min(per_check);
+        let before = sim.steps;
         solver.run(n)?;
-        left -= n;
+        springbead::session::guard_gpu(&mut solver, &mut sim)?;
+        progress.inc(sim.steps.saturating_sub(before));
     }
     let ms = t.elapsed().as_secs_f64() * 1e3;
     solver.download_into(&mut sim)?;
     let mut summary = sim.summary_with_bound();
     summary.backend = "gpu".into();
-    summary.ms_per_step = ms / args.steps.max(1) as f64;
+    summary.ms_per_step = ms / sim.steps.max(1) as f64;
     summary.adapter = Some(solver.adapter().clone());
     Ok(summary)
 }
@@ -635,6 +690,7 @@ fn demo() -> anyhow::Result<()> {
         sphere_push: Some(0.6),
         offline: false,
         out: out.clone(),
+        force: false,
     };
     match GpuContext::new() {
         Ok(_) => {
@@ -685,6 +741,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
             args.frame_time
         );
     }
+    let dir = OutputDir::create("--out", &args.out, args.force)?;
     let scene = load_scene(&args.body)?;
     let built = body::build(&scene)?;
     let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
@@ -711,10 +768,13 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         Backend::Cpu => None,
         _ => Some(GpuSolver::new(ctx.clone(), &sim)?),
     };
-    let gpu_volume = match &solver {
-        Some(s) if !args.offline => Some(springbead::render::gpu_volume::GpuVolume::new(&ctx, s)?),
-        _ => None,
+    let volume_of = |s: &Option<GpuSolver>| match s {
+        Some(s) if !args.offline => {
+            springbead::render::gpu_volume::GpuVolume::new(&ctx, s).map(Some)
+        }
+        _ => Ok(None),
     };
+    let mut gpu_volume = volume_of(&solver)?;
     // The slice renderer, or with --offline the mesh renderer; the rest of the frame loop
     // (simulation, PNG, stats.csv) is the same for both.
     let mut pictures = if args.offline {
@@ -724,21 +784,33 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         c.settings.opacity = args.opacity;
         Pictures::Slices(c)
     };
-    let partial = partial_dir(&args.out)?;
     let stages = pictures.stages();
     let mut stats = vec![format!(
         "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
         stages.map(|s| format!("ms_{s}")).join(",")
     )];
     let substeps = sim.substeps_per_frame(args.frame_time) as u64;
-    let bar = indicatif::ProgressBar::new(args.frames as u64);
+    let mut progress = Progress::new("render: frames", args.frames as u64);
     let mut totals = [0.0f64; 4];
+    let mut halted = None;
+    let mut written = 0;
     for f in 0..args.frames {
         let t = std::time::Instant::now();
         if f > 0 {
             match &mut solver {
-                Some(s) => s.run(substeps)?,
+                Some(s) => {
+                    s.run(substeps)?;
+                    // The CPU's blow-up guard, once a frame; the volume reads the new
+                    // solver's buffers.
+                    if springbead::session::guard_gpu(s, &mut sim)? {
+                        gpu_volume = volume_of(&solver)?;
+                    }
+                }
                 None => sim.run(substeps),
+            }
+            if let Some(why) = sim.halted() {
+                halted = Some(format!("frame {f}: {why}"));
+                break;
             }
         }
         let ms_sim = t.elapsed().as_secs_f64() * 1e3;
@@ -779,7 +851,8 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
             }
         };
         let t = std::time::Instant::now();
-        save_png(&img, &partial.join(format!("frame_{f:05}.png")))?;
+        save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
+        written += 1;
         times[3] += t.elapsed().as_secs_f64() * 1e3;
         let ms_render: f64 = times.iter().sum();
         stats.push(format!(
@@ -792,11 +865,18 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         for (total, t) in totals.iter_mut().zip(times) {
             *total += t;
         }
-        bar.inc(1);
+        progress.inc(1);
     }
-    bar.finish_and_clear();
-    springbead::bench::write_atomic(&partial, "stats.csv", &stats)?;
-    finish_dir(&partial, &args.out)?;
+    drop(progress);
+    springbead::output::write_lines(dir.path(), "stats.csv", &stats)?;
+    dir.finish()?;
+    if let Some(why) = halted {
+        bail!(
+            "{why} (wrote frames 0 to {} to {})",
+            written.max(1) - 1,
+            args.out.display()
+        );
+    }
     let n = args.frames.max(1) as f64;
     let per_stage: Vec<String> = stages
         .iter()
@@ -840,6 +920,7 @@ fn export_replay(
     file: &std::path::Path,
     frames: Option<(u32, u32)>,
     format: springbead::surface::MeshFormat,
+    dir: OutputDir,
 ) -> anyhow::Result<()> {
     use springbead::session::{Replay, Session};
     use springbead::surface::{self, FieldSettings};
@@ -859,11 +940,20 @@ fn export_replay(
     let mut session =
         Session::for_replay(&replay, None).with_context(|| file.display().to_string())?;
     let settings = FieldSettings::default();
-    let bar = indicatif::ProgressBar::new((b - a + 1) as u64);
+    let mut progress = Progress::new("export: frames", (b + 1) as u64);
+    let mut files = 0;
+    let mut halted = None;
     for f in 0..=b {
-        if f > 0 {
-            session.step_frame()?;
+        if f > 0
+            && let Err(e) = session.step_frame()
+        {
+            if session.sim.halted().is_none() {
+                return Err(e);
+            }
+            halted = Some(e);
+            break;
         }
+        progress.inc(1);
         if f < a {
             continue;
         }
@@ -874,22 +964,54 @@ fn export_replay(
             session.body.spacing_m,
             &settings,
         );
-        for m in &made {
-            let name = &session.scene.materials[m.material as usize].name;
-            let path = args
-                .out
-                .join(format!("frame_{f:05}_{name}.{}", format.extension()));
-            surface::write_mesh(&m.mesh, &path, format)?;
-        }
-        bar.inc(1);
+        files += write_surfaces(
+            &made,
+            &session.scene,
+            dir.path(),
+            &format!("frame_{f:05}"),
+            format,
+        )?;
     }
-    bar.finish_and_clear();
+    drop(progress);
+    dir.finish()?;
+    if let Some(e) = halted {
+        return Err(e.context(format!(
+            "{}: wrote {files} mesh files to {}",
+            file.display(),
+            args.out.display()
+        )));
+    }
     log::info!(
-        "wrote frames {a} to {b} of {} to {}",
+        "wrote {files} mesh files of frames {a} to {b} of {} to {}",
         file.display(),
         args.out.display()
     );
     Ok(())
+}
+
+/// Writes each material's surface as `STEM_MATERIAL.EXT` into `dir`; returns the files
+/// written (a material without a surface is named in a warning).
+fn write_surfaces(
+    made: &[springbead::surface::MaterialSurface],
+    scene: &Scene,
+    dir: &std::path::Path,
+    stem: &str,
+    format: springbead::surface::MeshFormat,
+) -> anyhow::Result<usize> {
+    for (i, m) in scene.materials.iter().enumerate() {
+        if !made.iter().any(|s| s.material as usize == i) {
+            log::warn!(
+                "{stem}: material `{}` has no surface; no file written",
+                m.name
+            );
+        }
+    }
+    for s in made {
+        let name = &scene.materials[s.material as usize].name;
+        let path = dir.join(format!("{stem}_{name}.{}", format.extension()));
+        springbead::surface::write_mesh(&s.mesh, &path, format)?;
+    }
+    Ok(made.len())
 }
 
 fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
@@ -919,10 +1041,9 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         ExportFormat::Obj => MeshFormat::Obj,
         ExportFormat::Ply => MeshFormat::Ply,
     };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let dir = OutputDir::create("--out", &args.out, args.force)?;
     if let Some(file) = &args.replay {
-        return export_replay(args, file, frames, format);
+        return export_replay(args, file, frames, format, dir);
     }
     let scene = load_scene(&args.body)?;
     let built = body::build(&scene)?;
@@ -944,10 +1065,17 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         (None, None) => vec![("frame_00000".to_string(), 0)],
     };
     let settings = FieldSettings::default();
-    let bar = indicatif::ProgressBar::new(schedule.len() as u64);
+    let total_steps: u64 = schedule.iter().map(|(_, n)| n).sum();
+    let mut progress = Progress::new("export: steps", total_steps.max(1));
     let (mut field_ms, mut extract_ms, mut write_ms) = (0.0, 0.0, 0.0);
+    let mut files = 0;
+    let mut halted = None;
     for (stem, steps) in &schedule {
-        sim.run(*steps);
+        sim.run_with(*steps, |_, _| progress.inc(1));
+        if let Some(why) = sim.halted() {
+            halted = Some(format!("{stem}: {why}"));
+            break;
+        }
         let made = surface::surfaces(
             &sim.state.pos,
             &sim.material,
@@ -956,18 +1084,17 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
             &settings,
         );
         let t = std::time::Instant::now();
-        let mut triangles = Vec::new();
-        for s in &made {
-            let name = &scene.materials[s.material as usize].name;
-            let path = args
-                .out
-                .join(format!("{stem}_{name}.{}", format.extension()));
-            surface::write_mesh(&s.mesh, &path, format)?;
-            triangles.push(format!("{name} {}", s.mesh.triangles.len()));
-        }
+        files += write_surfaces(&made, &scene, dir.path(), stem, format)?;
         let write = t.elapsed().as_secs_f64() * 1e3;
         let field: f64 = made.iter().map(|s| s.field_ms).sum();
         let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        let triangles: Vec<String> = made
+            .iter()
+            .map(|s| {
+                let name = &scene.materials[s.material as usize].name;
+                format!("{name} {}", s.mesh.triangles.len())
+            })
+            .collect();
         log::debug!(
             "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {write:.1} ms ({} triangles)",
             triangles.join(", ")
@@ -975,12 +1102,15 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         field_ms += field;
         extract_ms += extract;
         write_ms += write;
-        bar.inc(1);
     }
-    bar.finish_and_clear();
+    drop(progress);
+    dir.finish()?;
+    if let Some(why) = halted {
+        bail!("{why} (wrote {files} mesh files to {})", args.out.display());
+    }
     let n = schedule.len().max(1) as f64;
     log::info!(
-        "wrote {} frames of {} beads to {}: per frame field {:.1} ms, extraction {:.1} ms, write {:.1} ms ({} threads)",
+        "wrote {files} mesh files ({} frames) of {} beads to {}: per frame field {:.1} ms, extraction {:.1} ms, write {:.1} ms ({} threads)",
         schedule.len(),
         sim.beads(),
         args.out.display(),
@@ -1044,10 +1174,15 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     if let Some(n) = args.beads {
         replay.setup.beads = Some(n);
     }
+    let dir = args
+        .out
+        .as_deref()
+        .map(|out| OutputDir::create("--out", out, args.force))
+        .transpose()?;
     let file = args.file.display().to_string();
     let gpu = gpu_for(replay.setup.backend).with_context(|| format!("{file}: backend"))?;
     let mut session = Session::for_replay(&replay, gpu.clone()).with_context(|| file.clone())?;
-    let pictures = args.out.is_some() && !args.no_frames;
+    let pictures = dir.is_some() && !args.no_frames;
     let render_ctx = match (&gpu, pictures) {
         (_, false) => None,
         (Some(ctx), true) => Some(ctx.clone()),
@@ -1065,35 +1200,42 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         )?),
         None => None,
     };
-    let partial = args.out.as_deref().map(partial_dir).transpose()?;
     let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
-    let bar = indicatif::ProgressBar::new(replay.frames);
+    let mut progress = Progress::new("replay: frames", replay.frames);
+    // A run the blow-up guard stopped keeps what it made up to its last good state.
+    let mut halted = None;
     for _ in 0..replay.frames {
         session.begin_frame()?;
         let snapshots = session.snapshots.clone();
-        session.step_frame()?;
+        if let Err(e) = session.step_frame() {
+            if session.sim.halted().is_none() {
+                return Err(e.context(file));
+            }
+            halted = Some(e);
+            break;
+        }
         let f = session.frame - 1;
         let mut ms_render = 0.0;
-        if let (Some(ctx), Some(cap), Some(dir)) = (&render_ctx, &mut capture, &partial) {
+        if let (Some(ctx), Some(cap), Some(dir)) = (&render_ctx, &mut capture, &dir) {
             let wanted = f % args.every == 0 || !snapshots.is_empty();
             if wanted {
                 let t = std::time::Instant::now();
                 cap.camera = session.camera;
                 let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
                 if f % args.every == 0 {
-                    save_png(&img, &dir.join(format!("frame_{f:05}.png")))?;
+                    save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
                 }
                 for name in &snapshots {
-                    save_png(&img, &dir.join(format!("snapshot_{name}.png")))?;
+                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
                 }
                 ms_render = t.elapsed().as_secs_f64() * 1e3;
             }
         }
-        if let Some(dir) = &partial {
+        if let Some(dir) = &dir {
             for name in &snapshots {
                 let s = session.sim.summary();
-                springbead::bench::write_atomic(
-                    dir,
+                springbead::output::write_lines(
+                    dir.path(),
                     &format!("snapshot_{name}.json"),
                     &[serde_json::to_string(&s)?],
                 )?;
@@ -1103,24 +1245,22 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         if !session.sim.finite() {
             bail!("{file}: frame {f}: the simulation blew up (positions are not finite)");
         }
-        bar.inc(1);
+        progress.inc(1);
     }
-    bar.finish_and_clear();
+    drop(progress);
     let summary = session.summary();
-    if let (Some(dir), Some(out)) = (&partial, &args.out) {
-        springbead::bench::write_atomic(dir, "stats.csv", &stats)?;
-        springbead::bench::write_atomic(
-            dir,
+    if let (Some(dir), Some(out)) = (dir, &args.out) {
+        springbead::output::write_lines(dir.path(), "stats.csv", &stats)?;
+        springbead::output::write_lines(
+            dir.path(),
             "summary.json",
             &[serde_json::to_string_pretty(&summary)?],
         )?;
-        let state = dir.join("state.bin");
-        std::fs::write(&state, session.state_bytes())
-            .with_context(|| format!("cannot write {}", state.display()))?;
-        finish_dir(dir, out)?;
+        springbead::output::write_file(&dir.path().join("state.bin"), &session.state_bytes())?;
+        dir.finish()?;
         log::info!(
             "played {} frames of {}: wrote {}",
-            replay.frames,
+            session.frame,
             file,
             out.display()
         );
@@ -1130,7 +1270,10 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     } else {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
-    Ok(())
+    match halted {
+        Some(e) => Err(e.context(file)),
+        None => Ok(()),
+    }
 }
 
 /// Checks integer flags: (flag, value, lowest, highest).
@@ -1141,26 +1284,4 @@ fn check_ranges(flags: &[(&str, u32, u32, u32)]) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-/// An empty `OUT.partial` folder to write into; [`finish_dir`] renames it to OUT when
-/// everything is in it, so OUT is never half-written.
-fn partial_dir(out: &std::path::Path) -> anyhow::Result<PathBuf> {
-    let partial = out.with_extension("partial");
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial)
-            .with_context(|| format!("cannot clear {}", partial.display()))?;
-    }
-    std::fs::create_dir_all(&partial)
-        .with_context(|| format!("cannot create {}", partial.display()))?;
-    Ok(partial)
-}
-
-/// Replaces `out` with the completed `partial` folder.
-fn finish_dir(partial: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
-    if out.exists() {
-        std::fs::remove_dir_all(out)
-            .with_context(|| format!("cannot replace {}", out.display()))?;
-    }
-    std::fs::rename(partial, out).with_context(|| format!("cannot write {}", out.display()))
 }

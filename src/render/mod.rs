@@ -918,11 +918,10 @@ impl Offscreen {
 
 /// Writes a PNG under a temporary name and renames it when complete.
 pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> anyhow::Result<()> {
-    use anyhow::Context as _;
-    let tmp = path.with_extension("tmp.png");
-    img.save(&tmp)
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    crate::output::write_with(path, |w| {
+        img.write_to(w, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })?;
     Ok(())
 }
 

@@ -49,6 +49,18 @@ pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
     }
 }
 
+/// The CPU's blow-up guard on the state the GPU made: the state comes down into `sim`; one
+/// that went wrong is replaced by the last good one (dt halved, or the run stopped where the
+/// guard gives up) and the GPU starts again from it. Returns whether it went back.
+pub fn guard_gpu(gpu: &mut GpuSolver, sim: &mut Simulation) -> anyhow::Result<bool> {
+    gpu.download_into(sim).context("reading the GPU's state")?;
+    if !(sim.guard.enabled && sim.guard_check()) {
+        return Ok(false);
+    }
+    *gpu = GpuSolver::new(gpu.context().clone(), sim)?;
+    Ok(true)
+}
+
 #[derive(Clone, Copy, Debug)]
 struct SphereKeyAt {
     frame: u64,
@@ -477,7 +489,13 @@ impl Session {
                     g.run(chunk)?;
                     self.gpu_steps += chunk;
                 }
-                None => self.sim.run(chunk),
+                None => {
+                    self.sim.run(chunk);
+                    if let Some(why) = self.sim.halted() {
+                        self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+                        anyhow::bail!("frame {}: {why}", self.frame);
+                    }
+                }
             }
             self.steps_left -= chunk;
             if budget.is_some_and(|b| t.elapsed() >= b) {
@@ -488,21 +506,20 @@ impl Session {
             self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
             return Ok(false);
         }
-        if let Some(g) = &self.gpu {
-            g.download_into(&mut self.sim)
-                .context("reading the GPU's state")?;
-            // The CPU's blow-up guard, once a frame: a frame that went wrong is replaced by
-            // the last good one, dt halved, and the GPU starts again from it.
-            if self.sim.guard.enabled && self.sim.guard_check() {
-                log::warn!(
-                    "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
-                    self.frame,
-                    self.sim.steps,
-                    self.sim.params.dt_s
-                );
-                let ctx = g.context().clone();
-                self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
-            }
+        if let Some(g) = &mut self.gpu
+            && guard_gpu(g, &mut self.sim)?
+            && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES
+        {
+            log::warn!(
+                "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
+                self.frame,
+                self.sim.steps,
+                self.sim.params.dt_s
+            );
+        }
+        if let Some(why) = self.sim.halted() {
+            self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+            anyhow::bail!("frame {}: {why}", self.frame);
         }
         self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
         self.last_frame_sim_ms = self.frame_sim_ms;
@@ -525,9 +542,18 @@ impl Session {
     pub fn stats_row(&self) -> String {
         let s = &self.sim;
         let c = s.centroid();
-        let sp = s.params.sphere.map_or([f32::NAN; 3], |s| s.center_m.into());
+        // No sphere: empty fields, not NaN.
+        let sp = s.params.sphere.map_or_else(
+            || ",,".to_string(),
+            |s| {
+                format!(
+                    "{:.7},{:.7},{:.7}",
+                    s.center_m.x, s.center_m.y, s.center_m.z
+                )
+            },
+        );
         format!(
-            "{},{:.9},{},{},{},{:.9e},{:.9e},{:.9},{:.9},{:.9},{:.7},{:.7},{:.7},{},{:.3}",
+            "{},{:.9},{},{},{},{:.9e},{:.9e},{:.9},{:.9},{:.9},{sp},{},{:.3}",
             self.frame,
             s.time_s,
             s.steps,
@@ -538,9 +564,6 @@ impl Session {
             c[0],
             c[1],
             c[2],
-            sp[0],
-            sp[1],
-            sp[2],
             u8::from(self.paused),
             self.last_frame_sim_ms
         )

@@ -6,6 +6,11 @@
 //! exceeds four times the energy of the last good snapshot plus the scene's energy scale
 //! (its mass times the potential drop across the body and a 1 m/s poke). Good states are
 //! snapshotted every [`BlowupGuard::every`] steps.
+//!
+//! The halving has a floor: after [`MAX_HALVINGS`] halvings, or where the next dt would be
+//! under [`MIN_DT_S`], the guard gives up instead. It goes back to the last good state and
+//! stops the simulation ([`BlowupGuard::halted`] says why), so a run that no time step can
+//! save ends with one clear line, not with billions of ever smaller steps.
 
 use glam::Vec3A;
 use rayon::prelude::*;
@@ -30,6 +35,15 @@ pub struct Snapshot {
     pub kinetic_energy: f64,
 }
 
+/// Most times the guard halves dt before it gives up.
+pub const MAX_HALVINGS: u32 = 12;
+
+/// The smallest time step the guard halves to, s (the lowest dt a scene may ask for).
+pub const MIN_DT_S: f32 = 1e-7;
+
+/// Restores logged one by one; later ones are counted in [`BlowupGuard::restores`] only.
+pub const LOGGED_RESTORES: u32 = 3;
+
 #[derive(Clone, Debug)]
 pub struct BlowupGuard {
     /// Check every step and restore on a bad one. Default on.
@@ -38,6 +52,12 @@ pub struct BlowupGuard {
     pub every: u64,
     /// Times the guard restored a snapshot and halved dt.
     pub restores: u32,
+    /// Halvings of the time step since it was last set (by a scene, a reset or a change of
+    /// parameters).
+    pub halvings: u32,
+    /// Why the guard gave up, once it has: the simulation stays at the last good state and
+    /// steps no more until its parameters change or it is reset.
+    pub halted: Option<String>,
     /// Energy scale of the scene, J (see the module docs).
     pub energy_scale_j: f64,
     pub snapshot: Option<Snapshot>,
@@ -50,6 +70,8 @@ impl BlowupGuard {
             enabled: true,
             every: 64,
             restores: 0,
+            halvings: 0,
+            halted: None,
             energy_scale_j,
             snapshot: None,
             partial: Vec::new(),

@@ -53,6 +53,10 @@ impl AddPair for (glam::DVec3, f64) {
     }
 }
 
+/// A sphere faster than this, m/s, is named as a likely cause when the blow-up guard gives
+/// up (the viewer moves it at most 2 m/s).
+const SPHERE_SPEED_OF_CONCERN: f32 = 10.0;
+
 /// Why a simulation could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -196,11 +200,25 @@ impl Simulation {
     }
 
     /// Replaces the parameters (checked first).
+    /// A change of parameters lets a simulation the blow-up guard stopped go on, and a new
+    /// time step starts the guard's count of halvings again.
     pub fn set_params(&mut self, params: Params) -> Result<(), ParamError> {
         params.validate()?;
+        if params != self.params {
+            self.guard.halted = None;
+        }
+        if params.dt_s != self.params.dt_s {
+            self.guard.halvings = 0;
+        }
         self.params = params;
         self.integrator.invalidate();
         Ok(())
+    }
+
+    /// Why the blow-up guard stopped the simulation, once it has (see
+    /// [`blowup_guard::MIN_DT_S`]); the state is the last good one.
+    pub fn halted(&self) -> Option<&str> {
+        self.guard.halted.as_deref()
     }
 
     /// Makes the current parameters the ones [`Simulation::reset`] goes back to.
@@ -220,6 +238,8 @@ impl Simulation {
         self.springs_cut = 0;
         self.times = cpu::StageTimes::default();
         self.guard.snapshot = None;
+        self.guard.halvings = 0;
+        self.guard.halted = None;
         self.integrator.invalidate();
     }
 
@@ -255,8 +275,12 @@ impl Simulation {
         self.fused_scratch.packed()
     }
 
-    /// Advances the simulation by one step of `params.dt_s`.
+    /// Advances the simulation by one step of `params.dt_s` (none once the blow-up guard
+    /// has stopped it: see [`Simulation::halted`]).
     pub fn step(&mut self) {
+        if self.guard.halted.is_some() {
+            return;
+        }
         let p = self.params;
         let coef = Coefficients::new(&p);
         let mut measured = None;
@@ -318,15 +342,27 @@ impl Simulation {
         };
         let p = self.params;
         if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
+            let next_dt = p.dt_s * 0.5;
+            let give_up = self.guard.halvings >= blowup_guard::MAX_HALVINGS
+                || next_dt < blowup_guard::MIN_DT_S;
+            let why = give_up.then(|| self.halt_message(ke, vmax, finite));
+            let restores = self.guard.restores + 1;
             let Some(mut snap) = self.guard.snapshot.take() else {
                 // Nothing good to go back to: start over from the initial state.
-                let dt = self.params.dt_s * 0.5;
+                let halvings = self.guard.halvings;
                 self.reset();
-                self.params.dt_s = dt;
-                self.guard.restores += 1;
-                log::warn!(
-                    "blow-up guard: step went wrong before any snapshot; restarted with dt = {dt:e} s"
-                );
+                self.guard.restores = restores;
+                if let Some(why) = why {
+                    self.guard.halted = Some(why);
+                    return;
+                }
+                self.params.dt_s = next_dt;
+                self.guard.halvings = halvings + 1;
+                if restores <= blowup_guard::LOGGED_RESTORES {
+                    log::warn!(
+                        "blow-up guard: step went wrong before any snapshot; restarted with dt = {next_dt:e} s"
+                    );
+                }
                 return;
             };
             self.state.clone_from(&snap.state);
@@ -341,14 +377,26 @@ impl Simulation {
             self.steps = snap.steps;
             self.springs_cut = snap.springs_cut;
             self.params.sphere = snap.sphere;
-            self.params.dt_s *= 0.5;
-            self.guard.restores += 1;
+            self.guard.restores = restores;
             self.integrator.invalidate();
-            log::warn!(
-                "blow-up guard: restored the state of step {} and halved dt to {:e} s",
-                snap.steps,
-                self.params.dt_s
-            );
+            if let Some(why) = why {
+                self.guard.halted = Some(why);
+            } else {
+                self.params.dt_s = next_dt;
+                self.guard.halvings += 1;
+                if restores <= blowup_guard::LOGGED_RESTORES {
+                    log::warn!(
+                        "blow-up guard: restored the state of step {} and halved dt to {:e} s{}",
+                        snap.steps,
+                        next_dt,
+                        if restores == blowup_guard::LOGGED_RESTORES {
+                            " (further restores are counted in guard_restores, not logged)"
+                        } else {
+                            ""
+                        }
+                    );
+                }
+            }
             self.guard.snapshot = Some(snap);
         } else if snapshot_now
             || self.steps % self.guard.every == 1
@@ -379,6 +427,98 @@ impl Simulation {
             snap.sphere = self.params.sphere;
             snap.kinetic_energy = ke;
         }
+    }
+
+    /// The blow-up guard's line when it gives up: what went wrong in the bad step (its
+    /// kinetic energy, fastest bead and finiteness), at what time step, and the causes in
+    /// sight: a fast sphere, springs or pressure too stiff for the smallest time step.
+    fn halt_message(&self, ke: f64, vmax: f32, finite: bool) -> String {
+        let p = &self.params;
+        let what = if !finite {
+            "positions or velocities stopped being finite numbers".to_string()
+        } else if vmax * p.dt_s > p.cell_m {
+            format!(
+                "a bead moved {:.3e} m in one step at {vmax:.3e} m/s, more than a histogram cell ({:.3e} m)",
+                vmax * p.dt_s,
+                p.cell_m
+            )
+        } else {
+            let reference = self
+                .guard
+                .snapshot
+                .as_ref()
+                .map_or(0.0, |s| s.kinetic_energy);
+            format!(
+                "the kinetic energy jumped to {ke:.3e} J (the last good state had {reference:.3e} J, the scene's energy scale is {:.3e} J)",
+                self.guard.energy_scale_j
+            )
+        };
+        let mut causes = Vec::new();
+        if let Some(s) = p.sphere {
+            let v = s.velocity_m_per_s.length();
+            if v > SPHERE_SPEED_OF_CONCERN {
+                causes.push(format!(
+                    "the sphere moves at {v:.3e} m/s and the beads it pushes as fast (slow it under {SPHERE_SPEED_OF_CONCERN} m/s)"
+                ));
+            }
+        }
+        let coef = Coefficients::new(p);
+        let used: Vec<usize> = (0..p.materials.len())
+            .filter(|&m| self.material.iter().any(|&b| b as usize == m))
+            .collect();
+        let lightest = used
+            .iter()
+            .map(|&m| coef.mass[m])
+            .fold(f32::INFINITY, f32::min);
+        if finite {
+            let bound = self.stability_bound(20);
+            if let Some(critical) = bound.critical_dt(self.integrator())
+                && critical < p.dt_s as f64
+            {
+                let (k, m) = used
+                    .iter()
+                    .map(|&m| (p.materials[m].stiffness_n_per_m, p.materials[m].mass_kg))
+                    .fold((0.0f32, f32::INFINITY), |a, b| (a.0.max(b.0), a.1.min(b.1)));
+                causes.push(format!(
+                    "the springs are too stiff for their mass (stiffness up to {k:e} N/m, mass down to {m:e} kg: the stiffest mode, {:.3e} rad/s, needs dt under {critical:.3e} s)",
+                    bound.omega_max_rad_s
+                ));
+            }
+        }
+        // The pressure acts like a spring of stiffness k_p / cell² between neighbouring
+        // cells, and holds about k_p ρ of energy a bead (ρ its beads per cell): too stiff
+        // for the time step, or enough energy to blow the body apart.
+        let omega_p = (p.pressure_n_m / (lightest * p.cell_m * p.cell_m)).sqrt();
+        let (lo, hi) = grid::bounds(&self.state.pos);
+        let cells = ((hi - lo) / p.cell_m + 1.0)
+            .max(Vec3A::ONE)
+            .element_product() as f64;
+        let beads = self.beads() as f64;
+        let pressure_energy = beads * p.pressure_n_m as f64 * (beads / cells).max(1.0);
+        if (omega_p.is_finite() && 2.0 / omega_p < p.dt_s)
+            || pressure_energy > self.guard.energy_scale_j
+        {
+            causes.push(format!(
+                "the pressure is too strong (pressure_n_m = {:e}: it holds about {pressure_energy:.3e} J against the scene's energy scale {:.3e} J, and its stiffness over the bead mass, {omega_p:.3e} rad/s, needs dt under {:.3e} s)",
+                p.pressure_n_m,
+                self.guard.energy_scale_j,
+                2.0 / omega_p
+            ));
+        }
+        let cause = if causes.is_empty() {
+            "no parameter stands out; lower the loads or the time step".to_string()
+        } else {
+            causes.join("; ")
+        };
+        format!(
+            "the blow-up guard gave up at step {} (t = {:.6} s): at dt = {:e} s, after {} halvings (the floor is {} halvings or {:e} s), {what}. Likely cause: {cause}. The state is the last good one",
+            self.steps,
+            self.time_s,
+            p.dt_s,
+            self.guard.halvings,
+            blowup_guard::MAX_HALVINGS,
+            blowup_guard::MIN_DT_S,
+        )
     }
 
     /// One step as separate stages, each the twin of a GPU shader.
@@ -516,10 +656,14 @@ impl Simulation {
     /// Runs `n` steps, calling `each(step, self)` after each. The loop runs on a thread of the
     /// parallel pool, so a small body's stages run there inline instead of waking the pool
     /// for every stage of every step.
+    /// It stops early once the blow-up guard has stopped the simulation.
     pub fn run_with(&mut self, n: u64, mut each: impl FnMut(u64, &Simulation) + Send) {
         rayon::scope(|_| {
             for s in 1..=n {
                 self.step();
+                if self.guard.halted.is_some() {
+                    break;
+                }
                 each(s, self);
             }
         });
@@ -615,6 +759,7 @@ impl Simulation {
             dt_critical: self.dt_choice.and_then(|c| c.critical_dt_s),
             omega_max: self.dt_choice.map(|c| c.omega_max_rad_s),
             guard_restores: self.guard.restores,
+            halted: self.guard.halted.clone(),
             omega_max_end: None,
             dt_critical_end: None,
             adapter: None,
@@ -647,6 +792,9 @@ pub struct Summary {
     pub omega_max: Option<f64>,
     /// Times the blow-up guard restored a good state and halved dt.
     pub guard_restores: u32,
+    /// Why the blow-up guard stopped the run at its last good state (absent: it did not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub halted: Option<String>,
     /// The stiffest mode and the integrator's critical step at the end of the run, estimated
     /// again when cutting changed the springs (null: not estimated).
     pub omega_max_end: Option<f64>,

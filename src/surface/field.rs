@@ -88,19 +88,20 @@ impl Field {
         if beads.is_empty() || !(spacing_m.is_finite() && spacing_m > 0.0) {
             return None;
         }
-        let (lo, hi) = beads.iter().fold(
-            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-            |(a, b), p| (a.min(*p), b.max(*p)),
-        );
         let radius = settings.radius_spacings.max(0.5) * spacing_m;
+        let scale = spacing_m.powi(3) / (64.0 * std::f32::consts::PI * radius.powi(3) / 315.0);
+        let (lo, hi) = body_bounds(&beads, radius, scale)?;
         // Two cells of zero field beyond the kernel's reach on every side, so the surface
         // closes inside the grid.
         let mut cell = settings.cell_spacings.max(0.05) * spacing_m;
         let extent = hi - lo + Vec3::splat(2.0 * radius);
         let points = |cell: f32| ((extent / cell).ceil() + 5.0).element_product() as f64;
         let max_points = settings.max_points.max(1000) as f64;
-        if points(cell) > max_points {
-            cell *= (points(cell) / max_points).cbrt() as f32 * 1.01;
+        // The grid's memory is capped: a coarser cell until the points fit. One growth by the
+        // cube root is not enough for a flat or thin body, whose points along its thin axis
+        // are mostly the margin (a loop, which ends: the margin alone is 125 points).
+        while points(cell) > max_points {
+            cell *= ((points(cell) / max_points).cbrt() as f32).max(1.01);
         }
         let dims = ((extent / cell).ceil() + 5.0).as_uvec3();
         let dims = [dims.x as usize, dims.y as usize, dims.z as usize];
@@ -116,7 +117,6 @@ impl Field {
         }
         let reach = (radius / cell).ceil() as usize + 1;
         let r2 = radius * radius;
-        let scale = spacing_m.powi(3) / (64.0 * std::f32::consts::PI * radius.powi(3) / 315.0);
         let plane = dims[0] * dims[1];
         let mut values = vec![0.0f32; plane * dims[2]];
         values
@@ -160,6 +160,47 @@ impl Field {
     }
 }
 
+/// The corners of the beads that can reach the surface level: a point at or above it has at
+/// least `n = ⌈level / scale⌉` beads within `radius` (each adds at most `scale`), and those
+/// beads lie within `2 radius` of each other, so each has at least `n` beads in the 3×3×3
+/// block of cells of edge `2 radius` around its own. A bead with fewer there is alone (a
+/// drop flung away, beads thrown onto a huge obstacle): every point it reaches stays below
+/// the level, so the grid need not cover it (it still adds to the points inside). `None`
+/// when no bead can reach the level.
+fn body_bounds(beads: &[Vec3], radius: f32, scale: f32) -> Option<(Vec3, Vec3)> {
+    let needed = (super::ISO_LEVEL / scale).ceil().max(1.0) as u32;
+    let coarse = 2.0 * radius;
+    let key = |p: &Vec3| (*p / coarse).floor().as_ivec3();
+    let mut counts: std::collections::HashMap<glam::IVec3, u32> =
+        std::collections::HashMap::with_capacity(beads.len() / 8 + 1);
+    for p in beads {
+        *counts.entry(key(p)).or_default() += 1;
+    }
+    let block = |c: glam::IVec3| -> u32 {
+        let mut n = 0;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    n += counts
+                        .get(&(c + glam::IVec3::new(dx, dy, dz)))
+                        .copied()
+                        .unwrap_or(0);
+                }
+            }
+        }
+        n
+    };
+    let dense: std::collections::HashMap<glam::IVec3, bool> =
+        counts.keys().map(|&c| (c, block(c) >= needed)).collect();
+    beads
+        .iter()
+        .filter(|p| dense.get(&key(p)).copied().unwrap_or(false))
+        .fold(None, |b: Option<(Vec3, Vec3)>, p| match b {
+            None => Some((*p, *p)),
+            Some((lo, hi)) => Some((lo.min(*p), hi.max(*p))),
+        })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,5 +225,37 @@ mod tests {
         assert!((v - 1.0).abs() < 0.02, "interior {v}");
         assert_eq!(f.value([0, 0, 0]), 0.0);
         assert!(Field::from_beads(&pos, &material, 1, h, &FieldSettings::default()).is_none());
+    }
+
+    #[test]
+    fn the_grid_covers_the_body_not_a_lone_bead_and_fits_its_cap() {
+        let h = 0.1;
+        let mut pos = Vec::new();
+        for z in 0..10 {
+            for y in 0..10 {
+                for x in 0..10 {
+                    pos.push(Vec3A::new(x as f32, y as f32, z as f32) * h);
+                }
+            }
+        }
+        let material = vec![0u8; pos.len() + 1];
+        let body = Field::from_beads(&pos, &material[1..], 0, h, &FieldSettings::default())
+            .expect("beads");
+        // A bead flung 1 km away changes neither the grid nor the field.
+        pos.push(Vec3A::new(1000.0, 0.0, 0.0));
+        let flung =
+            Field::from_beads(&pos, &material, 0, h, &FieldSettings::default()).expect("beads");
+        assert_eq!(flung, body);
+        // A flat body wide along x and y: the grid still fits its cap of points.
+        let slab: Vec<Vec3A> = (0..4000)
+            .map(|i| Vec3A::new((i % 200) as f32, (i / 200) as f32 * 10.0, 0.0) * h)
+            .collect();
+        let settings = FieldSettings {
+            max_points: 100_000,
+            ..FieldSettings::default()
+        };
+        let f = Field::from_beads(&slab, &vec![0; slab.len()], 0, h, &settings).expect("slab");
+        let points: usize = f.dims.iter().product();
+        assert!(points <= 100_000, "{points} points for a cap of 100,000");
     }
 }
