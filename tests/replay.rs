@@ -116,7 +116,16 @@ fn a_replay_run_twice_on_the_cpu_is_identical() {
         "{summary}"
     );
     assert!(a.join("snapshot_late.json").exists());
-    assert!(!dir.join("a.partial").exists());
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .expect("list")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["a", "b", "short.toml"],
+        "a working folder was left beside them"
+    );
 }
 
 #[test]
@@ -215,7 +224,11 @@ fn a_recording_replays_the_run_it_came_from() {
     let path = dir.join("take.toml");
     rec.save(&path).expect("save");
     assert!(Replay::from_file(&path).is_ok());
-    assert!(!dir.join("take.toml.partial").exists());
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .expect("list")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert_eq!(names, ["take.toml"], "a temporary file was left beside it");
 }
 
 /// A shipped demo at a small size.

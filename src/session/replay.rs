@@ -506,11 +506,8 @@ impl Replay {
 
     /// Writes the replay atomically: a temporary file beside `path`, then a rename.
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
-        use anyhow::Context as _;
         let text = self.to_toml()?;
-        let tmp = path.with_extension("toml.partial");
-        std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::output::write_file(path, text.as_bytes())?;
         Ok(())
     }
 }
