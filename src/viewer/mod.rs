@@ -56,8 +56,14 @@ pub struct Viewer {
     /// Advance one frame while held (the `.` key).
     pub step_once: bool,
     pub show_panel: bool,
-    /// Wall-clock ms per drawn frame the simulation may use.
+    /// Wall-clock ms per drawn frame the simulation may use (the panel's slider keeps it
+    /// within 2-100 ms); a frame that does not fit is continued on the next tick. Not used
+    /// with [`Viewer::whole_frames`].
     pub budget_ms: f32,
+    /// Each tick that simulates completes exactly one whole simulated frame, however long
+    /// it takes: what a tick does then depends on frames and states only, never on the
+    /// machine's speed or load (tests and scripted runs such as `--exit-after-frames`).
+    pub whole_frames: bool,
     pub stats: FrameStats,
     pub requests: Vec<Request>,
     pub screenshot_requested: bool,
@@ -94,6 +100,7 @@ impl Viewer {
             step_once: false,
             show_panel: true,
             budget_ms: 25.0,
+            whole_frames: false,
             stats: FrameStats::default(),
             requests: Vec::new(),
             screenshot_requested: false,
@@ -142,7 +149,8 @@ impl Viewer {
         self.session.sim.params.sphere.map(|s| s.center_m)
     }
 
-    /// One drawn frame's worth of work: requests, then simulation within the budget.
+    /// One drawn frame's worth of work: requests, then simulation within the budget, or one
+    /// whole frame with [`Viewer::whole_frames`].
     pub fn tick(&mut self) -> anyhow::Result<()> {
         for r in std::mem::take(&mut self.requests) {
             if let Err(e) = self.request(r) {
@@ -151,8 +159,9 @@ impl Viewer {
         }
         let t = Instant::now();
         if !self.held || self.step_once || self.session.frame_open() {
-            let budget = Duration::from_secs_f32(self.budget_ms.max(1.0) / 1e3);
-            let done = self.session.advance(Some(budget))?;
+            let budget = (!self.whole_frames)
+                .then(|| Duration::from_secs_f32(self.budget_ms.max(1.0) / 1e3));
+            let done = self.session.advance(budget)?;
             self.dirty = true;
             if done {
                 self.step_once = false;

@@ -280,7 +280,12 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
             |s, x| s.sphere_radius_m = Some(x),
         );
     }
-    ui.add(egui::Slider::new(&mut v.budget_ms, 2.0..=100.0).text("sim budget per frame (ms)"));
+    ui.checkbox(&mut v.whole_frames, "whole frames")
+        .on_hover_text("every drawn frame simulates one whole frame, however long it takes");
+    // Hidden in whole-frame mode: the slider would clamp a budget set outside its range.
+    if !v.whole_frames {
+        ui.add(egui::Slider::new(&mut v.budget_ms, 2.0..=100.0).text("sim budget per frame (ms)"));
+    }
 }
 
 fn material(ui: &mut Ui, v: &mut Viewer) {
