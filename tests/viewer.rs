@@ -17,8 +17,9 @@ fn viewer(beads: u32) -> Viewer {
         ..Setup::for_scene("bunny")
     };
     let mut v = Viewer::new(Session::new(&setup, None, None).expect("session"));
-    // Whole frames per tick, so the tests count frames, not wall-clock time.
-    v.budget_ms = 60_000.0;
+    // One whole simulated frame per tick, so the tests count frames, not wall-clock time.
+    // (A large `budget_ms` does not do it: the panel's slider clamps it to 100 ms.)
+    v.whole_frames = true;
     v
 }
 
@@ -40,25 +41,54 @@ fn tick(h: &mut Harness<'_, Viewer>, n: usize) {
     }
 }
 
+/// The frame and the step count a viewer is at.
+fn at(v: &Viewer) -> (u64, u64) {
+    (v.session.frame, v.session.sim.steps)
+}
+
+#[test]
+fn in_whole_frame_mode_every_tick_is_one_whole_frame() {
+    let mut h = harness(viewer(1500));
+    // The smallest budget, which splits a frame into many ticks without whole frames.
+    h.state_mut().budget_ms = 0.0;
+    let spf = h.state().session.steps_per_frame();
+    for k in 1..=3 {
+        tick(&mut h, 1);
+        assert!(
+            !h.state().session.frame_open(),
+            "tick {k} left a frame open"
+        );
+        assert_eq!(at(h.state()), (k, k * spf), "after tick {k}");
+    }
+    // Held: a tick does nothing, a step once does one whole frame.
+    h.state_mut().act(Action::TogglePause);
+    tick(&mut h, 2);
+    assert_eq!(at(h.state()), (3, 3 * spf));
+    h.state_mut().act(Action::Step);
+    tick(&mut h, 2);
+    assert_eq!(at(h.state()), (4, 4 * spf));
+}
+
 #[test]
 fn the_pause_button_stops_the_steps() {
     let mut h = harness(viewer(1500));
+    let spf = h.state().session.steps_per_frame();
     tick(&mut h, 2);
-    let before = h.state().session.sim.steps;
-    assert!(before > 0, "the viewer steps when not paused");
+    assert_eq!(
+        at(h.state()),
+        (2, 2 * spf),
+        "the viewer steps when not paused"
+    );
     h.get_by_label("Pause").click();
     h.run();
     assert!(h.state().held);
     tick(&mut h, 3);
-    assert_eq!(
-        h.state().session.sim.steps,
-        before,
-        "paused, yet it stepped"
-    );
+    assert_eq!(at(h.state()), (2, 2 * spf), "paused, yet it stepped");
     h.get_by_label("Resume").click();
     h.run();
+    assert!(!h.state().held);
     tick(&mut h, 1);
-    assert!(h.state().session.sim.steps > before);
+    assert_eq!(at(h.state()), (3, 3 * spf));
 }
 
 #[test]
@@ -70,6 +100,7 @@ fn the_strain_threshold_slider_reaches_the_solver() {
         .set_value_accesskit(0.123);
     h.run();
     tick(&mut h, 1);
+    assert_eq!(h.state().session.frame, 2);
     let now = h.state().session.sim.params.materials[0].strain_threshold;
     assert!(
         (now - 0.123).abs() < 1e-6,
@@ -83,16 +114,23 @@ fn the_reset_button_restores_the_initial_state() {
     fresh.tick().expect("tick");
     let mut h = harness(viewer(1500));
     tick(&mut h, 4);
-    assert_ne!(h.state().session.state_bytes(), fresh.session.state_bytes());
+    assert_eq!(h.state().session.frame, 4);
+    assert!(h.state().session.state_bytes() != fresh.session.state_bytes());
     h.get_by_label("Reset").click();
     h.run();
     tick(&mut h, 1);
     // Reset, then one frame: the same state as one frame of a fresh start.
     let s = &h.state().session.sim;
-    assert_eq!(s.steps, fresh.session.sim.steps);
     assert_eq!(
-        h.state().session.state_bytes(),
-        fresh.session.state_bytes(),
+        h.state().session.frame,
+        5,
+        "the reset keeps the frame count"
+    );
+    assert_eq!(s.steps, fresh.session.sim.steps);
+    assert_eq!(s.steps, fresh.session.steps_per_frame());
+    // (`assert!`, not `assert_eq!`: a failure would print the whole state twice.)
+    assert!(
+        h.state().session.state_bytes() == fresh.session.state_bytes(),
         "the reset did not restore the initial state"
     );
 }
@@ -187,9 +225,8 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
     for _ in 0..v.session.frame {
         replayed.step_frame().expect("frame");
     }
-    assert_eq!(
-        replayed.state_bytes(),
-        v.session.state_bytes(),
+    assert!(
+        replayed.state_bytes() == v.session.state_bytes(),
         "the take replays differently"
     );
     // Right-drag orbits the camera.
@@ -394,9 +431,8 @@ fn the_record_buttons_save_a_take_that_replays_the_run() {
     for _ in 0..replay.frames {
         again.step_frame().expect("frame");
     }
-    assert_eq!(
-        again.state_bytes(),
-        live_state,
+    assert!(
+        again.state_bytes() == live_state,
         "the saved take replays differently"
     );
     assert!((again.sim.params.pressure_n_m - 0.004).abs() < 1e-9);
@@ -421,6 +457,7 @@ fn the_panel_shows_the_stability_bound_and_warns_past_it() {
     h.state_mut().held = true;
     h.state_mut().step_once = true;
     tick(&mut h, 1);
+    assert_eq!(h.state().session.frame, 2, "a step once is one frame");
     let sim = &h.state().session.sim;
     assert_eq!(
         sim.guard.restores, 0,
