@@ -349,10 +349,19 @@ fn the_window_under_xvfb_shows_the_panel_and_the_body() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "view failed: {err}");
     eprintln!("{err}");
+    let replay_err = String::from_utf8_lossy(&replayed.stderr);
     assert!(
         replayed.status.success(),
-        "view --replay failed: {}",
-        String::from_utf8_lossy(&replayed.stderr)
+        "view --replay failed: {replay_err}"
+    );
+    // Counted in frames: each drawn frame of such a run is one whole simulated frame.
+    assert!(
+        err.contains("drew 6 frames") && err.contains("simulated frame 6 "),
+        "the window did not draw and simulate 6 frames: {err}"
+    );
+    assert!(
+        replay_err.contains("drew 3 frames") && replay_err.contains("simulated frame 3 "),
+        "the replay did not draw and simulate 3 frames: {replay_err}"
     );
     let img = image::open(&shot)
         .expect("the screenshot is a PNG")

@@ -27,7 +27,9 @@ pub struct ViewOptions {
     pub base: Option<PathBuf>,
     /// Play this replay instead of the setup.
     pub replay: Option<Replay>,
-    /// Draw this many frames, then exit (0: run until the window closes).
+    /// Draw this many frames, then exit (0: run until the window closes). Each of them
+    /// simulates one whole frame ([`Viewer::whole_frames`]), so the run ends at simulated
+    /// frame N however fast the machine is.
     pub exit_after_frames: u64,
     /// Save the last frame here when exiting after N frames.
     pub screenshot: Option<PathBuf>,
@@ -53,7 +55,8 @@ pub fn run(opts: ViewOptions) -> anyhow::Result<()> {
         let secs = start.elapsed().as_secs_f64();
         let s = &g.viewer.stats;
         log::info!(
-            "drew {frames} frames in {secs:.1} s ({:.1} fps over the run, {:.1} fps over the last second; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms)",
+            "drew {frames} frames in {secs:.1} s, simulated frame {} ({:.1} fps over the run, {:.1} fps over the last second; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms)",
+            g.viewer.session.frame,
             frames as f64 / secs.max(1e-9),
             s.fps,
             s.ms_sim,
@@ -290,7 +293,10 @@ impl Gfx {
             egui_ctx,
             egui_state,
             egui_renderer,
-            viewer: Viewer::new(session),
+            viewer: Viewer {
+                whole_frames: opts.exit_after_frames > 0,
+                ..Viewer::new(session)
+            },
         })
     }
 
