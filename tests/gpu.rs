@@ -1,7 +1,10 @@
 //! The GPU backend against its CPU twin (on lavapipe in CI). Without any adapter these tests
 //! say so loudly and pass, except under CI (the `CI` variable set), where they must not skip.
+//! Each run prints what it did and how long it took (shown for a failing test, or for all
+//! with `-- --nocapture`).
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use glam::Vec3A;
 use springbead::body::{self, Body, NO_PARTNER};
@@ -65,6 +68,13 @@ fn gpu_histogram_is_bit_identical_to_the_cpu_one() {
     assert!(counts == h.counts, "histogram counts differ");
 }
 
+/// Beads of the parity runs. On lavapipe (a software GPU) the time goes to the per-bead
+/// passes (cut, springs; then the histogram): measured on a busy 2-core machine, a step took
+/// 20-30 ms at 2000 beads against about 57 ms at 5000, which these tests had (then about
+/// 4 minutes of GPU work, 2.5 of them in one silent test). The number of steps, which is
+/// what lets small differences grow, is kept.
+const PARITY_BEADS: u32 = 2000;
+
 /// GPU and CPU after `steps` steps: the largest position difference over the body size.
 fn divergence(
     kind: IntegratorKind,
@@ -72,15 +82,26 @@ fn divergence(
     tweak: impl Fn(&mut Params, &Body),
 ) -> Option<(f32, Simulation, Simulation)> {
     let ctx = gpu()?;
-    let (b, mut p) = bunny(5000);
+    let (b, mut p) = bunny(PARITY_BEADS);
     tweak(&mut p, &b);
     let mut cpu = Simulation::new(&b, p, kind).expect("valid");
     cpu.guard.enabled = false;
     let mut on_gpu = Simulation::new(&b, p, kind).expect("valid");
     let mut solver = GpuSolver::new(ctx, &on_gpu).expect("GPU solver");
+    let t = Instant::now();
     cpu.run(steps);
+    eprintln!(
+        "{kind}: {steps} CPU steps of {} beads in {:.1} s",
+        b.positions.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let t = Instant::now();
     solver.run(steps).expect("GPU steps");
     solver.download_into(&mut on_gpu).expect("readback");
+    eprintln!(
+        "{kind}: {steps} GPU steps in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
     let worst = cpu
         .state
         .pos
@@ -88,29 +109,40 @@ fn divergence(
         .zip(&on_gpu.state.pos)
         .map(|(a, g)| (*a - *g).abs().max_element())
         .fold(0.0f32, f32::max);
-    Some((worst / size(&b), cpu, on_gpu))
+    let rel = worst / size(&b);
+    eprintln!("{kind}: GPU and CPU differ by {rel:e} of the body size");
+    Some((rel, cpu, on_gpu))
+}
+
+/// 1000 steps of `kind` on the GPU and on the CPU end in the same place.
+fn gpu_matches_cpu_after_1000_steps(kind: IntegratorKind) {
+    let Some((rel, cpu, g)) = divergence(kind, 1000, |_, _| {}) else {
+        return;
+    };
+    // The shaders do the CPU's operations in the CPU's order, but WGSL allows sqrt and
+    // division within 2.5 ulp and may fuse multiply-adds: each step differs by a few ulp,
+    // which 1000 steps of a damped, non-chaotic sag grow to well under 1e-5 of the body.
+    assert!(
+        rel <= 1e-5,
+        "{kind}: GPU and CPU differ by {rel:e} of the body size"
+    );
+    assert!(g.finite() && cpu.finite());
+    assert_eq!(g.steps, 1000);
 }
 
 #[test]
-fn gpu_matches_cpu_after_1000_steps_of_each_integrator() {
-    for kind in [
-        IntegratorKind::ExplicitEuler,
-        IntegratorKind::SymplecticEuler,
-        IntegratorKind::VelocityVerlet,
-    ] {
-        let Some((rel, cpu, g)) = divergence(kind, 1000, |_, _| {}) else {
-            return;
-        };
-        // The shaders do the CPU's operations in the CPU's order, but WGSL allows sqrt and
-        // division within 2.5 ulp and may fuse multiply-adds: each step differs by a few ulp,
-        // which 1000 steps of a damped, non-chaotic sag grow to well under 1e-5 of the body.
-        assert!(
-            rel <= 1e-5,
-            "{kind}: GPU and CPU differ by {rel:e} of the body size"
-        );
-        assert!(g.finite() && cpu.finite());
-        assert_eq!(g.steps, 1000);
-    }
+fn gpu_matches_cpu_after_1000_steps_of_explicit_euler() {
+    gpu_matches_cpu_after_1000_steps(IntegratorKind::ExplicitEuler);
+}
+
+#[test]
+fn gpu_matches_cpu_after_1000_steps_of_symplectic_euler() {
+    gpu_matches_cpu_after_1000_steps(IntegratorKind::SymplecticEuler);
+}
+
+#[test]
+fn gpu_matches_cpu_after_1000_steps_of_velocity_verlet() {
+    gpu_matches_cpu_after_1000_steps(IntegratorKind::VelocityVerlet);
 }
 
 #[test]
@@ -123,6 +155,10 @@ fn gpu_cuts_the_same_springs_as_the_cpu() {
     let Some((rel, cpu, g)) = divergence(IntegratorKind::ExplicitEuler, 1200, push) else {
         return;
     };
+    eprintln!(
+        "the sphere cut {} springs on the CPU, {} on the GPU",
+        cpu.springs_cut, g.springs_cut
+    );
     assert!(
         cpu.springs_cut > 50,
         "the sphere cut only {} springs",
@@ -148,17 +184,24 @@ fn gpu_cuts_the_same_springs_as_the_cpu() {
 #[test]
 fn two_gpu_runs_are_bit_identical() {
     let Some(ctx) = gpu() else { return };
-    let (b, p) = bunny(5000);
+    let (b, p) = bunny(PARITY_BEADS);
     let mut p = p;
     p.melt_rate_per_s = 1.0;
-    let run = || {
+    let run = |k: u32| {
+        let t = Instant::now();
         let mut sim = Simulation::new(&b, p, IntegratorKind::SymplecticEuler).expect("valid");
         let mut solver = GpuSolver::new(ctx.clone(), &sim).expect("GPU solver");
         solver.run(300).expect("steps");
         solver.download_into(&mut sim).expect("readback");
+        eprintln!(
+            "run {k}: 300 GPU steps of {} melting beads in {:.1} s, {} springs cut",
+            b.positions.len(),
+            t.elapsed().as_secs_f64(),
+            sim.springs_cut
+        );
         sim
     };
-    let (a, c) = (run(), run());
+    let (a, c) = (run(1), run(2));
     assert!(a.state == c.state, "two GPU runs differ");
     assert_eq!(a.table(), c.table());
 }
