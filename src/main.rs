@@ -242,7 +242,7 @@ struct ViewArgs {
     /// Play this replay file in the window.
     #[arg(long)]
     replay: Option<PathBuf>,
-    /// Draw this many frames, then exit 0.
+    /// Draw this many frames, each simulating one whole frame, then exit 0.
     #[arg(long)]
     exit_after_frames: Option<u64>,
     /// With --exit-after-frames: save the last frame of the window here (PNG).

@@ -501,9 +501,7 @@ impl Gfx {
     /// Saves the last frame (what the window shows) as a PNG, atomically.
     fn screenshot(&self, path: &Path) -> anyhow::Result<()> {
         let img = self.frame.read(&self.ctx)?;
-        let tmp = path.with_extension("png.partial");
-        save_png(&img, &tmp)?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+        save_png(&img, path)?;
         log::info!("saved {}", path.display());
         Ok(())
     }
