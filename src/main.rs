@@ -99,15 +99,15 @@ enum BenchCommand {
         #[arg(long)]
         out: PathBuf,
         /// Bead counts, comma separated.
-        #[arg(long, value_delimiter = ',', default_values_t = [20_000u32, 100_000, 1_000_000])]
+        #[arg(long, allow_negative_numbers = true, value_delimiter = ',', default_values_t = [20_000u32, 100_000, 1_000_000])]
         sizes: Vec<u32>,
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 20)]
         connections: u32,
         /// Steps per timed run.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 20)]
         steps: u64,
         /// Timed runs per measurement (median, min and max are reported).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 5)]
         repeats: usize,
         /// Integrators, comma separated (default: all).
         #[arg(long, value_delimiter = ',')]
@@ -139,13 +139,13 @@ struct BodyArgs {
     #[arg(long)]
     mesh: Option<PathBuf>,
     /// Beads to fill the bodies with.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     beads: Option<u32>,
     /// Connections per bead, for every material.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     connections: Option<u32>,
     /// Seed of the builder's random choices.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
 }
 
@@ -154,26 +154,26 @@ struct RenderArgs {
     #[command(flatten)]
     body: BodyArgs,
     /// Frames to write (the first shows the body as built).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1)]
     frames: u32,
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 640)]
     width: u32,
-    #[arg(long, default_value_t = 360)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 360)]
     height: u32,
     /// Slices through the volume.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 128)]
     slices: u32,
     /// Opacity scale of the transfer function.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     opacity: f32,
     /// Simulated seconds between frames.
-    #[arg(long, default_value_t = 1.0 / 30.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0 / 30.0)]
     frame_time: f32,
     /// Where the model runs between frames.
     #[arg(long, value_enum, default_value_t = Backend::Cpu)]
     backend: Backend,
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sphere_push: Option<f32>,
     /// Draw each material's iso-surface mesh (marching cubes) with diffuse and specular
     /// light and shadows, instead of the volume slices (--slices and --opacity unused).
@@ -203,14 +203,14 @@ struct ExportArgs {
     #[arg(long, conflicts_with_all = ["scene", "mesh", "steps"])]
     replay: Option<PathBuf>,
     /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
-    #[arg(long, conflicts_with = "frames")]
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "frames")]
     steps: Option<u64>,
     /// Write frames A to B inclusive (`frame_0000A_MATERIAL.EXT`), frame f at f × frame time.
     /// Without --steps or --frames: frame 0, the body as built.
     #[arg(long, value_name = "A..B")]
     frames: Option<String>,
     /// Simulated seconds per frame.
-    #[arg(long, default_value_t = 1.0 / 30.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0 / 30.0)]
     frame_time: f32,
     #[arg(long, value_enum)]
     format: ExportFormat,
@@ -229,12 +229,12 @@ struct ViewArgs {
     /// A built-in scene name or a scene file (.toml).
     #[arg(long, default_value = "bunny")]
     scene: String,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     beads: Option<u32>,
     /// Connections per bead, for every material.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     connections: Option<u32>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Where the model runs: `auto` is the window's GPU unless it is a software one.
     #[arg(long, value_enum, default_value_t = springbead::session::Backend::Auto)]
@@ -243,14 +243,14 @@ struct ViewArgs {
     #[arg(long)]
     replay: Option<PathBuf>,
     /// Draw this many frames, each simulating one whole frame, then exit 0.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     exit_after_frames: Option<u64>,
     /// With --exit-after-frames: save the last frame of the window here (PNG).
     #[arg(long, requires = "exit_after_frames")]
     screenshot: Option<PathBuf>,
-    #[arg(long, default_value_t = 1280)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1280)]
     width: u32,
-    #[arg(long, default_value_t = 720)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 720)]
     height: u32,
 }
 
@@ -268,15 +268,15 @@ struct ReplayArgs {
     #[arg(long)]
     force: bool,
 
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 640)]
     width: u32,
-    #[arg(long, default_value_t = 360)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 360)]
     height: u32,
     /// Slices through the volume.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 128)]
     slices: u32,
     /// Write every K-th frame's picture (snapshots are always written).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1)]
     every: u64,
     /// No pictures at all (stats, summary and state only; needs no GPU).
     #[arg(long)]
@@ -285,7 +285,7 @@ struct ReplayArgs {
     #[arg(long, value_enum)]
     backend: Option<springbead::session::Backend>,
     /// Beads, instead of the replay's (or its scene's) count.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     beads: Option<u32>,
     /// Print the summary as one JSON line.
     #[arg(long)]
@@ -297,26 +297,26 @@ struct SimArgs {
     #[command(flatten)]
     body: BodyArgs,
     /// Steps to simulate.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     steps: u64,
     /// explicit-euler (the paper's), symplectic-euler or velocity-verlet; default: the scene's.
     #[arg(long)]
     integrator: Option<IntegratorKind>,
     /// Time step in seconds; default: the scene's.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     dt: Option<f32>,
     /// Where the model runs: `cpu`, `gpu`, or `auto` (the GPU when an adapter exists).
     #[arg(long, value_enum, default_value_t = Backend::Cpu)]
     backend: Backend,
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sphere_push: Option<f32>,
     /// Fraction of alive springs cut per second by melting.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     melt_rate: Option<f32>,
     /// Pick the cheapest integrator and time step whose positions stay within this relative
     /// error (RMS over the body size) of a reference run on this scene.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     tolerance: Option<f32>,
     #[arg(long)]
     json: bool,
@@ -326,25 +326,9 @@ fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
         .format_timestamp(None)
         .init();
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(e) if !e.use_stderr() => e.exit(),
-        Err(e) => {
-            // clap's report is several lines; bad input gets one.
-            let text = e.render().to_string();
-            let line: Vec<&str> = text
-                .lines()
-                .map(str::trim)
-                .filter(|l| {
-                    !l.is_empty()
-                        && !l.starts_with("For more information")
-                        && !l.starts_with("Usage:")
-                })
-                .collect();
-            eprintln!("springbead: {}", line.join("; "));
-            return ExitCode::from(2);
-        }
-    };
+    // Usage errors keep clap's own report (the error, the usage line, a hint; exit code 2);
+    // the one-line rule is for errors about files, fields and ranges.
+    let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -542,6 +526,9 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     let mut sim = Simulation::for_scene(&scene, &built, kind)?;
     let mut params = sim.params;
     if let Some(dt) = args.dt {
+        if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
+            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
+        }
         params.dt_s = dt;
         if let Some(c) = &mut sim.dt_choice {
             c.dt_s = dt;
@@ -549,9 +536,13 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
         }
     }
     if let Some(rate) = args.melt_rate {
+        if !(rate.is_finite() && (0.0..=1e3).contains(&rate)) {
+            bail!("--melt-rate {rate}: out of range (allowed: 0 to 1000 per s)");
+        }
         params.melt_rate_per_s = rate;
     }
     if let Some(speed) = args.sphere_push {
+        check_sphere_push(speed)?;
         let Some(sphere) = params.sphere.as_mut() else {
             bail!("--sphere-push: scene `{}` has no sphere", scene.name);
         };
@@ -692,17 +683,28 @@ fn demo() -> anyhow::Result<()> {
         out: out.clone(),
         force: false,
     };
-    match GpuContext::new() {
-        Ok(_) => {
-            render(&args)?;
+    // Pictures where the GPU can draw them; where it cannot (no adapter, or one that lacks
+    // what the renderer needs), one line and the simulation without them.
+    let drawn = match GpuContext::new() {
+        Ok(_) => render(&args),
+        Err(e) => Err(e.into()),
+    };
+    match drawn {
+        Ok(()) => {
             println!(
                 "springbead: wrote {}/frame_00000.png .. frame_00029.png and stats.csv (the sphere pushes into the bunny for 1 s)",
                 out.display()
             );
             Ok(())
         }
+        Err(e)
+            if e.downcast_ref::<springbead::output::OutputError>()
+                .is_some() =>
+        {
+            Err(e)
+        }
         Err(e) => {
-            log::warn!("{e}: no pictures; simulating the bunny demo without them");
+            log::warn!("{e:#}: no pictures; simulating the bunny demo without them");
             let sim = SimArgs {
                 body,
                 steps: 2500,
@@ -746,6 +748,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let built = body::build(&scene)?;
     let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
     if let Some(speed) = args.sphere_push {
+        check_sphere_push(speed)?;
         let mut p = sim.params;
         let Some(sphere) = p.sphere.as_mut() else {
             bail!("--sphere-push: scene `{}` has no sphere", scene.name);
@@ -1274,6 +1277,15 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         Some(e) => Err(e.context(file)),
         None => Ok(()),
     }
+}
+
+/// Checks `--sphere-push`: towards the body, at most 10 km/s (past a few m/s the blow-up
+/// guard will say the sphere is too fast).
+fn check_sphere_push(speed: f32) -> anyhow::Result<()> {
+    if !(speed.is_finite() && (0.0..=1e4).contains(&speed)) {
+        bail!("--sphere-push {speed}: out of range (allowed: 0 to 10000 m/s)");
+    }
+    Ok(())
 }
 
 /// Checks integer flags: (flag, value, lowest, highest).

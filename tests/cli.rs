@@ -122,6 +122,65 @@ fn assert_rejected(args: &[&str], must_contain: &[&str]) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
+/// A usage error: clap's own report (the error, the usage line), exit code 2.
+fn assert_usage_error(args: &[&str], must_contain: &[&str]) {
+    let (code, out, err) = springbead(args);
+    assert_eq!(code, 2, "{args:?} should fail: {out} {err}");
+    assert!(out.is_empty(), "{out}");
+    assert!(err.starts_with("error:"), "clap's report: {err}");
+    assert!(
+        err.contains("For more information, try '--help'."),
+        "not clap's report: {err}"
+    );
+    for s in must_contain {
+        assert!(err.contains(s), "{args:?}: expected {s:?} in {err}");
+    }
+}
+
+#[test]
+fn usage_errors_keep_clap_report_and_negative_numbers_reach_the_range_check() {
+    assert_usage_error(
+        &["render", "--scene", "bunny"],
+        &[
+            "the following required arguments were not provided",
+            "--out <OUT>",
+        ],
+    );
+    assert_usage_error(&["sim", "--scene", "chain", "--wobble"], &["--wobble"]);
+    // A negative number is a value, not a flag: the range check answers in one line.
+    for (flag, value) in [
+        ("--dt", "-0.001"),
+        ("--sphere-push", "-2"),
+        ("--melt-rate", "-1"),
+    ] {
+        let scene = if flag == "--sphere-push" {
+            "bunny"
+        } else {
+            "chain"
+        };
+        assert_rejected(
+            &["sim", "--scene", scene, "--steps", "1", flag, value],
+            &[&format!("{flag} {value}"), "out of range"],
+        );
+    }
+    assert_rejected(
+        &[
+            "render",
+            "--scene",
+            "chain",
+            "--opacity",
+            "-1",
+            "--out",
+            "never",
+        ],
+        &["--opacity -1", "out of range"],
+    );
+    assert_usage_error(
+        &["build", "--scene", "bunny", "--beads", "-5"],
+        &["invalid value '-5' for '--beads <BEADS>'"],
+    );
+}
+
 #[test]
 fn bad_scene_files_name_file_field_and_range() {
     let bunny = include_str!("../assets/scenes/bunny.toml");
@@ -182,7 +241,7 @@ fn bad_meshes_and_parameters_are_rejected() {
     );
     assert_rejected(
         &["sim", "--scene", "chain", "--steps", "1", "--dt", "NaN"],
-        &["dt_s"],
+        &["--dt NaN", "out of range"],
     );
     assert_rejected(
         &[
@@ -196,7 +255,7 @@ fn bad_meshes_and_parameters_are_rejected() {
         ],
         &["sphere"],
     );
-    assert_rejected(
+    assert_usage_error(
         &[
             "sim",
             "--scene",
@@ -231,7 +290,7 @@ fn export_writes_a_mesh_per_material_and_rejects_bad_formats_and_ranges() {
     ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
-    assert_rejected(
+    assert_usage_error(
         &["export", "--scene", "egg", "--format", "stl", "--out", &os],
         &["--format", "obj, ply"],
     );
