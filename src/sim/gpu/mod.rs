@@ -9,8 +9,7 @@
 
 pub mod layout;
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use glam::Vec3A;
 use wgpu::util::DeviceExt as _;
@@ -87,6 +86,14 @@ pub enum GpuError {
         needed: u64,
         limit: u64,
     },
+    /// The adapter lacks a capability (a downlevel flag, a limit, a texture format's use)
+    /// that a part of springbead needs; nothing was created on the GPU for it.
+    #[error("{what} cannot run on the GPU adapter {adapter}: it lacks {missing}")]
+    Missing {
+        what: String,
+        adapter: String,
+        missing: String,
+    },
 }
 
 /// Which adapter the GPU backend runs on, as the JSON summary reports it.
@@ -97,44 +104,343 @@ pub struct AdapterDesc {
     pub device_type: String,
 }
 
+/// How a texture format is used, checked against the adapter's format features.
+#[derive(Clone, Copy, Debug)]
+pub struct FormatNeed {
+    pub format: wgpu::TextureFormat,
+    pub usages: wgpu::TextureUsages,
+    /// Sampled with linear filtering, written as a storage texture, blended...
+    pub flags: wgpu::TextureFormatFeatureFlags,
+}
+
+/// What one part of springbead needs from the adapter beyond WebGPU's downlevel baseline
+/// (which GL and old drivers may not reach): checked with [`GpuContext::require`] before the
+/// part creates anything, so a missing capability is one [`GpuError::Missing`] line, never a
+/// wgpu validation panic.
+#[derive(Clone, Copy, Debug)]
+pub struct Needs {
+    /// The part, as the error names it.
+    pub what: &'static str,
+    pub flags: wgpu::DownlevelFlags,
+    /// Storage buffers one shader stage binds at once.
+    pub storage_buffers: u32,
+    /// Storage textures one shader stage binds at once.
+    pub storage_textures: u32,
+    /// Threads in one compute workgroup (along x, and in all).
+    pub workgroup: u32,
+    /// Side of the largest 2D texture it makes whatever the picture's size.
+    pub texture_2d: u32,
+    pub formats: &'static [FormatNeed],
+}
+
+const F_BIND: wgpu::TextureUsages = wgpu::TextureUsages::TEXTURE_BINDING;
+const F_STORE: wgpu::TextureUsages = wgpu::TextureUsages::STORAGE_BINDING;
+const F_FILTER: wgpu::TextureFormatFeatureFlags = wgpu::TextureFormatFeatureFlags::FILTERABLE;
+const F_WRITE: wgpu::TextureFormatFeatureFlags =
+    wgpu::TextureFormatFeatureFlags::STORAGE_WRITE_ONLY;
+
+impl Needs {
+    /// The GPU backend: thirteen bindings (one uniform, twelve storage buffers) in every
+    /// compute stage, workgroups of [`WORKGROUP`].
+    pub const SOLVER: Needs = Needs {
+        what: "the GPU solver",
+        flags: wgpu::DownlevelFlags::COMPUTE_SHADERS,
+        storage_buffers: 12,
+        storage_textures: 0,
+        workgroup: WORKGROUP,
+        texture_2d: 0,
+        formats: &[],
+    };
+    /// The slice renderer: the gradient pass writes the normals' 3D storage texture, the
+    /// solids read their instances from a storage buffer in the vertex shader, the slices
+    /// sample both 3D textures with linear filtering and blend into the sRGB target.
+    pub const SLICES: Needs = Needs {
+        what: "the slice renderer",
+        flags: wgpu::DownlevelFlags::COMPUTE_SHADERS.union(wgpu::DownlevelFlags::VERTEX_STORAGE),
+        storage_buffers: 1,
+        storage_textures: 1,
+        workgroup: 64,
+        texture_2d: 0,
+        formats: &[
+            FormatNeed {
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                // Storage too: the GPU-made volume writes the same texture.
+                usages: F_BIND.union(wgpu::TextureUsages::COPY_DST).union(F_STORE),
+                flags: F_FILTER,
+            },
+            FormatNeed {
+                format: wgpu::TextureFormat::Rgba8Snorm,
+                usages: F_BIND.union(F_STORE),
+                flags: F_FILTER.union(F_WRITE),
+            },
+            FormatNeed {
+                format: crate::render::FORMAT,
+                usages: wgpu::TextureUsages::RENDER_ATTACHMENT.union(wgpu::TextureUsages::COPY_SRC),
+                flags: wgpu::TextureFormatFeatureFlags::BLENDABLE,
+            },
+        ],
+    };
+    /// The volume made on the GPU: four storage buffers and the density as a write-only
+    /// 3D storage texture (or a fifth buffer copied into it, on GL).
+    pub const GPU_VOLUME: Needs = Needs {
+        what: "the GPU-made volume",
+        flags: wgpu::DownlevelFlags::COMPUTE_SHADERS,
+        storage_buffers: 5,
+        storage_textures: 1,
+        workgroup: 64,
+        texture_2d: 0,
+        formats: &[FormatNeed {
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usages: F_STORE,
+            flags: F_WRITE,
+        }],
+    };
+    /// The offline renderer: instances from a storage buffer in the vertex shader, a
+    /// depth-compare sampler over the 2048² shadow map.
+    pub const MESH: Needs = Needs {
+        what: "the offline renderer",
+        flags: wgpu::DownlevelFlags::VERTEX_STORAGE
+            .union(wgpu::DownlevelFlags::COMPARISON_SAMPLERS),
+        storage_buffers: 1,
+        storage_textures: 0,
+        workgroup: 0,
+        texture_2d: crate::render::mesh::SHADOW_SIZE,
+        formats: &[
+            FormatNeed {
+                format: wgpu::TextureFormat::Depth32Float,
+                usages: F_BIND.union(wgpu::TextureUsages::RENDER_ATTACHMENT),
+                flags: wgpu::TextureFormatFeatureFlags::empty(),
+            },
+            FormatNeed {
+                format: crate::render::FORMAT,
+                usages: wgpu::TextureUsages::RENDER_ATTACHMENT.union(wgpu::TextureUsages::COPY_SRC),
+                flags: wgpu::TextureFormatFeatureFlags::empty(),
+            },
+        ],
+    };
+    /// Every part: the adapter choice prefers adapters that run them all.
+    pub const ALL: [Needs; 4] = [Self::SOLVER, Self::SLICES, Self::GPU_VOLUME, Self::MESH];
+
+    /// What of these needs an adapter with `caps`, `limits` and `formats` (the features of
+    /// a format) lacks, one phrase each; empty when it has everything.
+    pub fn missing(
+        &self,
+        caps: &wgpu::DownlevelCapabilities,
+        limits: &wgpu::Limits,
+        formats: impl Fn(wgpu::TextureFormat) -> wgpu::TextureFormatFeatures,
+    ) -> Vec<String> {
+        let mut out = Vec::new();
+        let missing_flags = self.flags.difference(caps.flags);
+        for (name, _) in missing_flags.iter_names() {
+            out.push(format!("the downlevel flag {name}"));
+        }
+        let mut limit = |name: &str, needed: u32, has: u32| {
+            if has < needed {
+                out.push(format!("{name} >= {needed} (it has {has})"));
+            }
+        };
+        limit(
+            "max_storage_buffers_per_shader_stage",
+            self.storage_buffers,
+            limits.max_storage_buffers_per_shader_stage,
+        );
+        limit(
+            "max_storage_textures_per_shader_stage",
+            self.storage_textures,
+            limits.max_storage_textures_per_shader_stage,
+        );
+        limit(
+            "max_compute_workgroup_size_x",
+            self.workgroup,
+            limits.max_compute_workgroup_size_x,
+        );
+        limit(
+            "max_compute_invocations_per_workgroup",
+            self.workgroup,
+            limits.max_compute_invocations_per_workgroup,
+        );
+        limit(
+            "max_texture_dimension_2d",
+            self.texture_2d,
+            limits.max_texture_dimension_2d,
+        );
+        for f in self.formats {
+            let has = formats(f.format);
+            let usages = f.usages.difference(has.allowed_usages);
+            let flags = f.flags.difference(has.flags);
+            if !usages.is_empty() || !flags.is_empty() {
+                out.push(format!("{:?} textures with {usages:?} {flags:?}", f.format));
+            }
+        }
+        out
+    }
+}
+
+/// Orders adapters: first those that run every part of springbead, then Vulkan, Metal and
+/// DX12 before GL (GL lacks view formats and is the slowest path), then by device type
+/// (discrete, integrated, other, virtual, software; `WGPU_POWER_PREF=low` puts integrated
+/// first). Higher is better.
+pub fn adapter_rank(
+    backend: wgpu::Backend,
+    device_type: wgpu::DeviceType,
+    runs_everything: bool,
+) -> (bool, u8, u8) {
+    let backend = match backend {
+        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 2,
+        wgpu::Backend::Gl => 1,
+        _ => 0,
+    };
+    let low_power = wgpu::PowerPreference::from_env() == Some(wgpu::PowerPreference::LowPower);
+    let device = match device_type {
+        wgpu::DeviceType::DiscreteGpu if low_power => 3,
+        wgpu::DeviceType::IntegratedGpu if low_power => 4,
+        wgpu::DeviceType::DiscreteGpu => 4,
+        wgpu::DeviceType::IntegratedGpu => 3,
+        wgpu::DeviceType::Other => 2,
+        wgpu::DeviceType::VirtualGpu => 1,
+        wgpu::DeviceType::Cpu => 0,
+    };
+    (runs_everything, backend, device)
+}
+
+/// Formats a wgpu error (several indented lines) as one line.
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
 /// An opened GPU device.
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter: AdapterDesc,
     pub limits: wgpu::Limits,
-    lost: Arc<AtomicBool>,
+    /// The adapter's downlevel capabilities (what of WebGPU it lacks: GL has no view
+    /// formats, GLES 3.0 no compute shaders...).
+    pub downlevel: wgpu::DownlevelCapabilities,
+    handle: wgpu::Adapter,
+    /// Set by the device-lost callback: the reason.
+    lost: Arc<Mutex<Option<String>>>,
+    /// The first wgpu error raised outside an error scope (wgpu's default handler would
+    /// panic), waiting for the next [`GpuContext::scoped`] or check to return it.
+    uncaptured: Arc<Mutex<Option<String>>>,
 }
 
 impl GpuContext {
-    /// Opens the adapter wgpu picks, honouring `WGPU_BACKEND` and `WGPU_ADAPTER_NAME`.
+    /// Opens the best adapter (see [`GpuContext::choose_adapter`]), honouring
+    /// `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_POWER_PREF`.
     pub fn new() -> Result<Self, GpuError> {
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
-            &instance, None,
-        ))
-        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let adapter = Self::choose_adapter(&instance, None)?;
         Self::open(&adapter)
+    }
+
+    /// The adapter to use among those `instance` finds (that can draw into `surface`, when
+    /// given): the first whose name contains `WGPU_ADAPTER_NAME` (any case) when that is
+    /// set, else the best by [`adapter_rank`]. The instance's backends follow `WGPU_BACKEND`.
+    pub fn choose_adapter(
+        instance: &wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<wgpu::Adapter, GpuError> {
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let found: Vec<String> = adapters.iter().map(describe).collect();
+        if let Some(s) = surface {
+            adapters.retain(|a| a.is_surface_supported(s));
+        }
+        let backends = std::env::var("WGPU_BACKEND")
+            .map(|b| format!(" (WGPU_BACKEND={b})"))
+            .unwrap_or_default();
+        let wanted = std::env::var("WGPU_ADAPTER_NAME")
+            .ok()
+            .filter(|n| !n.is_empty());
+        if let Some(name) = &wanted {
+            let name = name.to_lowercase();
+            adapters.retain(|a| a.get_info().name.to_lowercase().contains(&name));
+        }
+        let runs_everything = |a: &wgpu::Adapter| {
+            let (caps, limits) = (a.get_downlevel_capabilities(), a.limits());
+            Needs::ALL.iter().all(|n| {
+                n.missing(&caps, &limits, |f| a.get_texture_format_features(f))
+                    .is_empty()
+            })
+        };
+        let best = adapters
+            .iter()
+            .enumerate()
+            // Ties keep wgpu's own order (the first found wins).
+            .max_by_key(|(i, a)| {
+                (
+                    adapter_rank(
+                        a.get_info().backend,
+                        a.get_info().device_type,
+                        runs_everything(a),
+                    ),
+                    usize::MAX - i,
+                )
+            })
+            .map(|(_, a)| a.clone());
+        match best {
+            Some(a) => {
+                log::debug!(
+                    "GPU adapters found{backends}: {}; chose {}",
+                    found.join(", "),
+                    describe(&a)
+                );
+                Ok(a)
+            }
+            None => {
+                let what = match (&wanted, surface) {
+                    (Some(n), _) => format!("none named like WGPU_ADAPTER_NAME={n}"),
+                    (None, Some(_)) => "none can draw into the window".into(),
+                    (None, None) => "none found".into(),
+                };
+                let list = if found.is_empty() {
+                    "no adapters".into()
+                } else {
+                    found.join(", ")
+                };
+                Err(GpuError::NoAdapter(format!("{what}{backends} ({list})")))
+            }
+        }
     }
 
     /// Opens a device on `adapter` (the viewer picks one that can draw to its window).
     pub fn open(adapter: &wgpu::Adapter) -> Result<Self, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
+        let downlevel = adapter.get_downlevel_capabilities();
+        log::debug!(
+            "GPU {}: downlevel {:?}; 3D textures {}, storage buffers {} and textures {} a stage",
+            describe(adapter),
+            downlevel.flags,
+            limits.max_texture_dimension_3d,
+            limits.max_storage_buffers_per_shader_stage,
+            limits.max_storage_textures_per_shader_stage
+        );
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("springbead"),
             required_features: wgpu::Features::empty(),
             required_limits: limits.clone(),
             ..Default::default()
         }))
-        .map_err(|e| GpuError::Device(e.to_string()))?;
-        let lost = Arc::new(AtomicBool::new(false));
+        .map_err(|e| GpuError::Device(one_line(&e.to_string())))?;
+        let lost = Arc::new(Mutex::new(None));
         let flag = lost.clone();
         device.set_device_lost_callback(move |reason, message| {
-            log::error!("GPU device lost ({reason:?}): {message}");
-            flag.store(true, Ordering::SeqCst);
+            log::debug!("GPU device lost ({reason:?}): {message}");
+            let mut l = flag.lock().unwrap_or_else(|e| e.into_inner());
+            l.get_or_insert(one_line(&format!("{reason:?}: {message}")));
         });
+        // Errors outside an error scope would reach wgpu's default handler, which panics:
+        // keep the first for the next check instead.
+        let uncaptured = Arc::new(Mutex::new(None));
+        let slot = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let line = one_line(&e.to_string());
+            log::debug!("uncaptured GPU error: {line}");
+            let mut s = slot.lock().unwrap_or_else(|e| e.into_inner());
+            s.get_or_insert(line);
+        }));
         Ok(Self {
             device,
             queue,
@@ -144,29 +450,79 @@ impl GpuContext {
                 device_type: format!("{:?}", info.device_type),
             },
             limits,
+            downlevel,
+            handle: adapter.clone(),
             lost,
+            uncaptured,
         })
     }
 
-    fn check_lost(&self) -> Result<(), GpuError> {
-        if self.lost.load(Ordering::SeqCst) {
-            Err(GpuError::Lost("see the log".into()))
-        } else {
-            Ok(())
+    /// The adapter's backend (Vulkan, GL...).
+    pub fn backend(&self) -> wgpu::Backend {
+        self.handle.get_info().backend
+    }
+
+    /// Whether the adapter has all of `flags`.
+    pub fn has(&self, flags: wgpu::DownlevelFlags) -> bool {
+        self.downlevel.flags.contains(flags)
+    }
+
+    /// The adapter's features of `format`.
+    pub fn format_features(&self, format: wgpu::TextureFormat) -> wgpu::TextureFormatFeatures {
+        self.handle.get_texture_format_features(format)
+    }
+
+    /// `Ok` when the adapter has everything `needs` lists, else one [`GpuError::Missing`].
+    pub fn require(&self, needs: &Needs) -> Result<(), GpuError> {
+        let missing = needs.missing(&self.downlevel, &self.limits, |f| self.format_features(f));
+        if missing.is_empty() {
+            return Ok(());
+        }
+        Err(self.missing(needs.what, &missing.join(", ")))
+    }
+
+    /// A [`GpuError::Missing`] naming this adapter.
+    pub fn missing(&self, what: &str, missing: &str) -> GpuError {
+        GpuError::Missing {
+            what: what.to_string(),
+            adapter: format!("{} ({})", self.adapter.name, self.adapter.backend),
+            missing: missing.to_string(),
         }
     }
 
-    /// Runs `f` inside validation and out-of-memory error scopes.
+    /// The device's state: lost, or an error raised outside an error scope since the last
+    /// check (returned once), or fine.
+    pub fn check_lost(&self) -> Result<(), GpuError> {
+        if let Some(reason) = self.lost.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+            return Err(GpuError::Lost(reason));
+        }
+        if let Some(message) = self
+            .uncaptured
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        {
+            return Err(GpuError::Wgpu {
+                context: "error".into(),
+                message,
+            });
+        }
+        Ok(())
+    }
+
+    /// Runs `f` inside validation, out-of-memory and internal error scopes.
     pub fn scoped<T>(&self, context: &str, f: impl FnOnce() -> T) -> Result<T, GpuError> {
+        let internal = self.device.push_error_scope(wgpu::ErrorFilter::Internal);
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let out = f();
         let v = pollster::block_on(validation.pop());
         let o = pollster::block_on(oom.pop());
-        if let Some(e) = v.or(o) {
+        let i = pollster::block_on(internal.pop());
+        if let Some(e) = v.or(o).or(i) {
             return Err(GpuError::Wgpu {
                 context: context.to_string(),
-                message: e.to_string().replace('\n', " "),
+                message: one_line(&e.to_string()),
             });
         }
         self.check_lost()?;
@@ -202,10 +558,21 @@ impl GpuContext {
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| GpuError::Wgpu {
                 context: "poll".into(),
-                message: e.to_string(),
+                message: one_line(&e.to_string()),
             })?;
         self.check_lost()
     }
+}
+
+/// "name (backend, device type)" of an adapter.
+fn describe(a: &wgpu::Adapter) -> String {
+    let i = a.get_info();
+    format!(
+        "{} ({}, {:?})",
+        i.name,
+        format!("{:?}", i.backend).to_lowercase(),
+        i.device_type
+    )
 }
 
 /// Buffers of one body on the GPU.
@@ -383,13 +750,26 @@ impl GpuSolver {
         if !Self::supports(kind) {
             return Err(GpuError::Unsupported { integrator: kind });
         }
+        ctx.require(&Needs::SOLVER)?;
         let beads = sim.beads() as u32;
         let width = sim.table().width as u32;
+        // One thread per bead along x: the bead count is bounded by one dispatch.
+        let groups = beads.div_ceil(WORKGROUP);
+        let max_groups = ctx.limits.max_compute_workgroups_per_dimension;
+        if groups > max_groups {
+            return Err(ctx.missing(
+                Needs::SOLVER.what,
+                &format!(
+                    "max_compute_workgroups_per_dimension >= {groups} for {beads} beads (it has {max_groups})"
+                ),
+            ));
+        }
         // The grid may grow to four times the body's first grid (and at most to what one
         // dispatch covers); past that it shrinks around the middle, like the CPU's at
         // MAX_CELLS. A run that stays within it has the CPU's grid exactly.
         let first = sim.histogram_grid_for(&sim.state.pos);
-        let max_dispatch = 65_535 * WORKGROUP as usize;
+        let max_dispatch = ctx.limits.max_compute_workgroups_per_dimension.min(65_535) as usize
+            * WORKGROUP as usize;
         let capacity = (first.cells() * 4).clamp(1 << 16, MAX_CELLS.min(max_dispatch)) as u32;
         let limit = ctx.limits.max_storage_buffer_binding_size;
         for (what, bytes) in [
