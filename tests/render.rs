@@ -22,6 +22,15 @@ const SLICES: u32 = 64;
 /// lavapipe renders the same frame to the byte every time; other adapters filter and blend
 /// a little differently, which costs well under one level on average. Moving the camera by
 /// 8 degrees or halving the opacity costs several levels (tested below).
+///
+/// tests/run.sh runs these tests a second time with `WGPU_BACKEND=gl` (Mesa's llvmpipe
+/// through EGL) against the same references made on Vulkan. There the target has no
+/// linear view (GL has no view formats) and the normals go through a buffer copied into
+/// their 3D texture (wgpu's GL binds one layer of a 3D storage texture): neither changes the
+/// arithmetic, and GL's rasteriser and filtering are llvmpipe's as on Vulkan, so the same
+/// tolerance holds (measured: 0.004 on both, the reference being a little older than the
+/// builder). Losing the normals' other layers on GL cost 2.3 levels (bunny) and drew the
+/// GPU-made volume 5.1 levels away from the CPU's, both caught here.
 const TOLERANCE: f64 = 1.0;
 
 /// A frame of a built-in scene as built (step 0), with `tweak` applied to the capture.
@@ -144,7 +153,8 @@ fn the_gpu_made_volume_renders_like_the_cpu_one_on_the_same_grid() {
     };
     cpu_cap
         .renderer
-        .update(&ctx, &v, &cpu_cap.camera, &solids, &cpu_cap.settings);
+        .update(&ctx, &v, &cpu_cap.camera, &solids, &cpu_cap.settings)
+        .expect("upload");
     cpu_cap
         .renderer
         .render(&ctx, &cpu_cap.target.view, &cpu_cap.settings)
@@ -163,4 +173,69 @@ fn the_gpu_made_volume_renders_like_the_cpu_one_on_the_same_grid() {
         &frame(&ctx, "egg", |c| c.settings.opacity = 1e-6),
     );
     assert!(blank > 2.0, "the GPU volume drew nothing ({blank:.3})");
+}
+
+/// The backend `WGPU_BACKEND` asks for, as `AdapterDesc::backend` names it (None: unset, or
+/// a list this check does not read).
+fn requested_backend() -> Option<&'static str> {
+    match std::env::var("WGPU_BACKEND").ok()?.to_lowercase().as_str() {
+        "gl" | "gles" | "opengl" => Some("gl"),
+        "vulkan" | "vk" => Some("vulkan"),
+        _ => None,
+    }
+}
+
+#[test]
+fn the_frames_are_drawn_on_the_backend_asked_for() {
+    // Asked for a backend (tests/run.sh's GL pass), the tests must not skip for want of it.
+    let ctx = match requested_backend() {
+        Some(want) => std::sync::Arc::new(GpuContext::new().unwrap_or_else(|e| {
+            panic!("WGPU_BACKEND asks for {want}, and there is no such adapter: {e}")
+        })),
+        None => match gpu() {
+            Some(ctx) => ctx,
+            None => return,
+        },
+    };
+    eprintln!(
+        "render tests on {} ({}, {})",
+        ctx.adapter.name, ctx.adapter.backend, ctx.adapter.device_type
+    );
+    if let Some(want) = requested_backend() {
+        assert_eq!(
+            ctx.adapter.backend, want,
+            "WGPU_BACKEND is not what was tested"
+        );
+    }
+    // The target has a linear view exactly where the adapter has view formats (never on
+    // GL), and the frame code runs either way.
+    let scene = registry::scene("egg").expect("scene");
+    let cap = Capture::new(&ctx, &scene, 32, 32, 4).expect("renderer");
+    let view_formats = ctx.has(wgpu::DownlevelFlags::VIEW_FORMATS);
+    assert_eq!(cap.target.linear_view.is_some(), view_formats);
+    if ctx.adapter.backend == "gl" {
+        assert!(
+            !view_formats,
+            "GL without view formats is the path under test"
+        );
+    }
+}
+
+#[test]
+fn an_unknown_adapter_name_is_one_error_line_not_a_panic() {
+    let dir = std::env::temp_dir().join(format!("springbead-noadapter-{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_springbead"))
+        .args(["render", "--scene", "egg", "--frames", "1", "--width", "32"])
+        .args(["--height", "32", "--out"])
+        .arg(&dir)
+        .env("WGPU_ADAPTER_NAME", "no such adapter 42")
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("springbead runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("WGPU_ADAPTER_NAME"), "{err}");
+    assert!(!dir.join("frame_00000.png").exists());
 }

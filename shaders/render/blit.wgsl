@@ -21,3 +21,14 @@ fn fs(o: Out) -> @location(0) vec4<f32> {
     // Same size as the surface: one texel per pixel, no filtering.
     return textureLoad(frame, vec2<i32>(o.pos.xy), 0);
 }
+
+// For a non-sRGB surface on adapters without view formats (GL): the frame can be read only
+// through its sRGB view, which decodes to linear, so encode it again (the sRGB curve;
+// decoding then encoding gives back each 8-bit level).
+@fragment
+fn fs_encode(o: Out) -> @location(0) vec4<f32> {
+    let c = textureLoad(frame, vec2<i32>(o.pos.xy), 0);
+    let lo = c.rgb * 12.92;
+    let hi = 1.055 * pow(c.rgb, vec3<f32>(1.0 / 2.4)) - 0.055;
+    return vec4<f32>(select(hi, lo, c.rgb <= vec3<f32>(0.0031308)), c.a);
+}

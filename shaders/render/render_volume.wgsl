@@ -17,6 +17,9 @@ struct VolumeUniforms {
 @group(0) @binding(4) var<storage, read_write> accum: array<atomic<u32>>;
 @group(0) @binding(5) var volume: texture_storage_3d<rgba8unorm, write>;
 @group(0) @binding(6) var<uniform> vol: VolumeUniforms;
+// `volume_write_staged` only: the texels packed as RGBA8 unorm, rows padded to 64 texels
+// (256 bytes, a buffer-to-texture copy's row alignment), copied into the texture.
+@group(0) @binding(7) var<storage, read_write> staged: array<u32>;
 
 @compute @workgroup_size(WORKGROUP)
 fn volume_clear(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -46,12 +49,8 @@ fn volume_splat(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-@compute @workgroup_size(4, 4, 4)
-fn volume_write(@builtin(global_invocation_id) id: vec3<u32>) {
-    let g = grid;
-    if any(id >= g.dims.xyz) {
-        return;
-    }
+// The texel of cell `id`: density over the texture's range, second-material share.
+fn volume_texel(id: vec3<u32>, g: Grid) -> vec4<f32> {
     let cell = id.x + g.dims.x * (id.y + g.dims.y * id.z);
     let one = f32(SPLAT_AXIS * SPLAT_AXIS * SPLAT_AXIS);
     let rho = f32(atomicLoad(&accum[2u * cell])) / one;
@@ -60,5 +59,25 @@ fn volume_write(@builtin(global_invocation_id) id: vec3<u32>) {
     if rho > 0.0 {
         share = second / rho;
     }
-    textureStore(volume, id, vec4<f32>(clamp(rho / vol.full, 0.0, 1.0), clamp(share, 0.0, 1.0), 0.0, 0.0));
+    return vec4<f32>(clamp(rho / vol.full, 0.0, 1.0), clamp(share, 0.0, 1.0), 0.0, 0.0);
+}
+
+@compute @workgroup_size(4, 4, 4)
+fn volume_write(@builtin(global_invocation_id) id: vec3<u32>) {
+    let g = grid;
+    if any(id >= g.dims.xyz) {
+        return;
+    }
+    textureStore(volume, id, volume_texel(id, g));
+}
+
+// For backends whose 3D storage textures keep only their first layer's writes (wgpu's GL).
+@compute @workgroup_size(4, 4, 4)
+fn volume_write_staged(@builtin(global_invocation_id) id: vec3<u32>) {
+    let g = grid;
+    if any(id >= g.dims.xyz) {
+        return;
+    }
+    let row = (g.dims.x + 63u) / 64u * 64u;
+    staged[id.x + row * (id.y + g.dims.y * id.z)] = pack4x8unorm(volume_texel(id, g));
 }

@@ -7,7 +7,7 @@ use glam::Vec3;
 
 use super::VolumeRenderer;
 use super::volume::{RANGE, SOLID_LEVEL};
-use crate::sim::gpu::{COMMON, GpuContext, GpuError, GpuSolver};
+use crate::sim::gpu::{COMMON, GpuContext, GpuError, GpuSolver, Needs};
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -18,6 +18,8 @@ struct VolumeUniforms {
 
 pub struct GpuVolume {
     layout: wgpu::BindGroupLayout,
+    /// The texels go through a buffer copied into the texture ([`super::staged_3d_writes`]).
+    staged: bool,
     clear: wgpu::ComputePipeline,
     splat: wgpu::ComputePipeline,
     write: wgpu::ComputePipeline,
@@ -27,7 +29,9 @@ pub struct GpuVolume {
 
 impl GpuVolume {
     pub fn new(ctx: &GpuContext, solver: &GpuSolver) -> Result<Self, GpuError> {
+        ctx.require(&Needs::GPU_VOLUME)?;
         let d = &ctx.device;
+        let staged = super::staged_3d_writes(ctx);
         ctx.scoped("creating the GPU volume", || {
             let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
                 binding,
@@ -57,15 +61,19 @@ impl GpuVolume {
                     storage(2, true),
                     storage(3, true),
                     storage(4, false),
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 5,
-                        visibility: wgpu::ShaderStages::COMPUTE,
-                        ty: wgpu::BindingType::StorageTexture {
-                            access: wgpu::StorageTextureAccess::WriteOnly,
-                            format: wgpu::TextureFormat::Rgba8Unorm,
-                            view_dimension: wgpu::TextureViewDimension::D3,
-                        },
-                        count: None,
+                    if staged {
+                        storage(7, false)
+                    } else {
+                        wgpu::BindGroupLayoutEntry {
+                            binding: 5,
+                            visibility: wgpu::ShaderStages::COMPUTE,
+                            ty: wgpu::BindingType::StorageTexture {
+                                access: wgpu::StorageTextureAccess::WriteOnly,
+                                format: wgpu::TextureFormat::Rgba8Unorm,
+                                view_dimension: wgpu::TextureViewDimension::D3,
+                            },
+                            count: None,
+                        }
                     },
                     uniform(6),
                 ],
@@ -109,8 +117,13 @@ impl GpuVolume {
             Self {
                 clear: pipe("volume_clear"),
                 splat: pipe("volume_splat"),
-                write: pipe("volume_write"),
+                write: pipe(if staged {
+                    "volume_write_staged"
+                } else {
+                    "volume_write"
+                }),
                 layout,
+                staged,
                 accum,
                 uniforms,
             }
@@ -131,7 +144,7 @@ impl GpuVolume {
         let cell = solver.params().cell_m;
         let origin = Vec3::new(grid.origin[0], grid.origin[1], grid.origin[2]);
         let box_max = origin + Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) * cell;
-        let Some(target) = renderer.gpu_volume_target(ctx, dims, origin, box_max, SOLID_LEVEL)
+        let Some(target) = renderer.gpu_volume_target(ctx, dims, origin, box_max, SOLID_LEVEL)?
         else {
             return Ok(());
         };
@@ -143,7 +156,21 @@ impl GpuVolume {
         ctx.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
         let [params, grid_buf, pos, material] = solver.render_inputs();
+        let staged = self
+            .staged
+            .then(|| super::staged_buffer(ctx, "staged GPU volume", dims))
+            .transpose()?;
         ctx.scoped("making the GPU volume", || {
+            let out = match &staged {
+                Some(buffer) => wgpu::BindGroupEntry {
+                    binding: 7,
+                    resource: buffer.as_entire_binding(),
+                },
+                None => wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: wgpu::BindingResource::TextureView(&target.view),
+                },
+            };
             let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("render volume"),
                 layout: &self.layout,
@@ -168,10 +195,7 @@ impl GpuVolume {
                         binding: 4,
                         resource: self.accum.as_entire_binding(),
                     },
-                    wgpu::BindGroupEntry {
-                        binding: 5,
-                        resource: wgpu::BindingResource::TextureView(&target),
-                    },
+                    out,
                     wgpu::BindGroupEntry {
                         binding: 6,
                         resource: self.uniforms.as_entire_binding(),
@@ -192,6 +216,9 @@ impl GpuVolume {
                     dims[1].div_ceil(4),
                     dims[2].div_ceil(4),
                 );
+            }
+            if let Some(buffer) = &staged {
+                super::copy_staged(&mut enc, buffer, &target.texture, target.dims);
             }
             ctx.queue.submit([enc.finish()]);
         })?;

@@ -13,7 +13,7 @@ use glam::{Mat4, Vec3};
 
 use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, SHADERS, Solids, Vertex};
 use crate::scene::MAX_MATERIALS;
-use crate::sim::gpu::{GpuContext, GpuError};
+use crate::sim::gpu::{GpuContext, GpuError, Needs};
 use crate::surface::{FieldSettings, SurfaceMesh};
 
 /// Side of the shadow map, texels. 2048 keeps the shadow's edge under a bead spacing for
@@ -153,6 +153,7 @@ fn mesh_pipeline(
 impl MeshRenderer {
     /// Frame code for targets of `width` × `height` in [`FORMAT`].
     pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
+        ctx.require(&Needs::MESH)?;
         let d = &ctx.device;
         ctx.scoped("creating the mesh renderer", || {
             let buffer_entry =
@@ -472,7 +473,7 @@ impl MeshCapture {
         };
         Ok(Self {
             renderer: MeshRenderer::new(ctx, width, height)?,
-            target: Offscreen::new(ctx, width, height),
+            target: Offscreen::new(ctx, width, height)?,
             camera: Camera::from(&scene.camera),
             settings: RenderSettings {
                 colors: [color(0), color(1)],

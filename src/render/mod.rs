@@ -18,11 +18,12 @@ use wgpu::util::DeviceExt as _;
 pub use camera::Camera;
 pub use volume::Volume;
 
-use crate::sim::gpu::{GpuContext, GpuError};
+use crate::sim::gpu::{GpuContext, GpuError, Needs};
 
 /// Colour format of every render target.
 pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-/// [`FORMAT`] without the sRGB encoding (a view format of every target).
+/// [`FORMAT`] without the sRGB encoding (a view format of every target on adapters with
+/// `DownlevelFlags::VIEW_FORMATS`; GL has none).
 pub const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 pub(crate) const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
@@ -161,6 +162,78 @@ pub(crate) fn meshes() -> (
     (v, idx, sphere, floor)
 }
 
+/// Whether compute passes write 3D textures through a buffer copied into them instead of
+/// as storage textures. wgpu 30's GL backend binds a 3D storage texture as one layer
+/// (wgpu-hal's GLES `create_bind_group` gives a D3 view an `array_layer`, so
+/// `glBindImageTexture` gets `layered = false`): every write outside the first layer is
+/// lost, and the volume's normals (and a GPU-made density) come out empty. Elsewhere the
+/// storage texture is written directly, as before.
+pub(crate) fn staged_3d_writes(ctx: &GpuContext) -> bool {
+    ctx.backend() == wgpu::Backend::Gl
+}
+
+/// Bytes per row of a staged 3D texture `width` RGBA8 texels wide: rows padded to a
+/// buffer-to-texture copy's alignment (256 bytes, 64 texels; the shaders pad alike).
+pub(crate) fn staged_row_bytes(width: u32) -> u32 {
+    (4 * width).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
+}
+
+/// A storage buffer holding a staged RGBA8 3D texture of `dims`, or the error naming the
+/// limit it passes.
+pub(crate) fn staged_buffer(
+    ctx: &GpuContext,
+    what: &str,
+    dims: [u32; 3],
+) -> Result<wgpu::Buffer, GpuError> {
+    let size = staged_row_bytes(dims[0]) as u64 * dims[1] as u64 * dims[2] as u64;
+    let limit = ctx.limits.max_storage_buffer_binding_size;
+    if size > limit {
+        return Err(ctx.missing(
+            what,
+            &format!(
+                "a {size}-byte storage buffer for a {} × {} × {} volume (max_storage_buffer_binding_size is {limit})",
+                dims[0], dims[1], dims[2]
+            ),
+        ));
+    }
+    Ok(ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(what),
+        size: size.max(4),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    }))
+}
+
+/// Records the copy of a staged buffer (see [`staged_3d_writes`]) into `texture`.
+pub(crate) fn copy_staged(
+    enc: &mut wgpu::CommandEncoder,
+    staged: &wgpu::Buffer,
+    texture: &wgpu::Texture,
+    dims: [u32; 3],
+) {
+    enc.copy_buffer_to_texture(
+        wgpu::TexelCopyBufferInfo {
+            buffer: staged,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(staged_row_bytes(dims[0])),
+                rows_per_image: Some(dims[1]),
+            },
+        },
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::Extent3d {
+            width: dims[0],
+            height: dims[1],
+            depth_or_array_layers: dims[2],
+        },
+    );
+}
+
 /// The frame code: one renderer of one volume, for any target view of its size.
 pub struct VolumeRenderer {
     width: u32,
@@ -180,6 +253,8 @@ pub struct VolumeRenderer {
     volume: Option<VolumeTextures>,
     slice_layout: wgpu::BindGroupLayout,
     gradient_layout: wgpu::BindGroupLayout,
+    /// The gradient pass writes the normals through a buffer ([`staged_3d_writes`]).
+    staged: bool,
     solid_bind: wgpu::BindGroup,
     draw_solids: [bool; 2],
     /// The current volume's box (m) and surface level.
@@ -189,8 +264,18 @@ pub struct VolumeRenderer {
 struct VolumeTextures {
     dims: [u32; 3],
     density: wgpu::Texture,
+    normals: wgpu::Texture,
+    /// The normals on their way to `normals`, when staged.
+    staged_normals: Option<wgpu::Buffer>,
     slice_bind: wgpu::BindGroup,
     gradient_bind: wgpu::BindGroup,
+}
+
+/// The density texture that a GPU pass writes, and its view.
+pub struct VolumeTarget {
+    pub texture: wgpu::Texture,
+    pub view: wgpu::TextureView,
+    pub dims: [u32; 3],
 }
 
 /// A vertex and an index buffer holding `verts` and `idx`.
@@ -276,7 +361,9 @@ pub const SHADERS: &[(&str, &str, bool)] = &[
 impl VolumeRenderer {
     /// Frame code for targets of `width` × `height` in [`FORMAT`].
     pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
+        ctx.require(&Needs::SLICES)?;
         let d = &ctx.device;
+        let staged = staged_3d_writes(ctx);
         ctx.scoped("creating the renderer", || {
             let tex3 = |binding: u32| wgpu::BindGroupLayoutEntry {
                 binding,
@@ -312,6 +399,29 @@ impl VolumeRenderer {
                     },
                 ],
             });
+            let gradient_out = if staged {
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: false },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }
+            } else {
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::StorageTexture {
+                        access: wgpu::StorageTextureAccess::WriteOnly,
+                        format: wgpu::TextureFormat::Rgba8Snorm,
+                        view_dimension: wgpu::TextureViewDimension::D3,
+                    },
+                    count: None,
+                }
+            };
             let gradient_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("volume gradient"),
                 entries: &[
@@ -325,16 +435,7 @@ impl VolumeRenderer {
                         },
                         count: None,
                     },
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 1,
-                        visibility: wgpu::ShaderStages::COMPUTE,
-                        ty: wgpu::BindingType::StorageTexture {
-                            access: wgpu::StorageTextureAccess::WriteOnly,
-                            format: wgpu::TextureFormat::Rgba8Snorm,
-                            view_dimension: wgpu::TextureViewDimension::D3,
-                        },
-                        count: None,
-                    },
+                    gradient_out,
                 ],
             });
             let solid_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -433,7 +534,11 @@ impl VolumeRenderer {
                 label: Some("volume gradient"),
                 layout: Some(&layout(&gradient_layout)),
                 module: &gradient_src,
-                entry_point: Some("volume_gradient"),
+                entry_point: Some(if staged {
+                    "volume_gradient_staged"
+                } else {
+                    "volume_gradient"
+                }),
                 compilation_options: Default::default(),
                 cache: None,
             });
@@ -495,6 +600,7 @@ impl VolumeRenderer {
                 volume: None,
                 slice_layout,
                 gradient_layout,
+                staged,
                 solid_bind,
                 draw_solids: [false; 2],
                 volume_box: (Vec3::ZERO, Vec3::ONE, 0.2),
@@ -512,9 +618,21 @@ impl VolumeRenderer {
         self.depth = depth_view(&ctx.device, width, height);
     }
 
-    /// Makes the volume textures for `dims` cells (when they changed).
-    fn ensure_textures(&mut self, ctx: &GpuContext, dims: [u32; 3]) {
+    /// Makes the volume textures for `dims` cells (when they changed); a volume larger
+    /// than the adapter's 3D textures (2048 a side on GL, 4096 on lavapipe) is an error.
+    fn ensure_textures(&mut self, ctx: &GpuContext, dims: [u32; 3]) -> Result<(), GpuError> {
         let d = &ctx.device;
+        let side = ctx.limits.max_texture_dimension_3d;
+        if dims.iter().any(|&n| n > side) {
+            self.volume = None;
+            return Err(ctx.missing(
+                "the slice renderer",
+                &format!(
+                    "3D textures of {} × {} × {} texels (max_texture_dimension_3d is {side})",
+                    dims[0], dims[1], dims[2]
+                ),
+            ));
+        }
         if self.volume.as_ref().map(|v| v.dims) != Some(dims) {
             let size = wgpu::Extent3d {
                 width: dims[0],
@@ -543,8 +661,16 @@ impl VolumeRenderer {
             let normals = make(
                 "normals",
                 wgpu::TextureFormat::Rgba8Snorm,
-                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+                if self.staged {
+                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST
+                } else {
+                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING
+                },
             );
+            let staged_normals = self
+                .staged
+                .then(|| staged_buffer(ctx, "staged normals", dims))
+                .transpose()?;
             let dv = density.create_view(&Default::default());
             let nv = normals.create_view(&Default::default());
             let slice_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -569,6 +695,16 @@ impl VolumeRenderer {
                     },
                 ],
             });
+            let gradient_out = match &staged_normals {
+                Some(buffer) => wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: buffer.as_entire_binding(),
+                },
+                None => wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&nv),
+                },
+            };
             let gradient_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("volume gradient"),
                 layout: &self.gradient_layout,
@@ -577,24 +713,24 @@ impl VolumeRenderer {
                         binding: 0,
                         resource: wgpu::BindingResource::TextureView(&dv),
                     },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&nv),
-                    },
+                    gradient_out,
                 ],
             });
             self.volume = Some(VolumeTextures {
                 dims,
                 density,
+                normals,
+                staged_normals,
                 slice_bind,
                 gradient_bind,
             });
         }
+        Ok(())
     }
 
     /// Uploads a volume made on the CPU.
-    pub fn upload_volume(&mut self, ctx: &GpuContext, volume: &Volume) {
-        self.ensure_textures(ctx, volume.dims);
+    pub fn upload_volume(&mut self, ctx: &GpuContext, volume: &Volume) -> Result<(), GpuError> {
+        self.ensure_textures(ctx, volume.dims)?;
         self.volume_box = (volume.box_min, volume.box_max, volume.solid_level);
         if let Some(v) = &self.volume {
             ctx.queue.write_texture(
@@ -617,6 +753,7 @@ impl VolumeRenderer {
                 },
             );
         }
+        Ok(())
     }
 
     /// The density texture for a volume of `dims` cells spanning `box_min..box_max` that
@@ -628,12 +765,14 @@ impl VolumeRenderer {
         box_min: Vec3,
         box_max: Vec3,
         solid_level: f32,
-    ) -> Option<wgpu::TextureView> {
-        self.ensure_textures(ctx, dims);
+    ) -> Result<Option<VolumeTarget>, GpuError> {
+        self.ensure_textures(ctx, dims)?;
         self.volume_box = (box_min, box_max, solid_level);
-        self.volume
-            .as_ref()
-            .map(|v| v.density.create_view(&Default::default()))
+        Ok(self.volume.as_ref().map(|v| VolumeTarget {
+            texture: v.density.clone(),
+            view: v.density.create_view(&Default::default()),
+            dims,
+        }))
     }
 
     /// Uploads the volume, the camera and the solids for the next frame.
@@ -644,9 +783,10 @@ impl VolumeRenderer {
         camera: &Camera,
         solids: &Solids,
         settings: &RenderSettings,
-    ) {
-        self.upload_volume(ctx, volume);
+    ) -> Result<(), GpuError> {
+        self.upload_volume(ctx, volume)?;
         self.update_view(ctx, camera, solids, settings);
+        Ok(())
     }
 
     /// The camera, the solids and the settings for the next frame.
@@ -737,6 +877,10 @@ impl VolumeRenderer {
                 v.dims[1].div_ceil(4),
                 v.dims[2].div_ceil(4),
             );
+            drop(pass);
+            if let Some(staged) = &v.staged_normals {
+                copy_staged(enc, staged, &v.normals, v.dims);
+            }
         })?;
         times.slices_ms = timed_submit(ctx, "drawing the slices", |enc| {
             let mut pass = clear_pass(
@@ -829,12 +973,38 @@ pub struct Offscreen {
     texture: wgpu::Texture,
     pub view: wgpu::TextureView,
     /// The same pixels seen as plain (non-sRGB) RGBA8: egui paints through it, and the
-    /// viewer copies the frame to a non-sRGB window through it.
-    pub linear_view: wgpu::TextureView,
+    /// viewer copies the frame to a non-sRGB window through it. `None` on adapters without
+    /// `DownlevelFlags::VIEW_FORMATS` (GL): a texture there has its one format only.
+    pub linear_view: Option<wgpu::TextureView>,
 }
 
 impl Offscreen {
-    pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Self {
+    /// A target of `width` × `height` in [`FORMAT`], with a [`LINEAR_FORMAT`] view where
+    /// the adapter has view formats. The sRGB view is the same either way, so the frame
+    /// code's pixels do not depend on it.
+    pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
+        let side = ctx.limits.max_texture_dimension_2d;
+        if width.max(height) > side {
+            return Err(ctx.missing(
+                "the renderer",
+                &format!(
+                    "frames of {width} × {height} pixels (max_texture_dimension_2d is {side})"
+                ),
+            ));
+        }
+        let linear = ctx.has(wgpu::DownlevelFlags::VIEW_FORMATS);
+        let view_formats: &[wgpu::TextureFormat] = if linear { &[LINEAR_FORMAT] } else { &[] };
+        ctx.scoped("creating the frame target", || {
+            Self::create(ctx, width, height, view_formats)
+        })
+    }
+
+    fn create(
+        ctx: &GpuContext,
+        width: u32,
+        height: u32,
+        view_formats: &[wgpu::TextureFormat],
+    ) -> Self {
         let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("offscreen"),
             size: wgpu::Extent3d {
@@ -849,12 +1019,14 @@ impl Offscreen {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::COPY_SRC
                 | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[LINEAR_FORMAT],
+            view_formats,
         });
         let view = texture.create_view(&Default::default());
-        let linear_view = texture.create_view(&wgpu::TextureViewDescriptor {
-            format: Some(LINEAR_FORMAT),
-            ..Default::default()
+        let linear_view = (!view_formats.is_empty()).then(|| {
+            texture.create_view(&wgpu::TextureViewDescriptor {
+                format: Some(LINEAR_FORMAT),
+                ..Default::default()
+            })
         });
         Self {
             width,
@@ -862,6 +1034,17 @@ impl Offscreen {
             texture,
             view,
             linear_view,
+        }
+    }
+
+    /// The view that egui (or any overlay) paints through, and its format: the
+    /// [`LINEAR_FORMAT`] view where there is one (egui blends in sRGB space, as it expects),
+    /// else the sRGB view itself (egui then outputs linear colour and the target encodes it;
+    /// its translucent edges blend a little differently).
+    pub fn paint_target(&self) -> (&wgpu::TextureView, wgpu::TextureFormat) {
+        match &self.linear_view {
+            Some(v) => (v, LINEAR_FORMAT),
+            None => (&self.view, FORMAT),
         }
     }
 
@@ -947,7 +1130,7 @@ impl Capture {
             |i: usize| Vec3::from(scene.materials.get(i).unwrap_or(&scene.materials[0]).color);
         Ok(Self {
             renderer: VolumeRenderer::new(ctx, width, height)?,
-            target: Offscreen::new(ctx, width, height),
+            target: Offscreen::new(ctx, width, height)?,
             camera: Camera::from(&scene.camera),
             settings: RenderSettings {
                 slices,
@@ -975,7 +1158,7 @@ impl Capture {
             floor: sim.params.floor.map(|f| f.height_m),
         };
         self.renderer
-            .update(ctx, &volume, &self.camera, &solids, &self.settings);
+            .update(ctx, &volume, &self.camera, &solids, &self.settings)?;
         self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
     }
 }

@@ -16,7 +16,7 @@ use winit::window::{Window, WindowId};
 
 use super::Viewer;
 use crate::render::volume::Volume;
-use crate::render::{LINEAR_FORMAT, Offscreen, Solids, VolumeRenderer, save_png};
+use crate::render::{Offscreen, Solids, VolumeRenderer, save_png};
 use crate::session::{Backend, Replay, Session, Setup};
 use crate::sim::gpu::GpuContext;
 
@@ -89,8 +89,28 @@ struct Gfx {
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
     viewer: Viewer,
-    /// The surface takes plain RGBA: the blit reads the frame's linear view.
-    surface_srgb: bool,
+    /// How the blit reads the frame for this surface.
+    blit_source: BlitSource,
+}
+
+/// What the blit reads: the frame's sRGB view for an sRGB surface (decoded, then encoded
+/// again on write); its linear view for a plain one; without view formats (GL) the sRGB
+/// view, encoded in the shader (`fs_encode`) for a plain surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum BlitSource {
+    Srgb,
+    Linear,
+    SrgbEncoded,
+}
+
+impl BlitSource {
+    fn for_surface(format: wgpu::TextureFormat, frame: &Offscreen) -> Self {
+        match (format.is_srgb(), frame.linear_view.is_some()) {
+            (true, _) => Self::Srgb,
+            (false, true) => Self::Linear,
+            (false, false) => Self::SrgbEncoded,
+        }
+    }
 }
 
 impl ApplicationHandler for App {
@@ -114,7 +134,12 @@ impl ApplicationHandler for App {
         let response = g.egui_state.on_window_event(&g.window, &event);
         match &event {
             WindowEvent::CloseRequested => event_loop.exit(),
-            WindowEvent::Resized(size) => g.resize(size.width, size.height),
+            WindowEvent::Resized(size) => {
+                if let Err(e) = g.resize(size.width, size.height) {
+                    self.error = Some(e);
+                    event_loop.exit();
+                }
+            }
             WindowEvent::RedrawRequested => match g.redraw() {
                 Ok(()) => {
                     let n = self.opts.exit_after_frames;
@@ -196,11 +221,9 @@ impl Gfx {
         let surface = instance
             .create_surface(window.clone())
             .context("cannot draw into the window")?;
-        let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
-            &instance,
-            Some(&surface),
-        ))
-        .map_err(|e| anyhow::anyhow!("no GPU adapter can draw into the window: {e}"))?;
+        // Vulkan, Metal or DX12 before GL; WGPU_BACKEND and WGPU_ADAPTER_NAME choose.
+        let adapter = GpuContext::choose_adapter(&instance, Some(&surface))
+            .map_err(|e| anyhow::anyhow!("cannot draw into the window: {e}"))?;
         let ctx = Arc::new(GpuContext::open(&adapter)?);
         log::info!(
             "window on {} ({}, {})",
@@ -208,6 +231,8 @@ impl Gfx {
             ctx.adapter.backend,
             ctx.adapter.device_type
         );
+        // The surface's own formats (GL offers its sRGB and plain RGBA8 only): an sRGB one
+        // if any, else the first, which the blit encodes for.
         let caps = surface.get_capabilities(&adapter);
         let format = caps
             .formats
@@ -260,8 +285,9 @@ impl Gfx {
         };
         let (w, h) = (config.width, config.height);
         let renderer = VolumeRenderer::new(&ctx, w, h)?;
-        let frame = Offscreen::new(&ctx, w, h);
-        let (blit, blit_layout) = blit_pipeline(&ctx, format);
+        let frame = Offscreen::new(&ctx, w, h)?;
+        let blit_source = BlitSource::for_surface(format, &frame);
+        let (blit, blit_layout) = blit_pipeline(&ctx, format, blit_source);
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
@@ -273,11 +299,15 @@ impl Gfx {
         );
         let egui_renderer = egui_wgpu::Renderer::new(
             &ctx.device,
-            LINEAR_FORMAT,
+            frame.paint_target().1,
             egui_wgpu::RendererOptions::default(),
         );
+        log::debug!(
+            "surface {format:?}, frame painted through {:?}, blit {blit_source:?}",
+            frame.paint_target().1
+        );
         Ok(Self {
-            surface_srgb: format.is_srgb(),
+            blit_source,
             window,
             instance,
             surface,
@@ -294,17 +324,18 @@ impl Gfx {
         })
     }
 
-    fn resize(&mut self, width: u32, height: u32) {
+    fn resize(&mut self, width: u32, height: u32) -> anyhow::Result<()> {
         // Minimised windows are 0 x 0: keep the old targets until the window comes back.
         if width == 0 || height == 0 {
-            return;
+            return Ok(());
         }
         self.config.width = width;
         self.config.height = height;
         self.surface.configure(&self.ctx.device, &self.config);
         self.renderer.resize(&self.ctx, width, height);
-        self.frame = Offscreen::new(&self.ctx, width, height);
+        self.frame = Offscreen::new(&self.ctx, width, height)?;
         self.viewer.dirty = true;
+        Ok(())
     }
 
     fn redraw(&mut self) -> anyhow::Result<()> {
@@ -313,7 +344,7 @@ impl Gfx {
             return Ok(());
         }
         if (size.width, size.height) != (self.frame.width, self.frame.height) {
-            self.resize(size.width, size.height);
+            self.resize(size.width, size.height)?;
         }
         let t0 = Instant::now();
         if let Err(e) = self.viewer.tick() {
@@ -355,7 +386,7 @@ impl Gfx {
         if v.dirty {
             let volume =
                 Volume::from_beads(&sim.state.pos, &sim.material, v.session.body.spacing_m, 1.0);
-            self.renderer.upload_volume(&self.ctx, &volume);
+            self.renderer.upload_volume(&self.ctx, &volume)?;
             v.dirty = false;
         }
         self.renderer
@@ -402,7 +433,7 @@ impl Gfx {
             let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("panel"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.frame.linear_view,
+                    view: self.frame.paint_target().0,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
@@ -449,10 +480,9 @@ impl Gfx {
             }
         };
         let target = texture.texture.create_view(&Default::default());
-        let source = if self.surface_srgb {
-            &self.frame.view
-        } else {
-            &self.frame.linear_view
+        let source = match (self.blit_source, &self.frame.linear_view) {
+            (BlitSource::Linear, Some(linear)) => linear,
+            _ => &self.frame.view,
         };
         let bind = self
             .ctx
@@ -506,6 +536,7 @@ impl Gfx {
 fn blit_pipeline(
     ctx: &GpuContext,
     format: wgpu::TextureFormat,
+    source: BlitSource,
 ) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
     let d = &ctx.device;
     let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -541,7 +572,11 @@ fn blit_pipeline(
         },
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some("fs"),
+            entry_point: Some(if source == BlitSource::SrgbEncoded {
+                "fs_encode"
+            } else {
+                "fs"
+            }),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,

@@ -67,6 +67,10 @@ pub fn check_snapshot(ctx: &GpuContext, name: &str, img: &image::RgbaImage, tole
     }
     let want = image::open(&reference).expect("reference PNG").to_rgba8();
     let err = mae(img, &want);
+    eprintln!(
+        "{name}: mean error {err:.3} (tolerance {tolerance}) on {} ({})",
+        ctx.adapter.name, ctx.adapter.backend
+    );
     if err > tolerance {
         let new = snapshots().join("new");
         std::fs::create_dir_all(&new).expect("new folder");
