@@ -162,3 +162,112 @@ fn two_gpu_runs_are_bit_identical() {
     assert!(a.state == c.state, "two GPU runs differ");
     assert_eq!(a.table(), c.table());
 }
+
+#[test]
+fn an_error_outside_any_scope_comes_back_as_one_gpu_error_not_a_panic() {
+    let Some(ctx) = gpu() else { return };
+    // MAP_READ goes only with COPY_DST: a validation error on every backend, raised here
+    // outside any error scope, where wgpu's default handler would panic.
+    let bad = || {
+        ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("not mappable with storage"),
+            size: 16,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        })
+    };
+    let _ = bad();
+    let err = ctx
+        .check_lost()
+        .expect_err("the error is kept for the next check");
+    let line = err.to_string();
+    assert!(!line.contains('\n'), "not one line: {line:?}");
+    assert!(line.contains("create_buffer"), "names the call: {line}");
+    // Returned once; the device goes on working.
+    ctx.check_lost().expect("the error was returned already");
+    ctx.scoped("a valid call", || ())
+        .expect("the device still works");
+    // The next scoped call returns it too, and a wait.
+    let _ = bad();
+    assert!(ctx.scoped("a valid call", || ()).is_err());
+    let _ = bad();
+    assert!(ctx.wait().is_err());
+    ctx.wait().expect("nothing left");
+}
+
+#[test]
+fn a_missing_downlevel_flag_or_limit_is_named() {
+    use springbead::sim::gpu::Needs;
+    let Some(ctx) = gpu() else { return };
+    // This adapter (lavapipe, or Mesa's GL) runs every part.
+    for n in Needs::ALL {
+        ctx.require(&n)
+            .unwrap_or_else(|e| panic!("{} on {}: {e}", n.what, ctx.adapter.name));
+    }
+    let features = |f| ctx.format_features(f);
+    // WebGL2-like capabilities: no compute shaders, no storage in vertex shaders.
+    let gles30 = wgpu::DownlevelCapabilities {
+        flags: wgpu::DownlevelFlags::empty(),
+        ..Default::default()
+    };
+    let missing = Needs::SLICES.missing(&gles30, &ctx.limits, features);
+    let text = missing.join(", ");
+    assert!(text.contains("COMPUTE_SHADERS"), "{text}");
+    assert!(text.contains("VERTEX_STORAGE"), "{text}");
+    let few = wgpu::Limits {
+        max_storage_buffers_per_shader_stage: 4,
+        ..ctx.limits.clone()
+    };
+    let missing = Needs::SOLVER.missing(&ctx.downlevel, &few, features);
+    assert_eq!(
+        missing,
+        ["max_storage_buffers_per_shader_stage >= 12 (it has 4)"],
+        "the solver binds twelve storage buffers"
+    );
+    let no_filtering = |f| wgpu::TextureFormatFeatures {
+        flags: wgpu::TextureFormatFeatureFlags::empty(),
+        ..ctx.format_features(f)
+    };
+    let missing = Needs::SLICES.missing(&ctx.downlevel, &ctx.limits, no_filtering);
+    assert!(
+        missing
+            .iter()
+            .any(|m| m.contains("Rgba8Snorm") && m.contains("FILTERABLE")),
+        "{missing:?}"
+    );
+}
+
+#[test]
+fn vulkan_metal_and_dx12_adapters_come_before_gl() {
+    use springbead::sim::gpu::adapter_rank;
+    use wgpu::{Backend, DeviceType};
+    let rank = adapter_rank;
+    for primary in [Backend::Vulkan, Backend::Metal, Backend::Dx12] {
+        assert!(rank(primary, DeviceType::Cpu, true) > rank(Backend::Gl, DeviceType::Cpu, true));
+        assert!(
+            rank(primary, DeviceType::Cpu, true) > rank(Backend::Gl, DeviceType::DiscreteGpu, true)
+        );
+    }
+    assert!(
+        rank(Backend::Gl, DeviceType::Cpu, true)
+            > rank(Backend::Vulkan, DeviceType::DiscreteGpu, false)
+    );
+    assert!(
+        rank(Backend::Vulkan, DeviceType::DiscreteGpu, true)
+            > rank(Backend::Vulkan, DeviceType::Cpu, true)
+    );
+    // On this machine: with both lavapipe and Mesa's GL installed and no WGPU_BACKEND, the
+    // context opens on Vulkan.
+    if std::env::var_os("WGPU_BACKEND").is_none() && std::env::var_os("WGPU_ADAPTER_NAME").is_none()
+    {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
+        let found = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let has = |b| found.iter().any(|a| a.get_info().backend == b);
+        if has(Backend::Vulkan) && has(Backend::Gl) {
+            let Some(ctx) = gpu() else { return };
+            assert_eq!(ctx.adapter.backend, "vulkan");
+        } else {
+            eprintln!("only one of Vulkan and GL here: the live preference is not tested");
+        }
+    }
+}
