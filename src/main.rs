@@ -590,7 +590,9 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     let gpu = match args.backend {
         Backend::Cpu => None,
         Backend::Gpu => Some(GpuContext::new()?),
-        Backend::Auto => match GpuContext::new() {
+        Backend::Auto => match GpuContext::new()
+            .and_then(|c| c.require(&springbead::sim::gpu::Needs::SOLVER).map(|()| c))
+        {
             Ok(ctx) => Some(ctx),
             Err(e) => {
                 log::warn!("--backend auto: {e}; simulating on the CPU");

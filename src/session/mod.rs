@@ -39,7 +39,9 @@ pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
     match backend {
         Backend::Cpu => Ok(None),
         Backend::Gpu => GpuContext::new().map(|c| Some(Arc::new(c))),
-        Backend::Auto => match GpuContext::new() {
+        Backend::Auto => match GpuContext::new()
+            .and_then(|c| c.require(&crate::sim::gpu::Needs::SOLVER).map(|()| c))
+        {
             Ok(c) => Ok(Some(Arc::new(c))),
             Err(e) => {
                 log::warn!("backend auto: {e}; simulating on the CPU");
