@@ -33,7 +33,10 @@ cargo test --release "$@"
 # The renderers again on wgpu's GL backend (llvmpipe through EGL), against the same
 # references: GL lacks view formats and layered 3D storage writes, so it takes other paths
 # (see tests/render.rs, which also checks that the frames really were drawn on GL).
-echo "tests/run.sh: the renderer tests again on GL (WGPU_BACKEND=gl)" >&2
-WGPU_BACKEND=gl cargo test --release --test render
-WGPU_BACKEND=gl cargo test --release --test surface snapshot_of_the_offline_egg
-WGPU_BACKEND=gl cargo test --release --test viewer the_window_under_xvfb
+# Only for the whole suite (arguments pick tests of the first pass alone).
+if [ $# -eq 0 ]; then
+  echo "tests/run.sh: the renderer tests again on GL (WGPU_BACKEND=gl)" >&2
+  WGPU_BACKEND=gl cargo test --release --test render
+  WGPU_BACKEND=gl cargo test --release --test surface snapshot_of_the_offline_egg
+  WGPU_BACKEND=gl cargo test --release --test viewer the_window_under_xvfb
+fi
