@@ -5,6 +5,7 @@
 //! every field against its allowed range, so the builder and the solver only ever see sane
 //! values; a bad file gives one [`SceneError`] naming the file, the field and the range.
 
+pub mod input_file;
 pub mod registry;
 
 use std::path::{Path, PathBuf};
@@ -29,11 +30,12 @@ pub enum SceneError {
         value: String,
         allowed: String,
     },
-    #[error("{file}: cannot read: {source}")]
+    /// The reason is in the one line and not a `source`, so a report of the error chain
+    /// does not say it twice.
+    #[error("{file}: cannot read: {reason}")]
     Io {
         file: String,
-        #[source]
-        source: std::io::Error,
+        reason: std::io::Error,
     },
     #[error("unknown scene `{0}` (run `springbead scenes` for the list)")]
     Unknown(String),
@@ -245,10 +247,11 @@ impl Scene {
     /// Reads and checks a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = input_file::read_capped_text(path, input_file::MAX_TOML_BYTES, "scene")
+            .map_err(|reason| SceneError::Io {
+                file: file.clone(),
+                reason,
+            })?;
         let mut scene = Self::from_toml(&text, &file)?;
         scene.base_dir = path.parent().map(Path::to_path_buf);
         Ok(scene)
@@ -409,9 +412,9 @@ impl Scene {
             None => PathBuf::from(path),
         };
         let file = full.display().to_string();
-        std::fs::read(&full)
+        input_file::read_capped(&full, input_file::MAX_MESH_BYTES, "mesh")
             .map(|bytes| (file.clone(), bytes))
-            .map_err(|source| SceneError::Io { file, source })
+            .map_err(|reason| SceneError::Io { file, reason })
     }
 }
 

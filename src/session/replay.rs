@@ -328,7 +328,12 @@ impl Replay {
     /// Reads and checks a replay file.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ReplayError {
+        let text = crate::scene::input_file::read_capped_text(
+            path,
+            crate::scene::input_file::MAX_TOML_BYTES,
+            "replay",
+        )
+        .map_err(|e| ReplayError {
             file: file.clone(),
             message: format!("cannot read: {e}"),
         })?;
