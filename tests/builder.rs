@@ -241,3 +241,137 @@ fn tempdir() -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
 }
+
+/// Runs `f` on a thread; its result, or a failure after `secs` seconds (a hang).
+fn within<T: Send + 'static>(secs: u64, what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(secs))
+        .unwrap_or_else(|_| panic!("{what}: no result after {secs} s (it hangs)"))
+}
+
+fn mesh_scene(path: &std::path::Path, size_m: f32) -> springbead::scene::Scene {
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.bodies[0].shape = ShapeDesc::Mesh {
+        path: path.display().to_string(),
+        size_m,
+    };
+    scene
+}
+
+#[test]
+fn closed_meshes_of_zero_volume_are_refused_at_once() {
+    let dir = tempdir();
+    // One triangle listed twice passes the closedness check, in either winding.
+    for (name, text) in [
+        ("twice.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 3\n"),
+        (
+            "flipped.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 3 2\n",
+        ),
+        // Every vertex at one point.
+        ("point.obj", "v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\nf 1 3 2\n"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        let scene = mesh_scene(&path, 1.0);
+        let err = within(30, name, move || body::build(&scene).map(|_| ()))
+            .expect_err("no volume")
+            .to_string();
+        assert!(err.contains(name), "{err}");
+        assert!(
+            err.contains("no volume") || err.contains("no extent"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn placement_gives_up_on_a_solid_that_holds_nothing() {
+    // Past the loader's check: a doubled triangle as a solid, straight to the placement.
+    let mesh = body::mesh::TriMesh {
+        vertices: vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.3),
+        ],
+        triangles: vec![[0, 1, 2], [0, 1, 2]],
+    };
+    let tester = body::mesh::InsideTester::new(&mesh);
+    let solids = vec![body::placement::Solid::Mesh(Box::new((mesh, tester)))];
+    let err = within(60, "placement in a flat solid", move || {
+        body::placement::fill(&solids, 20_000, 1).map(|p| p.positions.len())
+    })
+    .expect_err("nothing fits");
+    assert!(err.to_string().contains("fill too little"), "{err}");
+}
+
+#[test]
+fn bodies_far_apart_are_refused_after_a_bounded_effort() {
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.sphere = None;
+    let mut far = scene.bodies[0].clone();
+    far.shape = ShapeDesc::Sphere { radius_m: 0.001 };
+    far.center_m = [-9000.0, 0.0, 0.0];
+    let mut other = far.clone();
+    other.center_m = [9000.0, 0.0, 0.0];
+    scene.bodies = vec![far, other];
+    scene.validate().expect("a valid scene");
+    let err = within(60, "two specks 18 km apart", move || {
+        body::build(&scene).map(|_| ())
+    })
+    .expect_err("too sparse")
+    .to_string();
+    assert!(
+        err.contains("bunny") && err.contains("fill too little") && err.contains("nodes"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_mesh_of_subnormal_coordinates_is_scaled_to_its_size() {
+    let dir = tempdir();
+    let tiny: String = CUBE_OBJ
+        .lines()
+        .map(|l| {
+            if l.starts_with("v ") {
+                l.replace('1', "1e-44")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(tiny.contains("v 1e-44 1e-44 1e-44"), "{tiny}");
+    let path = dir.join("tiny.obj");
+    std::fs::write(&path, &tiny).expect("write");
+    let plain = dir.join("plain.obj");
+    std::fs::write(&plain, CUBE_OBJ).expect("write");
+    let mut scene = mesh_scene(&path, 1.0);
+    scene.beads = 3000;
+    let b = body::build(&scene).expect("the tiny cube builds");
+    let mut reference = mesh_scene(&plain, 1.0);
+    reference.beads = 3000;
+    let r = body::build(&reference).expect("the cube builds");
+    // 3000 beads in a 1 m cube: about 7 cm apart, as in the same cube at ordinary size.
+    assert!(
+        (b.spacing_m / r.spacing_m - 1.0).abs() < 0.05,
+        "{} against {}",
+        b.spacing_m,
+        r.spacing_m
+    );
+    let (lo, hi) = b.positions.iter().fold(
+        (glam::Vec3A::splat(f32::MAX), glam::Vec3A::splat(f32::MIN)),
+        |(a, c), p| (a.min(*p), c.max(*p)),
+    );
+    assert!((hi - lo).max_element() > 0.8, "{lo:?} {hi:?}");
+    // And the solver takes it.
+    springbead::sim::Simulation::for_scene(
+        &scene,
+        &b,
+        springbead::sim::IntegratorKind::ExplicitEuler,
+    )
+    .expect("a simulation of the tiny cube");
+}

@@ -19,7 +19,20 @@ pub enum MeshError {
         "{file}: the mesh is not closed: {open_edges} open edges (edges not shared by exactly two triangles); springbead fills closed meshes only"
     )]
     Open { file: String, open_edges: usize },
+    #[error(
+        "{file}: the mesh has no extent (every vertex at one point, largest extent {extent:e}); springbead fills meshes with a volume"
+    )]
+    NoExtent { file: String, extent: f64 },
+    #[error(
+        "{file}: the mesh encloses (nearly) no volume: {fraction:.1e} of the cube of its largest extent (allowed: at least {MIN_VOLUME_FRACTION:e}); is a triangle listed twice, or the mesh flat?"
+    )]
+    NoVolume { file: String, fraction: f64 },
 }
+
+/// The least volume a mesh may enclose, as a fraction of the cube of its largest extent (a
+/// cube encloses 1, a sphere 0.52, a 1 x 1 x 0.001 slab 0.001). Less is refused: a closed
+/// mesh of zero volume (a triangle listed twice passes the closedness check) holds no bead.
+pub const MIN_VOLUME_FRACTION: f64 = 1e-6;
 
 /// A triangle mesh in world units.
 #[derive(Clone, Debug)]
@@ -79,22 +92,88 @@ impl TriMesh {
                 open_edges,
             });
         }
+        mesh.check_volume(file)?;
         Ok(mesh)
     }
 
-    /// Edges not shared by exactly two triangles (boundary or non-manifold edges).
-    /// Vertices at the same position count as one, since OBJ exporters often split them.
-    pub fn open_edges(&self) -> usize {
+    /// Refuses a mesh without extent or of (nearly) zero volume, measured in f64 on the mesh
+    /// scaled to a unit extent, so it holds for coordinates of any size (subnormal ones too).
+    /// The volume is the divergence theorem's where every edge is walked once each way (the
+    /// triangles consistently oriented); otherwise it is what the inside test sees, the
+    /// length inside along a grid of rays.
+    pub fn check_volume(&self, file: &str) -> Result<(), MeshError> {
+        let (lo, extent) = self.extent_f64();
+        if !(extent > 0.0 && extent.is_finite()) {
+            return Err(MeshError::NoExtent {
+                file: file.to_string(),
+                extent,
+            });
+        }
+        let tris: Vec<[DVec3; 3]> = self
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| (self.vertices[i as usize].as_dvec3() - lo) / extent))
+            .collect();
+        let fraction = if self.consistently_oriented() {
+            tris.iter()
+                .map(|[a, b, c]| a.dot(b.cross(*c)) / 6.0)
+                .sum::<f64>()
+                .abs()
+        } else {
+            InsideTester::from_triangles(tris).ray_volume(VOLUME_RAYS)
+        };
+        if fraction >= MIN_VOLUME_FRACTION {
+            Ok(())
+        } else {
+            Err(MeshError::NoVolume {
+                file: file.to_string(),
+                fraction,
+            })
+        }
+    }
+
+    /// The low corner of the box and the largest extent, in f64.
+    fn extent_f64(&self) -> (DVec3, f64) {
+        let (lo, hi) = self.vertices.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), v| (lo.min(v.as_dvec3()), hi.max(v.as_dvec3())),
+        );
+        (lo, (hi - lo).max_element())
+    }
+
+    /// Whether every edge (welded as in [`TriMesh::open_edges`]) is walked once in each
+    /// direction by the triangles that share it.
+    pub fn consistently_oriented(&self) -> bool {
+        let ids = self.welded_ids();
+        let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
+        for t in &self.triangles {
+            for e in 0..3 {
+                let a = ids[t[e] as usize];
+                let b = ids[t[(e + 1) % 3] as usize];
+                if a != b {
+                    *edges.entry((a.min(b), a.max(b))).or_default() += if a < b { 1 } else { -1 };
+                }
+            }
+        }
+        edges.values().all(|&n| n == 0)
+    }
+
+    fn welded_ids(&self) -> Vec<u32> {
         let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
-        let ids: Vec<u32> = self
-            .vertices
+        self.vertices
             .iter()
             .map(|v| {
                 let key = v.to_array().map(f32::to_bits);
                 let next = weld.len() as u32;
                 *weld.entry(key).or_insert(next)
             })
-            .collect();
+            .collect()
+    }
+
+    /// Edges not shared by exactly two triangles (boundary or non-manifold edges).
+    /// Vertices at the same position count as one, since OBJ exporters often split them.
+    pub fn open_edges(&self) -> usize {
+        let ids = self.welded_ids();
         let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
         for t in &self.triangles {
             for e in 0..3 {
@@ -116,12 +195,33 @@ impl TriMesh {
     }
 
     /// Scales the mesh so its largest extent is `size` and moves its box centre to `center`.
+    /// A mesh whose extent or scale factor is no normal f32 (tiny, even subnormal, or huge
+    /// coordinates) is scaled in f64, so it comes out at `size` too; the others in f32 as
+    /// they always were, so their bodies stay bit for bit the same. A mesh without extent
+    /// (refused by [`TriMesh::check_volume`]) is only moved.
     pub fn fit(&mut self, size: f32, center: Vec3) {
         let (lo, hi) = self.bounds();
-        let scale = size / (hi - lo).max_element().max(f32::MIN_POSITIVE);
+        let extent = (hi - lo).max_element();
+        let scale = size / extent;
+        if extent.is_normal() && scale.is_normal() && (hi - lo).is_finite() && (lo + hi).is_finite()
+        {
+            let mid = (lo + hi) * 0.5;
+            for v in &mut self.vertices {
+                *v = (*v - mid) * scale + center;
+            }
+            return;
+        }
+        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
+        let extent = (hi - lo).max_element();
+        let scale = if extent > 0.0 && extent.is_finite() {
+            size as f64 / extent
+        } else {
+            1.0
+        };
         let mid = (lo + hi) * 0.5;
+        let center = center.as_dvec3();
         for v in &mut self.vertices {
-            *v = (*v - mid) * scale + center;
+            *v = ((v.as_dvec3() - mid) * scale + center).as_vec3();
         }
     }
 
@@ -146,16 +246,34 @@ pub struct InsideTester {
     buckets: Vec<Vec<u32>>,
 }
 
+/// Rays (per side of a square grid) of the volume measure of meshes whose triangles are not
+/// consistently oriented.
+const VOLUME_RAYS: usize = 128;
+
 impl InsideTester {
     pub fn new(mesh: &TriMesh) -> Self {
-        let tris: Vec<[DVec3; 3]> = mesh
-            .triangles
-            .iter()
-            .map(|t| t.map(|i| mesh.vertices[i as usize].as_dvec3()))
-            .collect();
-        let (lo3, hi3) = mesh.bounds();
-        let lo = DVec2::new(lo3.y as f64, lo3.z as f64);
-        let hi = DVec2::new(hi3.y as f64, hi3.z as f64);
+        Self::from_triangles(
+            mesh.triangles
+                .iter()
+                .map(|t| t.map(|i| mesh.vertices[i as usize].as_dvec3()))
+                .collect(),
+        )
+    }
+
+    /// The tester of triangles given by their corners.
+    pub fn from_triangles(tris: Vec<[DVec3; 3]>) -> Self {
+        let (lo, hi) = tris.iter().flatten().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| {
+                let q = DVec2::new(p.y, p.z);
+                (lo.min(q), hi.max(q))
+            },
+        );
+        let (lo, hi) = if tris.is_empty() {
+            (DVec2::ZERO, DVec2::ZERO)
+        } else {
+            (lo, hi)
+        };
         let side = ((tris.len() as f64).sqrt().ceil() as usize).clamp(1, 256);
         let dims = [side, side];
         let cell = ((hi - lo) / side as f64).max(DVec2::splat(1e-12));
@@ -192,6 +310,36 @@ impl InsideTester {
             dims,
             buckets,
         }
+    }
+
+    /// The volume inside (by the crossing parity that [`InsideTester::contains`] counts)
+    /// measured along `rays` x `rays` rays parallel to x, through the centres of a grid over
+    /// the triangles' footprint in the y-z plane.
+    pub fn ray_volume(&self, rays: usize) -> f64 {
+        let hi = self.lo + self.cell * DVec2::new(self.dims[0] as f64, self.dims[1] as f64);
+        let step = (hi - self.lo) / rays as f64;
+        let mut crossings = Vec::new();
+        let mut length = 0.0;
+        for j in 0..rays {
+            for i in 0..rays {
+                let q = self.lo + step * DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
+                let rel = q - self.lo;
+                let a = ((rel.x / self.cell.x) as usize).min(self.dims[0] - 1);
+                let b = ((rel.y / self.cell.y) as usize).min(self.dims[1] - 1);
+                crossings.clear();
+                crossings.extend(
+                    self.buckets[b * self.dims[0] + a]
+                        .iter()
+                        .filter_map(|&ti| ray_x_crossing(&self.tris[ti as usize], q)),
+                );
+                crossings.sort_by(f64::total_cmp);
+                length += crossings
+                    .chunks_exact(2)
+                    .map(|pair| pair[1] - pair[0])
+                    .sum::<f64>();
+            }
+        }
+        length * step.x * step.y
     }
 
     fn bucket(v: f64, lo: f64, cell: f64, n: usize) -> usize {
@@ -299,6 +447,31 @@ mod tests {
         let mut open = m.clone();
         open.triangles.pop();
         assert_eq!(open.open_edges(), 3);
+    }
+
+    #[test]
+    fn volume_is_measured_whatever_the_winding() {
+        let m = cube();
+        assert!(m.consistently_oriented());
+        assert!(m.check_volume("cube").is_ok());
+        // One face flipped: the divergence theorem no longer applies, the rays still do.
+        let mut flipped = cube();
+        flipped.triangles[0].swap(1, 2);
+        assert!(!flipped.consistently_oriented());
+        let v = InsideTester::new(&flipped).ray_volume(VOLUME_RAYS);
+        assert!((v - 1.0).abs() < 1e-9, "{v}");
+        assert!(flipped.check_volume("flipped").is_ok());
+        // A cube squashed flat encloses nothing, in either case.
+        for mut m in [cube(), flipped] {
+            for v in &mut m.vertices {
+                v.z = 0.0;
+            }
+            let err = m.check_volume("flat.obj").expect_err("flat").to_string();
+            assert!(
+                err.contains("flat.obj") && err.contains("no volume"),
+                "{err}"
+            );
+        }
     }
 
     #[test]

@@ -157,8 +157,12 @@ pub enum BuildError {
     Scene(#[from] SceneError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    #[error("{origin}: could not place {beads} beads inside the bodies (are the shapes too thin?)")]
-    Placement { origin: String, beads: u32 },
+    #[error("{origin}: could not place {beads} beads inside the bodies: {reason}")]
+    Placement {
+        origin: String,
+        beads: u32,
+        reason: placement::PlacementError,
+    },
 }
 
 /// Per-material line of the build report.
@@ -211,6 +215,7 @@ pub fn solid(scene: &Scene, shape: &ShapeDesc, center: Vec3) -> Result<Option<So
         ShapeDesc::Mesh { path, size_m } => {
             let (file, bytes) = scene.mesh_source(path)?;
             let mut m = TriMesh::from_obj_bytes(&bytes, &file)?;
+            // Loading refused meshes without extent or volume, so the fit is to `size_m`.
             m.fit(*size_m, center);
             let tester = InsideTester::new(&m);
             Solid::Mesh(Box::new((m, tester)))
@@ -253,12 +258,14 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let mut material = Vec::new();
     let mut spacing = f32::INFINITY;
     if !solids.is_empty() {
-        let placed = placement::fill(&solids, scene.beads as usize, scene.seed).ok_or(
-            BuildError::Placement {
-                origin: scene.origin.clone(),
-                beads: scene.beads,
-            },
-        )?;
+        let placed =
+            placement::fill(&solids, scene.beads as usize, scene.seed).map_err(|reason| {
+                BuildError::Placement {
+                    origin: scene.origin.clone(),
+                    beads: scene.beads,
+                    reason,
+                }
+            })?;
         positions = placed.positions;
         material = placed
             .owner

@@ -49,11 +49,47 @@ pub struct Placement {
 
 const JITTER: f32 = 0.4;
 
+/// The most lattice nodes one try of [`fill`] may test, per bead asked for (the bunny's
+/// lattice has about 3.7 nodes a bead, a sphere's 1.9), with a floor for small counts.
+pub const LATTICE_NODES_PER_BEAD: f64 = 64.0;
+pub const MIN_LATTICE_NODES: f64 = (1u64 << 22) as f64;
+/// Tries of the spacing search.
+const TRIES: usize = 40;
+
+/// Why [`fill`] placed no beads.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlacementError {
+    /// The lattice that would hold the beads has too many nodes to test: the shapes fill
+    /// too little of their common bounding box (thin or far apart) for this many beads.
+    LatticeTooLarge { nodes: f64, limit: f64 },
+    /// The spacing search ended without a lattice of about the right count.
+    NoSpacing { tries: usize, last_count: usize },
+    /// No solids, or no beads asked for.
+    Nothing,
+}
+
+impl std::fmt::Display for PlacementError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::LatticeTooLarge { nodes, limit } => write!(
+                f,
+                "the shapes fill too little of their bounding box (are they too thin, or far apart?): the lattice would need {nodes:.2e} nodes (allowed: up to {limit:.2e}, {LATTICE_NODES_PER_BEAD} per bead)"
+            ),
+            Self::NoSpacing { tries, last_count } => write!(
+                f,
+                "no lattice spacing found in {tries} tries (the last held {last_count} beads inside)"
+            ),
+            Self::Nothing => write!(f, "no volumetric shape or no beads"),
+        }
+    }
+}
+
 /// Fills the union of `solids` with exactly `count` beads. The later solid owns a bead
-/// where solids overlap.
-pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Option<Placement> {
+/// where solids overlap. The effort is bounded: at most [`TRIES`] lattices, each of at most
+/// `max(LATTICE_NODES_PER_BEAD * count, MIN_LATTICE_NODES)` nodes.
+pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, PlacementError> {
     if solids.is_empty() || count == 0 {
-        return None;
+        return Err(PlacementError::Nothing);
     }
     let (lo, hi) = solids.iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
@@ -62,11 +98,19 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Option<Placement> {
             (lo.min(a), hi.max(b))
         },
     );
+    let limit = (LATTICE_NODES_PER_BEAD * count as f64).max(MIN_LATTICE_NODES);
     let box_volume = (hi - lo).max(Vec3::splat(1e-9)).element_product();
     let mut h = (box_volume / count as f32).cbrt();
-    for _ in 0..40 {
+    let mut last_count = 0;
+    for _ in 0..TRIES {
+        let nodes = lattice_dims(lo, hi, h).iter().product::<f64>();
+        // NaN (an absurd spacing) counts as too many.
+        if nodes.is_nan() || nodes > limit {
+            return Err(PlacementError::LatticeTooLarge { nodes, limit });
+        }
         let (positions, owner) = lattice(solids, lo, hi, h, seed);
         let n = positions.len();
+        last_count = n;
         if n < count {
             let ratio = if n == 0 {
                 0.125
@@ -77,10 +121,24 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Option<Placement> {
         } else if n as f32 > count as f32 * 1.04 {
             h *= (n as f32 / (count as f32 * 1.015)).cbrt();
         } else {
-            return Some(drop_surplus(positions, owner, count, h, seed));
+            return Ok(drop_surplus(positions, owner, count, h, seed));
         }
     }
-    None
+    Err(PlacementError::NoSpacing {
+        tries: TRIES,
+        last_count,
+    })
+}
+
+/// Lattice nodes per axis at spacing `h` (as f64, so an absurd spacing cannot overflow).
+fn lattice_dims(lo: Vec3, hi: Vec3, h: f32) -> [f64; 3] {
+    ((hi - lo) / h).as_dvec3().to_array().map(|e| {
+        if e.is_finite() {
+            e.ceil() + 1.0
+        } else {
+            f64::INFINITY
+        }
+    })
 }
 
 fn lattice(solids: &[Solid], lo: Vec3, hi: Vec3, h: f32, seed: u64) -> (Vec<Vec3A>, Vec<u16>) {
