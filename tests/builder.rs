@@ -375,3 +375,51 @@ fn a_mesh_of_subnormal_coordinates_is_scaled_to_its_size() {
     )
     .expect("a simulation of the tiny cube");
 }
+
+#[test]
+fn connections_a_thin_slab_cannot_reach_are_reported_once() {
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.bodies[0].shape = ShapeDesc::Box {
+        half_extents_m: [0.5, 0.5, 0.0001],
+    };
+    scene.beads = 5000;
+    let b = body::build(&scene).expect("the slab builds");
+    let m = &b.report.materials[0];
+    assert!(m.connections_mean < 18.0, "{m:?}");
+    assert_eq!(b.report.warnings.len(), 1, "{:?}", b.report.warnings);
+    let w = &b.report.warnings[0];
+    assert!(
+        w.contains("rubber")
+            && w.contains("20")
+            && w.contains(&format!("{:.2}", m.connections_mean)),
+        "{w}"
+    );
+    let bunny = body::build(&registry::scene("bunny").expect("bunny")).expect("bunny");
+    assert!(
+        bunny.report.warnings.is_empty(),
+        "{:?}",
+        bunny.report.warnings
+    );
+}
+
+#[test]
+fn a_chain_of_tiny_spacing_beside_a_solid_builds_quickly() {
+    // The neighbour grid of the lattice beads is sized by the lattice's spacing, not the
+    // chain's (10 µm here: a grid of 1e13 cells over the sphere).
+    let mut scene = registry::scene("bunny").expect("bunny");
+    scene.beads = 2000;
+    let mut chain = scene.bodies[0].clone();
+    chain.shape = ShapeDesc::Chain {
+        beads: 10,
+        spacing_m: 1e-5,
+    };
+    scene.bodies[0].shape = ShapeDesc::Sphere { radius_m: 0.3 };
+    scene.bodies.push(chain);
+    let b = within(60, "a sphere and a fine chain", move || body::build(&scene)).expect("builds");
+    assert_eq!(b.report.beads, 2010);
+    assert!(
+        (b.report.materials[0].connections_mean - 20.0).abs() < 1.5,
+        "{:?}",
+        b.report
+    );
+}

@@ -188,7 +188,15 @@ pub struct BuildReport {
     pub bead_spacing_m: f32,
     pub materials: Vec<MaterialReport>,
     pub build_ms: f64,
+    /// What the builder could not do as asked (each also logged as a warning), e.g. a
+    /// material whose beads reached too few of their connections.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
+
+/// A material whose volumetric beads reach on average less than this share of their
+/// connection count gets a warning in the build report.
+pub const CONNECTIONS_WARNING_SHARE: f64 = 0.9;
 
 /// A built bead body, ready for a solver.
 #[derive(Clone, Debug)]
@@ -274,6 +282,9 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             .collect();
         spacing = placed.spacing_m;
     }
+    // The lattice's spacing sizes the neighbour searches among the lattice beads (a chain's
+    // own spacing, which may be far smaller, would make their grid absurdly fine).
+    let lattice_spacing = if spacing.is_finite() { spacing } else { 1.0 };
     let volumetric = positions.len();
     // Straight chains come after the lattice beads, in chain order.
     let mut straight_chains = Vec::new();
@@ -299,7 +310,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let width = target.iter().copied().max().unwrap_or(2).max(2) as usize;
     let mut links = beta_links::Links::new(n, width);
 
-    let grid = bead_grid::BeadGrid::new(&positions[..volumetric], spacing);
+    let grid = bead_grid::BeadGrid::new(&positions[..volumetric], lattice_spacing);
     let mut chains = straight_chains.len();
     let mut jumps = 0;
     for m in 0..scene.materials.len() {
@@ -313,7 +324,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             &positions[..volumetric],
             &grid,
             &members,
-            CHAIN_STEP_SPACINGS * spacing,
+            CHAIN_STEP_SPACINGS * lattice_spacing,
             &mut rng,
         );
         for w in chain.order.windows(2) {
@@ -341,7 +352,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         &grid,
         &mut links,
         &beta_target[..volumetric],
-        scene.link_radius_spacings * spacing,
+        scene.link_radius_spacings * lattice_spacing,
         &mut rng,
     );
 
@@ -382,7 +393,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let body_material: Vec<u8> = order.iter().map(|&o| material[o as usize]).collect();
     let body_alpha: Vec<u8> = order.iter().map(|&o| alpha_count[o as usize]).collect();
 
-    let materials_report = scene
+    let materials_report: Vec<MaterialReport> = scene
         .materials
         .iter()
         .enumerate()
@@ -399,6 +410,15 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             }
         })
         .collect();
+    let warnings = connection_warnings(
+        scene,
+        &material[..volumetric],
+        &links.degree[..volumetric],
+        lattice_spacing,
+    );
+    for w in &warnings {
+        log::warn!("{w}");
+    }
     let all: Vec<u32> = degree.iter().map(|&d| d as u32).collect();
     let report = BuildReport {
         beads: n,
@@ -412,6 +432,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         bead_spacing_m: spacing,
         materials: materials_report,
         build_ms: start.elapsed().as_secs_f64() * 1e3,
+        warnings,
     };
     Ok(Body {
         positions: body_positions,
@@ -423,6 +444,38 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         spacing_m: spacing,
         report,
     })
+}
+
+/// One warning per material whose lattice beads (straight chains keep only their alpha
+/// springs by design) reach on average less than [`CONNECTIONS_WARNING_SHARE`] of the
+/// material's connection count: the beads have too few neighbours within the link radius,
+/// as in a slab thinner than a few spacings.
+fn connection_warnings(scene: &Scene, material: &[u8], degree: &[u8], spacing: f32) -> Vec<String> {
+    let mut out = Vec::new();
+    for (m, desc) in scene.materials.iter().enumerate() {
+        let degs: Vec<u32> = material
+            .iter()
+            .zip(degree)
+            .filter(|(k, _)| **k == m as u8)
+            .map(|(_, &d)| d as u32)
+            .collect();
+        if degs.is_empty() {
+            continue;
+        }
+        let reached = mean(&degs);
+        let target = desc.connections as f64;
+        if reached < CONNECTIONS_WARNING_SHARE * target {
+            out.push(format!(
+                "{}: material `{}` reached {reached:.2} connections per bead on average of its target {} (materials[{m}].connections); its beads have too few neighbours within link_radius_spacings = {} ({:.3e} m): the shape may be too thin for this bead count, or ask for fewer connections",
+                scene.origin,
+                desc.name,
+                desc.connections,
+                scene.link_radius_spacings,
+                scene.link_radius_spacings * spacing
+            ));
+        }
+    }
+    out
 }
 
 fn mean(v: &[u32]) -> f64 {
