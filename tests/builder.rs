@@ -423,3 +423,42 @@ fn a_chain_of_tiny_spacing_beside_a_solid_builds_quickly() {
         b.report
     );
 }
+
+#[test]
+fn bodies_without_a_spring_mode_ask_for_the_time_step() {
+    use springbead::sim::{IntegratorKind, Simulation};
+    // One bead: no springs.
+    let mut one = registry::scene("bunny").expect("bunny");
+    one.bodies[0].shape = ShapeDesc::Sphere { radius_m: 0.1 };
+    one.beads = 1;
+    // Springs of zero stiffness.
+    let mut soft = one.clone();
+    soft.beads = 500;
+    soft.materials[0].stiffness_n_per_m = 0.0;
+    for scene in [one, soft] {
+        let b = body::build(&scene).expect("builds");
+        let err = Simulation::for_scene(&scene, &b, IntegratorKind::ExplicitEuler)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            err.contains("no springs") && err.contains("solver.dt_s") && !err.contains("unstable"),
+            "{err}"
+        );
+        // With the step given, it runs.
+        let mut given = scene.clone();
+        given.solver.dt_s = Some(4e-4);
+        let mut sim =
+            Simulation::for_scene(&given, &b, IntegratorKind::ExplicitEuler).expect("a given step");
+        sim.run(10);
+    }
+    // Heavy beads: a slow mode, but explicit Euler's step is c/k = 0.8 ms whatever the mass.
+    let mut heavy = registry::scene("bunny").expect("bunny");
+    heavy.beads = 500;
+    heavy.materials[0].mass_kg = 1e6;
+    let b = body::build(&heavy).expect("builds");
+    let sim = Simulation::for_scene(&heavy, &b, IntegratorKind::ExplicitEuler)
+        .expect("heavy beads get a step");
+    let dt = sim.params.dt_s;
+    assert!((dt - 4e-4).abs() < 2e-5, "{dt}");
+}

@@ -247,31 +247,172 @@ pub struct DtChoice {
 /// about 100 iterations on the bunny (measured), and the safety factor covers the rest.
 pub const AUTO_DT_ITERATIONS: u32 = 100;
 
+/// The smallest time step the solver takes, s (`solver.dt_s`'s lower bound).
+const MIN_DT_S: f64 = 1e-7;
+
+/// Explicit Euler's critical step on x'' = -κx - γx' in closed form: h < γ/κ on a lightly
+/// damped mode (|1 + hλ|² = 1 - hγ + h²κ for the complex roots λ), h < 2/|λ| for the larger
+/// real root of a heavily damped one (γ² ≥ 4κ).
+pub fn explicit_euler_critical_dt(kappa: f64, gamma: f64) -> f64 {
+    if gamma * gamma < 4.0 * kappa {
+        gamma / kappa
+    } else {
+        4.0 / (gamma + (gamma * gamma - 4.0 * kappa).max(0.0).sqrt())
+    }
+}
+
+/// About three significant digits, in plain or scientific notation as suits the value.
+fn sig(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&x.abs()) {
+        let digits = (2 - x.abs().log10().floor() as i32).max(0) as usize;
+        format!("{x:.digits$}")
+    } else {
+        format!("{x:.2e}")
+    }
+}
+
 /// The automatic time step of `kind`: `safety` × its predicted critical step; methods without
 /// a bound take symplectic Euler's critical step (their limit is accuracy, not stability).
+///
+/// Refused, with the cause, where the bound gives no step: a body without a spring mode
+/// (ω = 0: no springs, as with one bead, or springs of zero stiffness), where nothing bounds
+/// the step and it has to be given; or explicit Euler on an undamped mode, or one so weakly
+/// damped that the step it needs is below the solver's smallest.
 pub fn auto_dt(
     bound: &StabilityBound,
     kind: IntegratorKind,
     safety: f32,
 ) -> Result<DtChoice, String> {
-    let critical = bound.critical_dt(kind);
+    let omega = bound.omega_max_rad_s;
+    let gamma = bound.gamma_per_s;
+    if !(omega > 0.0 && omega.is_finite()) {
+        return Err(format!(
+            "the time step cannot be chosen automatically: the springs have no stiff mode to take it from (omega = {}: the body has no springs, as with one bead or a chain of cut springs, or every spring has stiffness_n_per_m = 0); set solver.dt_s in the scene (allowed: {MIN_DT_S:e} to 0.1 s)",
+            sig(omega)
+        ));
+    }
+    let mut critical = bound.critical_dt(kind);
+    // The bisection counts a spectral radius up to 1 + 1e-6 as stable, which on explicit
+    // Euler's lightly damped modes accepts steps up to ωh ≈ 1.4e-3 whatever the damping; its
+    // bound there is only the closed form's (a heavy bead's slow mode: ω = 0.15 rad/s gave
+    // 9.8 ms by bisection against the true c/k = 0.8 ms).
+    if kind == IntegratorKind::ExplicitEuler
+        && let Some(c) = critical
+        && omega * c < 1e-2
+    {
+        critical = Some(explicit_euler_critical_dt(omega * omega, gamma));
+    }
     let dt = match critical {
-        Some(c) if c <= 0.0 || bound.omega_max_rad_s * c < 1e-2 => {
+        Some(_) if gamma <= 0.0 && kind == IntegratorKind::ExplicitEuler => {
             return Err(format!(
-                "{kind} is unstable at any time step on this scene (its stiffest mode, ω = {:.0} rad/s, is too weakly damped): choose another integrator or add spring damping",
-                bound.omega_max_rad_s
+                "{kind} is unstable at any time step on this scene: its stiffest spring mode (omega = {} rad/s) has no damping (materials[].damping_n_s_per_m = 0 and solver.drag_n_s_per_m = 0); add spring damping or choose another integrator (solver.integrator)",
+                sig(omega)
+            ));
+        }
+        Some(c) if c.is_nan() || c * (safety as f64) < MIN_DT_S => {
+            let advice = if kind != IntegratorKind::ExplicitEuler {
+                "the springs are too stiff for the beads' mass: make them softer (materials[].stiffness_n_per_m) or the beads heavier, or choose implicit-euler or xpbd (solver.integrator)"
+            } else if gamma * gamma < 4.0 * omega * omega {
+                "its step must stay under damping / stiffness: add spring damping (materials[].damping_n_s_per_m), make the springs softer, or choose another integrator (solver.integrator)"
+            } else {
+                "the damping itself limits the step: lower materials[].damping_n_s_per_m or solver.drag_n_s_per_m, or choose another integrator (solver.integrator)"
+            };
+            return Err(format!(
+                "{kind} needs a time step under {} s on this scene (its stiffest spring mode, omega = {} rad/s, has damping rate {} 1/s), below the smallest the solver takes ({MIN_DT_S:e} s): {advice}",
+                sig(c),
+                sig(omega),
+                sig(gamma)
             ));
         }
         Some(c) => c * safety as f64,
         None => bound
             .critical_dt(IntegratorKind::SymplecticEuler)
             .unwrap_or(1e-3)
-            .max(1e-7),
+            .max(MIN_DT_S),
     };
     Ok(DtChoice {
-        dt_s: (dt as f32).clamp(1e-7, 0.1),
+        dt_s: (dt as f32).clamp(MIN_DT_S as f32, 0.1),
         source: "auto",
         critical_dt_s: critical,
-        omega_max_rad_s: bound.omega_max_rad_s,
+        omega_max_rad_s: omega,
     })
+}
+
+#[cfg(test)]
+mod auto_dt_tests {
+    use super::*;
+
+    fn bound(omega: f64, gamma: f64) -> StabilityBound {
+        StabilityBound {
+            omega_max_rad_s: omega,
+            gamma_per_s: gamma,
+            iterations: 100,
+        }
+    }
+
+    #[test]
+    fn the_closed_form_matches_the_bisection_where_it_resolves() {
+        for (kappa, gamma) in [(1e4, 10.0), (1.0, 1000.0), (1e6, 2e3), (4.0, 3.9)] {
+            let closed = explicit_euler_critical_dt(kappa, gamma);
+            let bisected =
+                critical_dt(IntegratorKind::ExplicitEuler, kappa, gamma).unwrap_or(f64::NAN);
+            assert!(
+                (closed / bisected - 1.0).abs() < 1e-3,
+                "kappa {kappa} gamma {gamma}: {closed} against {bisected}"
+            );
+        }
+    }
+
+    #[test]
+    fn no_spring_mode_asks_for_the_time_step() {
+        for &kind in IntegratorKind::ALL {
+            let err = auto_dt(&bound(0.0, 0.0), kind, 0.5).expect_err("no mode");
+            assert!(
+                err.contains("no springs") && err.contains("solver.dt_s"),
+                "{err}"
+            );
+            assert!(!err.contains("unstable"), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_heavy_beads_slow_mode_gets_the_closed_form_step() {
+        // Stiffness 1500 N/m, damping 1.2 N·s/m: explicit Euler needs h < c/k = 0.8 ms
+        // whatever the mass; 1e6 kg beads make ω = 0.15 rad/s.
+        let omega: f64 = 0.15;
+        let kappa = omega * omega;
+        let choice = auto_dt(
+            &bound(omega, 8e-4 * kappa),
+            IntegratorKind::ExplicitEuler,
+            0.5,
+        )
+        .expect("a step");
+        assert!((choice.dt_s - 4e-4).abs() < 1e-7, "{choice:?}");
+        assert!((choice.critical_dt_s.unwrap_or(0.0) - 8e-4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn undamped_and_barely_damped_modes_name_the_damping() {
+        let err =
+            auto_dt(&bound(100.0, 0.0), IntegratorKind::ExplicitEuler, 0.5).expect_err("undamped");
+        assert!(err.contains("no damping") && err.contains("100"), "{err}");
+        // c/k = 1e-8 s.
+        let err = auto_dt(&bound(100.0, 1e-4), IntegratorKind::ExplicitEuler, 0.5)
+            .expect_err("barely damped");
+        assert!(err.contains("1.00e-8 s") && err.contains("1e-7"), "{err}");
+        // Symplectic Euler does not need the damping.
+        assert!(auto_dt(&bound(100.0, 0.0), IntegratorKind::SymplecticEuler, 0.5).is_ok());
+        // Too much damping limits explicit Euler's step, too stiff springs the others'.
+        let err =
+            auto_dt(&bound(1.0, 1e8), IntegratorKind::ExplicitEuler, 0.5).expect_err("overdamped");
+        assert!(err.contains("the damping itself"), "{err}");
+        let err =
+            auto_dt(&bound(1e8, 0.0), IntegratorKind::SymplecticEuler, 0.5).expect_err("stiff");
+        assert!(
+            err.contains("too stiff") && err.contains("2.00e-8 s"),
+            "{err}"
+        );
+    }
 }
