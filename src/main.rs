@@ -514,7 +514,14 @@ fn load_scene(args: &BodyArgs) -> anyhow::Result<Scene> {
 }
 
 fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
-    let scene = load_scene(&args.body)?;
+    let mut scene = load_scene(&args.body)?;
+    if let Some(dt) = args.dt {
+        if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
+            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
+        }
+        // The given step, not an automatic one (which some bodies cannot have).
+        scene.solver.dt_s = Some(dt);
+    }
     let built = body::build(&scene)?;
     log::info!(
         "built {} beads ({} springs) in {:.0} ms",
@@ -526,9 +533,6 @@ fn simulate(args: &SimArgs) -> anyhow::Result<springbead::sim::Summary> {
     let mut sim = Simulation::for_scene(&scene, &built, kind)?;
     let mut params = sim.params;
     if let Some(dt) = args.dt {
-        if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
-            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
-        }
         params.dt_s = dt;
         if let Some(c) = &mut sim.dt_choice {
             c.dt_s = dt;
