@@ -1167,6 +1167,21 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     if args.every == 0 {
         bail!("--every 0: out of range (allowed: 1 or more)");
     }
+    /// Writes `snapshot_NAME.json` (the summary of the state now) for each name.
+    fn snapshot_summaries(
+        dir: &std::path::Path,
+        session: &Session,
+        names: &[String],
+    ) -> anyhow::Result<()> {
+        for name in names {
+            springbead::output::write_lines(
+                dir,
+                &format!("snapshot_{name}.json"),
+                &[serde_json::to_string(&session.sim.summary())?],
+            )?;
+        }
+        Ok(())
+    }
     let mut replay = Replay::from_file(&args.file)?;
     if let Some(b) = args.backend {
         replay.setup.backend = b;
@@ -1232,14 +1247,7 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
             }
         }
         if let Some(dir) = &dir {
-            for name in &snapshots {
-                let s = session.sim.summary();
-                springbead::output::write_lines(
-                    dir.path(),
-                    &format!("snapshot_{name}.json"),
-                    &[serde_json::to_string(&s)?],
-                )?;
-            }
+            snapshot_summaries(dir.path(), &session, &snapshots)?;
         }
         stats.push(format!("{},{ms_render:.3}", session.stats_row()));
         if !session.sim.finite() {
@@ -1248,6 +1256,22 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         progress.inc(1);
     }
     drop(progress);
+    // The events at frame = frames come once the last frame is complete: a snapshot there
+    // is of the final state.
+    if halted.is_none() {
+        session.end_frames().with_context(|| file.clone())?;
+        let snapshots = session.snapshots.clone();
+        if let (Some(dir), false) = (&dir, snapshots.is_empty()) {
+            if let (Some(ctx), Some(cap)) = (&render_ctx, &mut capture) {
+                cap.camera = session.camera;
+                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+                for name in &snapshots {
+                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
+                }
+            }
+            snapshot_summaries(dir.path(), &session, &snapshots)?;
+        }
+    }
     let summary = session.summary();
     if let (Some(dir), Some(out)) = (dir, &args.out) {
         springbead::output::write_lines(dir.path(), "stats.csv", &stats)?;

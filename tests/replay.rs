@@ -128,6 +128,99 @@ fn a_replay_run_twice_on_the_cpu_is_identical() {
     );
 }
 
+/// A replay whose last event is at frame = frames: a snapshot of the final state.
+const END_SNAPSHOT: &str = r#"
+scene = "bunny"
+beads = 1500
+frame_time_s = 0.02
+frames = 4
+
+[[event]]
+frame = 0
+sphere = { center_m = [0.0, 1.2, 0.0], radius_m = 0.2 }
+
+[[event]]
+frame = 1
+snapshot = "early"
+
+[[event]]
+frame = 4
+snapshot = "end"
+"#;
+
+#[test]
+fn a_snapshot_at_the_last_frame_is_written_with_the_final_state() {
+    let dir = temp_dir("end-snapshot");
+    let file = dir.join("end.toml");
+    std::fs::write(&file, END_SNAPSHOT).expect("write");
+    let out = dir.join("out");
+    play(&file, &out, &[]);
+    let json = |name: &str| -> serde_json::Value {
+        let path = out.join(name);
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        serde_json::from_str(&text).expect("json")
+    };
+    let (end, early, summary) = (
+        json("snapshot_end.json"),
+        json("snapshot_early.json"),
+        json("summary.json"),
+    );
+    for key in [
+        "steps",
+        "sim_time_s",
+        "centroid",
+        "kinetic_energy",
+        "springs_alive",
+    ] {
+        assert_eq!(
+            end[key], summary[key],
+            "{key}: the end snapshot is not the final state"
+        );
+    }
+    // The earlier snapshot is of its own frame (after two frames' steps), as before.
+    let steps = summary["steps"].as_u64().expect("steps");
+    assert!(steps > 0 && steps % 4 == 0, "{summary}");
+    assert_eq!(early["steps"].as_u64(), Some(steps / 2), "{early}");
+
+    // With pictures: snapshot_end.png is the last frame's picture.
+    if let Err(e) = springbead::sim::gpu::GpuContext::new() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have a GPU adapter: {e}"
+        );
+        eprintln!("\n*** SKIPPED: no GPU adapter ({e}); the snapshot's picture NOT tested ***\n");
+        return;
+    }
+    let pictures = dir.join("pictures");
+    let (code, _, err) = springbead(&[
+        "replay",
+        file.to_str().expect("path"),
+        "--json",
+        "--width",
+        "96",
+        "--height",
+        "64",
+        "--slices",
+        "16",
+        "--every",
+        "3",
+        "--out",
+        pictures.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let png = |name: &str| {
+        image::open(pictures.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .to_rgba8()
+    };
+    assert!(
+        png("snapshot_end.png") == png("frame_00003.png"),
+        "snapshot_end.png differs from the last frame's picture"
+    );
+    assert!(pictures.join("snapshot_early.png").exists());
+}
+
 #[test]
 fn a_replay_on_the_gpu_matches_the_cpu() {
     if let Err(e) = springbead::sim::gpu::GpuContext::new() {

@@ -375,16 +375,7 @@ impl Session {
         self.apply_steer();
         self.snapshots.clear();
         let f = self.frame;
-        let mut rebuild_gpu = false;
-        let mut params_changed = false;
-        while let Some(e) = self.timeline.get(self.next_event) {
-            if e.frame.unwrap_or(0) > f {
-                break;
-            }
-            let e = e.clone();
-            self.next_event += 1;
-            self.apply(&e, &mut rebuild_gpu, &mut params_changed)?;
-        }
+        let (rebuild_gpu, mut params_changed) = self.apply_due_events()?;
         if let Some((center, radius, velocity)) = self.sphere_at(f) {
             self.sim.params.sphere = Some(SphereObstacle {
                 center_m: center,
@@ -399,12 +390,7 @@ impl Session {
         if let Some(c) = self.camera_at(f) {
             self.camera = c;
         }
-        if rebuild_gpu && let Some(g) = &self.gpu {
-            let ctx = g.context().clone();
-            self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
-        } else if params_changed && let Some(g) = &mut self.gpu {
-            g.set_params(&self.sim.params);
-        }
+        self.sync_gpu(rebuild_gpu, params_changed)?;
         self.steps_left = if self.paused {
             0
         } else {
@@ -413,6 +399,50 @@ impl Session {
         self.frame_sim_ms = 0.0;
         self.open = true;
         Ok(())
+    }
+
+    /// Applies the timeline's events up to the current frame; returns whether the GPU
+    /// solver must be rebuilt and whether the parameters changed.
+    fn apply_due_events(&mut self) -> anyhow::Result<(bool, bool)> {
+        let mut rebuild_gpu = false;
+        let mut params_changed = false;
+        while let Some(e) = self.timeline.get(self.next_event) {
+            if e.frame.unwrap_or(0) > self.frame {
+                break;
+            }
+            let e = e.clone();
+            self.next_event += 1;
+            self.apply(&e, &mut rebuild_gpu, &mut params_changed)?;
+        }
+        Ok((rebuild_gpu, params_changed))
+    }
+
+    /// Brings the GPU solver, when there is one, up to the CPU copy's edits.
+    fn sync_gpu(&mut self, rebuild: bool, params_changed: bool) -> anyhow::Result<()> {
+        if rebuild && let Some(g) = &self.gpu {
+            let ctx = g.context().clone();
+            self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+        } else if params_changed && let Some(g) = &mut self.gpu {
+            g.set_params(&self.sim.params);
+        }
+        Ok(())
+    }
+
+    /// Ends a run of `self.frame` frames: applies the events scheduled at the frame that
+    /// would come next (a replay's events at `frame = frames`) with no step after them, so
+    /// a snapshot there (in [`Session::snapshots`]) sees the final state, and takes the
+    /// camera from its keyframes for that frame. The sphere stays where the last step left
+    /// it. Does nothing while a frame is open.
+    pub fn end_frames(&mut self) -> anyhow::Result<()> {
+        if self.open {
+            return Ok(());
+        }
+        self.snapshots.clear();
+        let (rebuild_gpu, params_changed) = self.apply_due_events()?;
+        if let Some(c) = self.camera_at(self.frame) {
+            self.camera = c;
+        }
+        self.sync_gpu(rebuild_gpu, params_changed)
     }
 
     fn apply(
