@@ -478,3 +478,39 @@ fn the_panel_shows_the_stability_bound_and_warns_past_it() {
         "dt {dt:e} past the bound {bound:e}, and no warning"
     );
 }
+
+#[test]
+fn the_stats_stay_in_view_in_a_720_pixel_window() {
+    let screen = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1280.0, 720.0));
+    let mut h = Harness::builder().with_size(screen.size()).build_ui_state(
+        |ui, v: &mut Viewer| {
+            panel(ui, v);
+        },
+        viewer(1500),
+    );
+    tick(&mut h, 1);
+    let stats = h.get_by_label("Stats").rect();
+    // Without scrolling: every stats line, the per-stage times among them, lies in the
+    // window, on the panel, below the Stats heading.
+    for label in [
+        "simulated frames/s",
+        "per step (ms)",
+        "springs alive",
+        "kinetic",
+    ] {
+        let r = h.get_by_label_contains(label).rect();
+        assert!(
+            screen.contains_rect(r) && r.min.x >= stats.min.x - 1.0 && r.min.y > stats.min.y,
+            "{label:?} at {r:?} is not in view (window {screen:?}, Stats heading at {stats:?})"
+        );
+    }
+    // The controls scroll above the stats: the last one comes into view above them.
+    let last = h.get_by_label("Record and replay");
+    last.scroll_to_me();
+    h.run();
+    let r = h.get_by_label("Record and replay").rect();
+    assert!(
+        screen.contains_rect(r) && r.max.y <= h.get_by_label("Stats").rect().min.y,
+        "the last control is at {r:?}, not in view above the stats"
+    );
+}

@@ -62,12 +62,33 @@ fn param_slider(
     }
 }
 
-/// The whole panel, on the right of `ui`; returns its width in points.
+/// The whole panel, on the right of `ui`; returns its width in points. The stats stay in
+/// view at its foot, and the controls above them scroll (at 1280x720 they are taller than
+/// the window).
 pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
     egui::Panel::right("springbead-panel")
         .default_size(300.0)
         .show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| contents(ui, v));
+            // A bottom panel takes the height its contents had in the frame before: when
+            // that changes (a line more or less), one more frame settles it.
+            let stats_panel = egui::Panel::bottom("springbead-stats")
+                .resizable(false)
+                .frame(egui::Frame::NONE.inner_margin(egui::Margin::symmetric(0, 4)))
+                .show(ui, |ui| {
+                    egui::CollapsingHeader::new("Stats")
+                        .default_open(true)
+                        .show(ui, |ui| stats(ui, v));
+                });
+            let height = stats_panel.response.rect.height();
+            let key = ui.scope_id().with("springbead-stats-height");
+            if ui.data(|d| d.get_temp::<f32>(key)) != Some(height) {
+                ui.data_mut(|d| d.insert_temp(key, height));
+                ui.ctx().request_repaint();
+            }
+            egui::ScrollArea::vertical()
+                .id_salt("springbead-controls")
+                .scroll_bar_visibility(egui::scroll_area::ScrollBarVisibility::AlwaysVisible)
+                .show(ui, |ui| contents(ui, v));
         })
         .response
         .rect
@@ -96,9 +117,6 @@ fn contents(ui: &mut Ui, v: &mut Viewer) {
     egui::CollapsingHeader::new("Record and replay")
         .default_open(false)
         .show(ui, |ui| record(ui, v));
-    egui::CollapsingHeader::new("Stats")
-        .default_open(true)
-        .show(ui, |ui| stats(ui, v));
 }
 
 fn buttons(ui: &mut Ui, v: &mut Viewer) {
