@@ -1,4 +1,5 @@
-//! The benchmark charts: every series stays inside its panel's plot area.
+//! The benchmarks' outputs: every series of a chart stays inside its panel's plot area, and
+//! speed.csv names the CPU and the kernel that made its numbers.
 
 use plotters::style::RGBColor;
 use springbead::bench::charts::{Axes, Panel, PlotArea, Series, render};
@@ -163,4 +164,127 @@ fn points_on_the_border_of_axes_taken_from_the_points_stay_inside() {
         near(a.x.start, a.y.end - 1) && near(a.x.end - 1, a.y.start),
         "{a:?}"
     );
+}
+
+/// What /proc/cpuinfo calls this machine's CPU (Linux), as springbead should report it.
+fn cpu_model() -> Option<String> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("model name"))?;
+    let model = line.split_once(':')?.1.replace([',', '"'], " ");
+    Some(model.split_whitespace().collect::<Vec<_>>().join(" "))
+}
+
+#[test]
+fn bench_speed_names_the_cpu_and_the_kernel() {
+    let out = std::env::temp_dir().join(format!("springbead-charts-{}-speed", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_springbead"))
+        .args([
+            "bench",
+            "speed",
+            "--sizes",
+            "2000",
+            "--steps",
+            "2",
+            "--repeats",
+            "1",
+        ])
+        .args([
+            "--integrator",
+            "explicit-euler",
+            "--integrator",
+            "rk4",
+            "--no-gpu",
+            "--out",
+        ])
+        .arg(&out)
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("springbead runs");
+    let log = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{log}");
+    let csv = std::fs::read_to_string(out.join("speed.csv")).expect("speed.csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    // The columns before are where they were (benches/peers/rounds.sh reads them by number).
+    assert_eq!(
+        header[..10],
+        [
+            "backend",
+            "path",
+            "integrator",
+            "beads",
+            "connections",
+            "stage",
+            "ms_median",
+            "ms_min",
+            "ms_max",
+            "ns_per_bead_step"
+        ]
+    );
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("no {name} column: {header:?}"))
+    };
+    let (cpu, simd, kernel, path) = (col("cpu"), col("simd"), col("kernel"), col("path"));
+    let model = cpu_model();
+    let fused_kernel = springbead::sim::cpu::fused_step::FusedKernel::best(true).name();
+    #[cfg(target_arch = "x86_64")]
+    let expected_simd = {
+        let mut v = Vec::new();
+        if is_x86_feature_detected!("avx512f") {
+            v.push("avx512f");
+        }
+        if is_x86_feature_detected!("avx512vbmi") {
+            v.push("avx512vbmi");
+        }
+        if is_x86_feature_detected!("avx2") {
+            v.push("avx2");
+        }
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.join("+")
+        }
+    };
+    let mut fused_rows = 0;
+    for line in lines {
+        let v: Vec<&str> = line.split(',').collect();
+        assert_eq!(v.len(), header.len(), "{line}");
+        match &model {
+            Some(m) => assert_eq!(v[cpu], m, "{line}"),
+            None => assert!(!v[cpu].is_empty(), "{line}"),
+        }
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(v[simd], expected_simd, "{line}");
+        #[cfg(not(target_arch = "x86_64"))]
+        assert_eq!(v[simd], "none", "{line}");
+        if v[path] == "fused" {
+            fused_rows += 1;
+            assert_eq!(v[kernel], fused_kernel, "{line}");
+        } else {
+            assert_eq!(v[kernel], "", "{line}");
+        }
+    }
+    assert!(fused_rows >= 6, "{csv}");
+    // The log says it too, once, before the timings.
+    let says = log
+        .lines()
+        .find(|l| l.contains("cpu: "))
+        .unwrap_or_else(|| panic!("the log names no CPU: {log}"));
+    if let Some(m) = &model {
+        assert!(says.contains(m.as_str()), "{says}");
+    }
+    assert!(
+        says.contains("AVX-512: ") && says.contains("AVX2: "),
+        "{says}"
+    );
+    assert!(
+        says.contains(&format!("fused kernel: {fused_kernel}")),
+        "{says}"
+    );
+    assert!(log.contains(&format!("[{fused_kernel}]")), "{log}");
+    let _ = std::fs::remove_dir_all(&out);
 }

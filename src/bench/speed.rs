@@ -8,14 +8,97 @@
 //! `plain` (one pass per stage, each the twin of a shader) and `fused` (the histogram made
 //! beside one pass for cut and springs, then one pass for pressure, integration and
 //! obstacles; its `springs` column is the step less the histogram, cut to integration).
+//! The log and every row of the CSV name the CPU, its vector extensions and the fused
+//! kernel, since the fused step's speed depends on them (about 3x between AVX-512 and AVX2).
 
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
 use crate::scene::registry;
+use crate::sim::cpu::fused_step::FusedKernel;
 use crate::sim::gpu::{GpuContext, GpuSolver};
 use crate::sim::{IntegratorKind, Params, Simulation, cpu::StageTimes};
+
+/// The CPU a benchmark runs on: its model and the vector extensions the kernels pick from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CpuInfo {
+    /// `model name` of /proc/cpuinfo on Linux; elsewhere, or without one, the architecture.
+    pub model: String,
+    pub avx512f: bool,
+    /// The byte permutes the sixteen-lane kernel's packed table needs.
+    pub avx512vbmi: bool,
+    pub avx2: bool,
+}
+
+impl CpuInfo {
+    /// This machine's.
+    pub fn detect() -> Self {
+        let model = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|text| model_name(&text))
+            .unwrap_or_else(|| format!("unknown {} CPU", std::env::consts::ARCH));
+        #[cfg(target_arch = "x86_64")]
+        let (avx512f, avx512vbmi, avx2) = (
+            is_x86_feature_detected!("avx512f"),
+            is_x86_feature_detected!("avx512vbmi"),
+            is_x86_feature_detected!("avx2"),
+        );
+        #[cfg(not(target_arch = "x86_64"))]
+        let (avx512f, avx512vbmi, avx2) = (false, false, false);
+        Self {
+            model,
+            avx512f,
+            avx512vbmi,
+            avx2,
+        }
+    }
+
+    /// The extensions present, `+`-joined (`avx512f+avx512vbmi+avx2`), or `none`.
+    pub fn simd(&self) -> String {
+        let present: Vec<&str> = [
+            (self.avx512f, "avx512f"),
+            (self.avx512vbmi, "avx512vbmi"),
+            (self.avx2, "avx2"),
+        ]
+        .into_iter()
+        .filter_map(|(has, name)| has.then_some(name))
+        .collect();
+        if present.is_empty() {
+            "none".into()
+        } else {
+            present.join("+")
+        }
+    }
+
+    /// One line for the log: the model, AVX-512 and AVX2, and the fused kernels.
+    pub fn describe(&self) -> String {
+        let yes = |b: bool| if b { "yes" } else { "no" };
+        format!(
+            "cpu: {} (AVX-512: {}, AVX2: {}); fused kernel: {} for one material, {} for several",
+            self.model,
+            yes(self.avx512f),
+            yes(self.avx2),
+            FusedKernel::best(true).name(),
+            FusedKernel::best(false).name()
+        )
+    }
+}
+
+/// The first `model name` of /proc/cpuinfo's text, as one CSV field (no commas or quotes).
+fn model_name(cpuinfo: &str) -> Option<String> {
+    cpuinfo
+        .lines()
+        .filter_map(|l| l.split_once(':'))
+        .find(|(key, _)| key.trim() == "model name")
+        .map(|(_, v)| {
+            v.replace([',', '"'], " ")
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .filter(|m| !m.is_empty())
+}
 
 /// What to measure.
 #[derive(Clone, Debug)]
@@ -57,6 +140,9 @@ pub struct SpeedRow {
     pub ms_median: f64,
     pub ms_min: f64,
     pub ms_max: f64,
+    /// What ran it: the fused kernel (`fused` rows), the GPU adapter (`gpu` rows); empty
+    /// for the plain path.
+    pub kernel: String,
 }
 
 impl SpeedRow {
@@ -81,6 +167,15 @@ impl SpeedRow {
             ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
             ms_min: ms.first().copied().unwrap_or(f64::NAN),
             ms_max: ms.last().copied().unwrap_or(f64::NAN),
+            kernel: String::new(),
+        }
+    }
+
+    /// The row, naming what ran it (see [`SpeedRow::kernel`]).
+    pub fn ran_by(self, kernel: &str) -> Self {
+        Self {
+            kernel: kernel.replace([',', '"'], " "),
+            ..self
         }
     }
 
@@ -117,6 +212,7 @@ const STAGES: [StageColumn; 6] = [
 /// Runs the benchmark; `progress` hears one line per measurement.
 pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<SpeedRow>> {
     let mut rows = Vec::new();
+    progress(&CpuInfo::detect().describe());
     let gpu = if cfg.gpu {
         match GpuContext::new() {
             Ok(ctx) => Some(Arc::new(ctx)),
@@ -167,6 +263,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                         (if stage == "step" { *wall_ms } else { pick(t) }) / cfg.steps as f64
                     })
                     .collect();
+                let kernel = if fused { sim.fused_kernel.name() } else { "" };
                 let row = SpeedRow::from_samples(
                     "cpu",
                     path,
@@ -175,16 +272,11 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                     cfg.connections,
                     stage,
                     ms,
-                );
+                )
+                .ran_by(kernel);
                 if stage == "step" {
                     let kernel = if fused {
-                        format!(
-                            " [{}]",
-                            crate::sim::cpu::fused_step::FusedKernel::best(
-                                body.material.iter().all(|&m| m == 0)
-                            )
-                            .name()
-                        )
+                        format!(" [{kernel}]")
                     } else {
                         String::new()
                     };
@@ -229,7 +321,8 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                         cfg.connections,
                         stage,
                         ms,
-                    );
+                    )
+                    .ran_by(&ctx.adapter.name);
                     if stage == "step" {
                         progress(&format!(
                             "gpu       {} on {}",
@@ -245,15 +338,19 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
     Ok(rows)
 }
 
-/// Writes `speed.csv` into `dir` (through a temporary file, renamed when complete).
+/// Writes `speed.csv` into `dir` (through a temporary file, renamed when complete). The
+/// last columns name this machine's CPU (`cpu`, `simd`: see [`CpuInfo`]) and what ran the
+/// row (`kernel`), after the timing columns, so readers by column number keep working.
 pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::PathBuf> {
+    let cpu = CpuInfo::detect();
+    let simd = cpu.simd();
     let mut lines = vec![
-        "backend,path,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step"
+        "backend,path,integrator,beads,connections,stage,ms_median,ms_min,ms_max,ns_per_bead_step,cpu,simd,kernel"
             .to_string(),
     ];
     lines.extend(rows.iter().map(|r| {
         format!(
-            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.2}",
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.2},{},{simd},{}",
             r.backend,
             r.path,
             r.integrator.name(),
@@ -263,7 +360,9 @@ pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::Pat
             r.ms_median,
             r.ms_min,
             r.ms_max,
-            r.ns_per_bead_step()
+            r.ns_per_bead_step(),
+            cpu.model,
+            r.kernel
         )
     }));
     super::write_atomic(dir, "speed.csv", &lines)
@@ -307,4 +406,17 @@ pub fn write_chart(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<()> {
         series,
     };
     draw(&dir.join("speed.png"), (1000, 750), 1, &[panel])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::model_name;
+
+    #[test]
+    fn the_model_is_the_first_model_name_as_one_csv_field() {
+        let text = "processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel\t\t: 49\nmodel name\t: AMD EPYC, \"7B12\"  64-Core\nflags\t: avx2\n\nprocessor\t: 1\nmodel name\t: other\n";
+        assert_eq!(model_name(text).as_deref(), Some("AMD EPYC 7B12 64-Core"));
+        assert_eq!(model_name("processor : 0\nmodel name :  \n"), None);
+        assert_eq!(model_name(""), None);
+    }
 }
