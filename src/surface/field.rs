@@ -100,8 +100,17 @@ impl Field {
         // The grid's memory is capped: a coarser cell until the points fit. One growth by the
         // cube root is not enough for a flat or thin body, whose points along its thin axis
         // are mostly the margin (a loop, which ends: the margin alone is 125 points).
+        let fine = cell;
         while points(cell) > max_points {
             cell *= ((points(cell) / max_points).cbrt() as f32).max(1.01);
+        }
+        if cell > fine {
+            log::warn!(
+                "the surface's beads spread over {:.3e} m: its grid cell grew from {fine:.3e} to {cell:.3e} m to stay within {} points (about {} MB)",
+                extent.max_element(),
+                settings.max_points,
+                (settings.max_points * 16) >> 20
+            );
         }
         let dims = ((extent / cell).ceil() + 5.0).as_uvec3();
         let dims = [dims.x as usize, dims.y as usize, dims.z as usize];
