@@ -546,7 +546,7 @@ pub fn write_outputs(rows: &[AccuracyRow], dir: &std::path::Path) -> anyhow::Res
             r.stable
         )
     }));
-    super::write_atomic(dir, "accuracy.csv", &lines)?;
+    crate::output::write_lines(dir, "accuracy.csv", &lines)?;
     let cases = [
         ("oscillator", "damped oscillator: worst |u - exact| / u0"),
         ("chain", "harmonic chain: |ω1 / exact - 1|"),

@@ -365,7 +365,7 @@ pub fn write_csv(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<std::path::Pat
             r.kernel
         )
     }));
-    super::write_atomic(dir, "speed.csv", &lines)
+    Ok(crate::output::write_lines(dir, "speed.csv", &lines)?)
 }
 
 /// Draws `speed.png`: ns per bead-step against bead count, log-log, one line per backend,

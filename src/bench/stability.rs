@@ -154,7 +154,7 @@ pub fn write_outputs(rows: &[StabilityRow], dir: &std::path::Path) -> anyhow::Re
             r.dt_measured
         )
     }));
-    super::write_atomic(dir, "stability.csv", &lines)?;
+    crate::output::write_lines(dir, "stability.csv", &lines)?;
     let mut series: Vec<Series> = BOUNDED
         .iter()
         .enumerate()

@@ -521,24 +521,16 @@ impl Session {
                     g.run(chunk)?;
                     self.gpu_steps += chunk;
                 }
-                None => {
-                    self.sim.run(chunk);
-                    if let Some(why) = self.sim.halted() {
-                        self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
-                        anyhow::bail!("frame {}: {why}", self.frame);
-                    }
-                }
+                None => self.sim.run(chunk),
             }
             self.steps_left -= chunk;
-            if budget.is_some_and(|b| t.elapsed() >= b) {
+            if self.sim.halted().is_some() || budget.is_some_and(|b| t.elapsed() >= b) {
                 break;
             }
         }
-        if self.steps_left > 0 {
-            self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
-            return Ok(false);
-        }
-        if let Some(g) = &mut self.gpu
+        let complete = self.steps_left == 0 && self.sim.halted().is_none();
+        if complete
+            && let Some(g) = &mut self.gpu
             && guard_gpu(g, &mut self.sim)?
             && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES
         {
@@ -549,11 +541,14 @@ impl Session {
                 self.sim.params.dt_s
             );
         }
+        self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+        // The blow-up guard stopped the simulation: the frame stays open at the last good state.
         if let Some(why) = self.sim.halted() {
-            self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
             anyhow::bail!("frame {}: {why}", self.frame);
         }
-        self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+        if self.steps_left > 0 {
+            return Ok(false);
+        }
         self.last_frame_sim_ms = self.frame_sim_ms;
         self.total_sim_ms += self.frame_sim_ms;
         self.frame += 1;
