@@ -123,8 +123,4 @@ impl BeadGrid {
     pub fn max_ring(&self) -> usize {
         self.dims.iter().copied().max().unwrap_or(1)
     }
-
-    pub fn cell_size(&self) -> f32 {
-        self.cell
-    }
 }

@@ -87,8 +87,4 @@ impl Volume {
             solid_level: SOLID_LEVEL,
         }
     }
-
-    pub fn box_center(&self) -> Vec3 {
-        (self.box_min + self.box_max) * 0.5
-    }
 }

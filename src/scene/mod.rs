@@ -12,8 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-/// The most materials one scene may define (the solver keeps them in a fixed array).
-pub const MAX_MATERIALS: usize = 4;
+pub use crate::model::MAX_MATERIALS;
 /// The most connections (table width) a bead may have.
 pub const MAX_CONNECTIONS: u32 = 64;
 /// The most beads a scene may ask for.
@@ -188,7 +187,7 @@ pub struct SolverDesc {
     /// With a tolerance (relative error of positions, see README), the solver picks the
     /// cheapest integrator and time step that meet it on this scene.
     pub tolerance: Option<f32>,
-    pub integrator: crate::sim::IntegratorKind,
+    pub integrator: crate::model::IntegratorKind,
     pub gravity_m_s2: [f32; 3],
     /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell.
     pub pressure_n_m: f32,
@@ -196,7 +195,8 @@ pub struct SolverDesc {
     pub cell_spacings: f32,
     /// Friction of each bead with its surroundings (Rouse's zeta), N·s/m.
     pub drag_n_s_per_m: f32,
-    /// Fraction of the alive springs cut per second by melting.
+    /// Probability per second that an alive spring is cut by melting (the share of the
+    /// alive springs cut per second, while that is small).
     pub melt_rate_per_s: f32,
     /// Strain cutting on or off.
     pub cutting: bool,
@@ -204,12 +204,12 @@ pub struct SolverDesc {
 
 impl Default for SolverDesc {
     fn default() -> Self {
-        let p = crate::sim::Params::default();
+        let p = crate::model::Params::default();
         Self {
             dt_s: None,
             dt_safety: 0.5,
             tolerance: None,
-            integrator: crate::sim::IntegratorKind::ExplicitEuler,
+            integrator: crate::model::IntegratorKind::ExplicitEuler,
             gravity_m_s2: p.gravity_m_s2.to_array(),
             pressure_n_m: p.pressure_n_m,
             cell_spacings: 2.0,

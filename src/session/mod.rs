@@ -9,6 +9,7 @@
 //! a recording of them replays the same simulation.
 
 pub mod replay;
+mod scene_setup;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

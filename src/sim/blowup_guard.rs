@@ -17,7 +17,7 @@ use rayon::prelude::*;
 
 use super::integrators::State;
 use super::params::SphereObstacle;
-use crate::body::NeighborTable;
+use crate::model::NeighborTable;
 use crate::sim::cpu::CHUNK;
 
 /// A state the guard can go back to.

@@ -19,10 +19,14 @@ use glam::Vec3A;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use integrators::{ForceField, Integrator, IntegratorKind, State};
-pub use params::{Coefficients, FloorObstacle, MaterialParams, ParamError, Params, SphereObstacle};
+pub use crate::model::{
+    FloorObstacle, IntegratorKind, MaterialParams, ParamError, Params, SphereObstacle, State,
+};
+pub use integrators::{ForceField, Integrator};
+pub use params::Coefficients;
 
-use crate::body::{Body, NO_PARTNER, NeighborTable};
+use crate::body::Body;
+use crate::model::{NO_PARTNER, NeighborTable};
 
 /// Σ f(i) for i in 0..n, summed in fixed chunks in parallel and the chunk sums added in
 /// order, so the result does not depend on how the work was scheduled.
@@ -66,6 +70,23 @@ pub enum SimError {
     Unstable { origin: String, message: String },
 }
 
+/// What the cached stability bound was estimated for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct BoundKey {
+    alive: usize,
+    materials: [MaterialParams; crate::model::MAX_MATERIALS],
+    drag_n_s_per_m: f32,
+}
+
+impl BoundKey {
+    /// The same materials and drag, and the alive springs within 2 % of the estimate's.
+    fn still_holds(&self, now: &BoundKey) -> bool {
+        self.materials == now.materials
+            && self.drag_n_s_per_m == now.drag_n_s_per_m
+            && now.alive.abs_diff(self.alive) * 50 <= self.alive
+    }
+}
+
 /// One running simulation on the CPU.
 pub struct Simulation {
     pub params: Params,
@@ -101,10 +122,10 @@ pub struct Simulation {
     one_material: bool,
     /// Restores the last good state and halves dt when a step goes wrong.
     pub guard: blowup_guard::BlowupGuard,
-    /// How the time step was chosen, when [`Simulation::for_scene`] chose it.
+    /// How the time step was chosen, when [`Simulation::choose_dt`] chose it.
     pub dt_choice: Option<stability::DtChoice>,
     /// The last stability bound and the alive springs it was estimated for.
-    bound_cache: Option<(stability::StabilityBound, usize)>,
+    bound_cache: Option<(stability::StabilityBound, BoundKey)>,
 }
 
 impl Simulation {
@@ -150,34 +171,35 @@ impl Simulation {
         })
     }
 
-    /// A simulation of a built scene with the scene's parameters; without a `dt_s` in the
-    /// scene the time step comes from the scene's stability bound ([`stability::auto_dt`]).
-    pub fn for_scene(
-        scene: &crate::scene::Scene,
-        body: &Body,
-        integrator: IntegratorKind,
-    ) -> Result<Self, SimError> {
-        let params = Params::from_scene(scene, body);
-        let mut sim = Self::new(body, params, integrator)?;
-        let bound = sim.current_bound();
-        let choice = match scene.solver.dt_s {
+    /// Sets the time step as a scene asks: `dt_s` where it gives one, otherwise from the
+    /// current stability bound ([`stability::auto_dt`], `safety` of the integrator's predicted
+    /// critical step). `origin` names the scene in the error.
+    pub fn choose_dt(
+        &mut self,
+        dt_s: Option<f32>,
+        safety: f32,
+        origin: &str,
+    ) -> Result<(), SimError> {
+        let integrator = self.integrator();
+        let bound = self.current_bound();
+        let choice = match dt_s {
             Some(dt) => stability::DtChoice {
                 dt_s: dt,
                 source: "scene",
                 critical_dt_s: bound.critical_dt(integrator),
                 omega_max_rad_s: bound.omega_max_rad_s,
             },
-            None => stability::auto_dt(&bound, integrator, scene.solver.dt_safety).map_err(
-                |message| SimError::Unstable {
-                    origin: scene.origin.clone(),
+            None => stability::auto_dt(&bound, integrator, safety).map_err(|message| {
+                SimError::Unstable {
+                    origin: origin.to_owned(),
                     message,
-                },
-            )?,
+                }
+            })?,
         };
-        sim.params.dt_s = choice.dt_s;
-        sim.initial.2.dt_s = choice.dt_s;
-        sim.dt_choice = Some(choice);
-        Ok(sim)
+        self.params.dt_s = choice.dt_s;
+        self.initial.2.dt_s = choice.dt_s;
+        self.dt_choice = Some(choice);
+        Ok(())
     }
 
     /// Substeps of the current time step that fill `frame_s` seconds of simulated time.
@@ -572,15 +594,20 @@ impl Simulation {
     }
 
     /// The stability bound of the springs as they are, estimated again once the alive springs
-    /// have changed by more than 2 % since the last estimate (cutting softens the body and
-    /// raises the bound; the automatic dt is not raised by it, the viewer shows it).
+    /// have changed by more than 2 % since the last estimate or the materials or the drag
+    /// changed (cutting softens the body and raises the bound; the automatic dt is not
+    /// raised by it, the viewer shows it). The one cache of the bound: the viewer asks here.
     pub fn current_bound(&mut self) -> stability::StabilityBound {
-        let alive = self.table.alive();
-        match self.bound_cache {
-            Some((b, at)) if (alive as f64 - at as f64).abs() <= 0.02 * at as f64 => b,
+        let key = BoundKey {
+            alive: self.table.alive(),
+            materials: self.params.materials,
+            drag_n_s_per_m: self.params.drag_n_s_per_m,
+        };
+        match &self.bound_cache {
+            Some((b, at)) if at.still_holds(&key) => *b,
             _ => {
                 let b = self.stability_bound(stability::AUTO_DT_ITERATIONS);
-                self.bound_cache = Some((b, alive));
+                self.bound_cache = Some((b, key));
                 b
             }
         }

@@ -285,7 +285,8 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
         -p.gravity_m_s2.y,
         0.0..=30.0,
         false,
-        |s, x| s.gravity_m_s2 = Some([0.0, -x, 0.0]),
+        // The slider sets the downward part; a scene's sideways gravity stays as it is.
+        move |s, x| s.gravity_m_s2 = Some([p.gravity_m_s2.x, -x, p.gravity_m_s2.z]),
     );
     if let Some(sp) = p.sphere {
         param_slider(

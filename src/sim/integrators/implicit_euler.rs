@@ -51,11 +51,6 @@ impl ImplicitEuler {
             partial: Vec::new(),
         }
     }
-
-    /// Conjugate-gradient iterations the last step used.
-    pub fn cg_budget(&self) -> u32 {
-        self.cg_iterations
-    }
 }
 
 /// out_i = (M + hζ) q_i - h Σ c nnᵀ (q_j - q_i) - h² Σ k S (q_j - q_i): the system matrix

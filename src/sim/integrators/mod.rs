@@ -14,33 +14,10 @@ pub mod velocity_verlet;
 pub mod xpbd;
 
 use glam::Vec3A;
-use serde::{Deserialize, Serialize};
 
-use crate::body::NeighborTable;
+use crate::model::NeighborTable;
+pub use crate::model::{IntegratorKind, State};
 use crate::sim::params::Coefficients;
-
-/// Positions and velocities of every bead, struct of arrays (16-byte padded vectors, like
-/// the WGSL `vec4<f32>` storage buffers).
-#[derive(Debug, Default, PartialEq)]
-pub struct State {
-    pub pos: Vec<Vec3A>,
-    pub vel: Vec<Vec3A>,
-}
-
-impl Clone for State {
-    fn clone(&self) -> Self {
-        Self {
-            pos: self.pos.clone(),
-            vel: self.vel.clone(),
-        }
-    }
-
-    /// Into the buffers `self` already has, as [`crate::body::NeighborTable`]'s.
-    fn clone_from(&mut self, source: &Self) {
-        self.pos.clone_from(&source.pos);
-        self.vel.clone_from(&source.vel);
-    }
-}
 
 /// The springs of the model, for methods that treat them as more than forces (the implicit
 /// Jacobian, XPBD's constraints).
@@ -78,48 +55,7 @@ pub trait Integrator: Send + Sync {
     fn configure(&mut self, _params: &crate::sim::Params) {}
 }
 
-/// The integrators by name, as the CLI and scene files spell them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum IntegratorKind {
-    /// Forward Euler, the paper's method: x += h v(t); v += h a(t).
-    #[default]
-    ExplicitEuler,
-    /// Semi-implicit Euler: v += h a(t); x += h v(t+h).
-    SymplecticEuler,
-    /// Velocity Verlet (kick-drift-kick), second order.
-    VelocityVerlet,
-    /// Classic fourth-order Runge-Kutta.
-    Rk4,
-    /// Backward Euler, linearised once per step and solved by conjugate gradients on the
-    /// spring Jacobian (Baraff and Witkin 1998).
-    ImplicitEuler,
-    /// Extended position-based dynamics (Macklin et al. 2016): springs as compliant
-    /// distance constraints, several substeps of one iteration each (Macklin et al. 2019).
-    Xpbd,
-}
-
 impl IntegratorKind {
-    pub const ALL: &[IntegratorKind] = &[
-        IntegratorKind::ExplicitEuler,
-        IntegratorKind::SymplecticEuler,
-        IntegratorKind::VelocityVerlet,
-        IntegratorKind::Rk4,
-        IntegratorKind::ImplicitEuler,
-        IntegratorKind::Xpbd,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            IntegratorKind::ExplicitEuler => "explicit-euler",
-            IntegratorKind::SymplecticEuler => "symplectic-euler",
-            IntegratorKind::VelocityVerlet => "velocity-verlet",
-            IntegratorKind::Rk4 => "rk4",
-            IntegratorKind::ImplicitEuler => "implicit-euler",
-            IntegratorKind::Xpbd => "xpbd",
-        }
-    }
-
     /// A fresh integrator of this kind for `beads` beads.
     pub fn create(self, beads: usize) -> Box<dyn Integrator> {
         match self {
@@ -132,25 +68,5 @@ impl IntegratorKind {
             IntegratorKind::ImplicitEuler => Box::new(implicit_euler::ImplicitEuler::new(beads)),
             IntegratorKind::Xpbd => Box::new(xpbd::Xpbd::new(beads)),
         }
-    }
-}
-
-impl std::fmt::Display for IntegratorKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for IntegratorKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL
-            .iter()
-            .copied()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = Self::ALL.iter().map(|k| k.name()).collect();
-                format!("unknown integrator `{s}` (allowed: {})", names.join(", "))
-            })
     }
 }

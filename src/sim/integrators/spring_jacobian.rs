@@ -10,7 +10,7 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::Network;
-use crate::body::NO_PARTNER;
+use crate::model::NO_PARTNER;
 use crate::sim::cpu::CHUNK;
 use crate::sim::params::PairCoef;
 

@@ -14,7 +14,7 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::{ForceField, Integrator, IntegratorKind, State};
-use crate::body::NO_PARTNER;
+use crate::model::NO_PARTNER;
 use crate::sim::cpu::CHUNK;
 use crate::sim::params::Params;
 
