@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Interleaved rounds of springbead's CPU step against the same step in Taichi and in Warp
-# (README.md, "CPU speed"): each round runs springbead's `bench speed` (fused explicit Euler,
+# (doc/benchmarks.md): each round runs springbead's `bench speed` (fused explicit Euler,
 # CPU only), then each peer at each size, so slow spells of the machine fall on all three.
 #
 #   benches/peers/rounds.sh ROUNDS SIZES STEPS REPEATS OUT

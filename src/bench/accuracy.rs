@@ -459,8 +459,8 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
     let (reference, _, _) = bunny::run(&body, p, IntegratorKind::Rk4, ref_dt, horizon);
     let size = bunny::size(&body);
     for &kind in IntegratorKind::ALL {
-        // The smallest fractions of the bound cost minutes at 20k beads and add nothing the
-        // analytic cases do not show.
+        // The smallest fractions of the bound are the slowest runs at 20k beads and add
+        // nothing the analytic cases do not show.
         let base = ladder(kind, k, g, quick);
         let smallest = base.iter().copied().fold(f64::MAX, f64::min);
         for dt in base.into_iter().filter(|dt| quick || *dt >= 4.0 * smallest) {

@@ -9,7 +9,7 @@
 //! beside one pass for cut and springs, then one pass for pressure, integration and
 //! obstacles; its `springs` column is the step less the histogram, cut to integration).
 //! The log and every row of the CSV name the CPU, its vector extensions and the fused
-//! kernel, since the fused step's speed depends on them (about 3x between AVX-512 and AVX2).
+//! kernel, since the fused step's speed depends on them (doc/benchmarks.md).
 
 use std::path::Path;
 use std::sync::Arc;

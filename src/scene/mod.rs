@@ -1,6 +1,6 @@
 //! Scenes: what bodies exist, what they are made of, what they hit, and how they are solved.
 //!
-//! A scene is a TOML file (format in README.md, commented example in
+//! A scene is a TOML file (format in doc/formats.md, commented example in
 //! `assets/scenes/bunny.toml`) or one of the built-in scenes of [`registry`]. Loading checks
 //! every field against its allowed range, so the builder and the solver only ever see sane
 //! values; a bad file gives one [`SceneError`] naming the file, the field and the range.
@@ -185,7 +185,7 @@ pub struct SolverDesc {
     pub dt_s: Option<f32>,
     /// Fraction of the predicted critical step the automatic time step takes.
     pub dt_safety: f32,
-    /// With a tolerance (relative error of positions, see README), the solver picks the
+    /// With a tolerance (relative error of positions, see doc/formats.md), the solver picks the
     /// cheapest integrator and time step that meet it on this scene.
     pub tolerance: Option<f32>,
     pub integrator: crate::sim::IntegratorKind,

@@ -1,4 +1,5 @@
-//! The replay file: what to simulate and a timeline of events, in TOML (README, "Replays").
+//! The replay file: what to simulate and a timeline of events, in TOML (doc/formats.md,
+//! "Replay files").
 //!
 //! A replay names a scene, its overrides, the backend and a fixed simulated time per frame;
 //! its `[[event]]` tables happen at a frame number (`frame`) or a simulated time (`time_s`).

@@ -270,7 +270,7 @@ impl Gfx {
             color_space: wgpu::SurfaceColorSpace::Auto,
         };
         surface.configure(&ctx.device, &config);
-        // A software GPU (lavapipe) steps the bunny about 8x slower than the CPU path and
+        // A software GPU (lavapipe) steps the bunny much slower than the CPU path and
         // shares its cores: `auto` simulates on the CPU there.
         let software = ctx.adapter.device_type == "Cpu";
         let backend = opts
