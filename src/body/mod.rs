@@ -3,12 +3,12 @@
 //!
 //! Knows nothing of the solver or of rendering; its output is a [`Body`].
 
-pub mod bead_grid;
-pub mod beta_links;
+pub(crate) mod bead_grid;
+pub(crate) mod beta_links;
 pub mod mesh;
-pub mod morton_order;
+pub(crate) mod morton_order;
 pub mod placement;
-pub mod random_chain;
+pub(crate) mod random_chain;
 
 use std::time::Instant;
 

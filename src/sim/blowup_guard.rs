@@ -16,7 +16,7 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::integrators::State;
-use super::params::SphereObstacle;
+use crate::model::SphereObstacle;
 use crate::model::NeighborTable;
 use crate::sim::cpu::CHUNK;
 

@@ -5,12 +5,12 @@
 //! gradient, then springs + pressure + gravity + drag per bead), the obstacles, and the
 //! sphere's motion.
 
-pub mod blowup_guard;
+pub(crate) mod blowup_guard;
 pub mod cpu;
 pub mod gpu;
 pub mod grid;
-pub mod integrators;
-pub mod params;
+pub(crate) mod integrators;
+pub(crate) mod params;
 pub mod stability;
 
 use std::time::Instant;

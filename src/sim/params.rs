@@ -1,9 +1,7 @@
 //! Per-pair spring constants derived from the parameters ([`Params`] itself is in
 //! `crate::model`).
 
-pub use crate::model::{
-    FloorObstacle, MAX_MATERIALS, MaterialParams, ParamError, Params, SphereObstacle,
-};
+pub(crate) use crate::model::{MAX_MATERIALS, Params};
 
 /// Spring constants of a pair of materials (the mean of both, so both ends agree).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -4,7 +4,7 @@
 
 use glam::Vec3A;
 
-use crate::sim::params::{FloorObstacle, SphereObstacle};
+use crate::model::{FloorObstacle, SphereObstacle};
 
 /// Projects one bead out of the obstacles. (The fused step's sixteen-lane bead pass tests
 /// "touching" as this does, `r2 <= radius²` and `y <= height`, and hands those beads here:

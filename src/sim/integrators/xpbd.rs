@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use super::{ForceField, Integrator, IntegratorKind, State};
 use crate::model::NO_PARTNER;
 use crate::sim::cpu::CHUNK;
-use crate::sim::params::Params;
+use crate::model::Params;
 
 pub struct Xpbd {
     substeps: u32,
