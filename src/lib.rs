@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod body;
+pub mod cli;
 pub mod output;
 pub mod render;
 pub mod scene;

@@ -33,22 +33,57 @@ pub const MAX_SPHERE_SPEED: f32 = 2.0;
 /// its centre: the sphere pushes beads out of itself, so the reach goes a little beyond it.
 pub const CUT_REACH: f32 = 1.25;
 
-/// The GPU context a backend choice asks for: `None` for the CPU; for `auto`, the CPU with a
-/// warning when no adapter exists.
-pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
-    match backend {
-        Backend::Cpu => Ok(None),
-        Backend::Gpu => GpuContext::new().map(|c| Some(Arc::new(c))),
-        Backend::Auto => match GpuContext::new()
-            .and_then(|c| c.require(&crate::sim::gpu::Needs::SOLVER).map(|()| c))
-        {
-            Ok(c) => Ok(Some(Arc::new(c))),
-            Err(e) => {
-                log::warn!("backend auto: {e}; simulating on the CPU");
-                Ok(None)
+impl Backend {
+    /// Whether the model runs on the open adapter `ctx`: `cpu` never; `gpu` always; `auto`
+    /// when `ctx` is a hardware adapter with what the solver needs (a software GPU such as
+    /// lavapipe steps a body several times slower than the CPU path and shares its cores).
+    /// Says why when `auto` stays on the CPU.
+    pub fn simulates_on(self, ctx: &GpuContext) -> bool {
+        match self {
+            Backend::Cpu => false,
+            Backend::Gpu => true,
+            Backend::Auto => {
+                let a = &ctx.adapter;
+                if a.device_type == "Cpu" {
+                    log::info!(
+                        "backend auto: {} is a software adapter; simulating on the CPU",
+                        a.name
+                    );
+                    return false;
+                }
+                match ctx.require(&crate::sim::gpu::Needs::SOLVER) {
+                    Ok(()) => true,
+                    Err(e) => {
+                        log::warn!("backend auto: {e}; simulating on the CPU");
+                        false
+                    }
+                }
             }
-        },
+        }
     }
+}
+
+/// The GPU context a backend choice simulates on (see [`Backend::simulates_on`]): `None` for
+/// the CPU; `gpu` without any adapter is an error, `auto` the CPU with one line.
+pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
+    let ctx = match (backend, GpuContext::new()) {
+        (Backend::Cpu, _) => return Ok(None),
+        (_, Ok(ctx)) => ctx,
+        (Backend::Gpu, Err(e)) => return Err(e),
+        (Backend::Auto, Err(e)) => {
+            log::warn!("backend auto: {e}; simulating on the CPU");
+            return Ok(None);
+        }
+    };
+    Ok(backend.simulates_on(&ctx).then(|| Arc::new(ctx)))
+}
+
+/// The velocity that drives a sphere at `center_m` at `speed_m_per_s` towards the centre
+/// (the plain mean) of `positions`: `--sphere-push`'s direction (zero where they coincide).
+pub fn push_velocity(center_m: Vec3A, positions: &[Vec3A], speed_m_per_s: f32) -> Vec3A {
+    let n = positions.len().max(1) as f32;
+    let centre = positions.iter().fold(Vec3A::ZERO, |a, p| a + *p) / n;
+    (centre - center_m).normalize_or_zero() * speed_m_per_s
 }
 
 /// The CPU's blow-up guard on the state the GPU made: the state comes down into `sim`; one
@@ -189,10 +224,6 @@ impl Session {
     /// The GPU solver, when the model runs on the GPU.
     pub fn gpu(&self) -> Option<&GpuSolver> {
         self.gpu.as_ref()
-    }
-
-    pub fn backend_name(&self) -> &'static str {
-        if self.gpu.is_some() { "gpu" } else { "cpu" }
     }
 
     /// Steps one frame takes at the current time step.

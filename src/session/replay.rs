@@ -12,14 +12,16 @@ use toml::Spanned;
 use crate::scene::Scene;
 use crate::sim::{IntegratorKind, Params};
 
-/// Where the model runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+/// Where the model runs (the command line's `--backend` and a replay's `backend`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     #[default]
     Cpu,
+    /// The GPU, on any adapter: a software one (lavapipe) too.
     Gpu,
-    /// The GPU when an adapter exists, else the CPU (with one line saying so).
+    /// The GPU when a hardware adapter with what the solver needs exists, else the CPU
+    /// (with one line saying why): see [`Backend::simulates_on`].
     Auto,
 }
 

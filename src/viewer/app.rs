@@ -17,7 +17,7 @@ use winit::window::{Window, WindowId};
 use super::Viewer;
 use crate::render::volume::Volume;
 use crate::render::{Offscreen, Solids, VolumeRenderer, save_png};
-use crate::session::{Backend, Replay, Session, Setup};
+use crate::session::{Replay, Session, Setup};
 use crate::sim::gpu::GpuContext;
 
 /// What `springbead view` was asked for.
@@ -270,18 +270,11 @@ impl Gfx {
             color_space: wgpu::SurfaceColorSpace::Auto,
         };
         surface.configure(&ctx.device, &config);
-        // A software GPU (lavapipe) steps the bunny about 8x slower than the CPU path and
-        // shares its cores: `auto` simulates on the CPU there.
-        let software = ctx.adapter.device_type == "Cpu";
         let backend = opts
             .replay
             .as_ref()
             .map_or(opts.setup.backend, |r| r.setup.backend);
-        let sim_gpu = match backend {
-            Backend::Cpu => None,
-            Backend::Auto if software => None,
-            Backend::Gpu | Backend::Auto => Some(ctx.clone()),
-        };
+        let sim_gpu = backend.simulates_on(&ctx).then(|| ctx.clone());
         let session = match &opts.replay {
             Some(r) => Session::for_replay(r, sim_gpu)?,
             None => Session::new(&opts.setup, opts.base.as_deref(), sim_gpu)?,

@@ -1,0 +1,189 @@
+//! `springbead replay`: a replay file played headless.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context as _, bail};
+use clap::Args;
+
+use super::{BACKEND_HELP, check_ranges};
+use crate::output::{OutputDir, Progress};
+use crate::render::{Capture, save_png};
+use crate::session::{Backend, Replay, Session, gpu_for};
+use crate::sim::gpu::GpuContext;
+
+#[derive(Args)]
+pub(super) struct ReplayArgs {
+    /// The replay file (.toml; see README, "Replays").
+    file: PathBuf,
+    /// Output folder for frames, stats.csv, summary.json and state.bin (written beside it
+    /// under a temporary name, renamed to DIR when complete). Without it only the summary
+    /// is printed.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Replace an existing output folder even when it holds files springbead did not
+    /// write (that folder is kept beside it under another name, never deleted).
+    #[arg(long)]
+    force: bool,
+    #[arg(long, allow_negative_numbers = true, default_value_t = 640)]
+    width: u32,
+    #[arg(long, allow_negative_numbers = true, default_value_t = 360)]
+    height: u32,
+    /// Slices through the volume.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 128)]
+    slices: u32,
+    /// Write every K-th frame's picture (snapshots are always written).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1)]
+    every: u64,
+    /// No pictures at all (stats, summary and state only; needs no GPU).
+    #[arg(long)]
+    no_frames: bool,
+    /// Instead of the replay's `backend` (see --help for the meanings).
+    #[arg(long, value_enum, long_help = BACKEND_HELP)]
+    backend: Option<Backend>,
+    /// Beads, instead of the replay's (or its scene's) count.
+    #[arg(long, allow_negative_numbers = true)]
+    beads: Option<u32>,
+    /// Print the summary as one JSON line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Writes `snapshot_NAME.json` (the summary of the state now) for each name.
+fn snapshot_summaries(dir: &Path, session: &Session, names: &[String]) -> anyhow::Result<()> {
+    for name in names {
+        crate::output::write_lines(
+            dir,
+            &format!("snapshot_{name}.json"),
+            &[serde_json::to_string(&session.sim.summary())?],
+        )?;
+    }
+    Ok(())
+}
+
+pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
+    check_ranges(&[
+        ("--width", args.width, 16, 8192),
+        ("--height", args.height, 16, 8192),
+        ("--slices", args.slices, 1, 4096),
+    ])?;
+    if args.every == 0 {
+        bail!("--every 0: out of range (allowed: 1 or more)");
+    }
+    let mut replay = Replay::from_file(&args.file)?;
+    if let Some(b) = args.backend {
+        replay.setup.backend = b;
+    }
+    if let Some(n) = args.beads {
+        replay.setup.beads = Some(n);
+    }
+    let dir = args
+        .out
+        .as_deref()
+        .map(|out| OutputDir::create("--out", out, args.force))
+        .transpose()?;
+    let file = args.file.display().to_string();
+    let gpu = gpu_for(replay.setup.backend).with_context(|| format!("{file}: backend"))?;
+    let mut session = Session::for_replay(&replay, gpu.clone()).with_context(|| file.clone())?;
+    let pictures = dir.is_some() && !args.no_frames;
+    let render_ctx = match (&gpu, pictures) {
+        (_, false) => None,
+        (Some(ctx), true) => Some(ctx.clone()),
+        (None, true) => Some(Arc::new(GpuContext::new().map_err(|e| {
+            anyhow::anyhow!("pictures need a GPU adapter ({e}); give --no-frames for stats only")
+        })?)),
+    };
+    let mut capture = match &render_ctx {
+        Some(ctx) => Some(Capture::new(
+            ctx,
+            &session.scene,
+            args.width,
+            args.height,
+            args.slices,
+        )?),
+        None => None,
+    };
+    let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
+    let mut progress = Progress::new("replay: frames", replay.frames);
+    // A run the blow-up guard stopped keeps what it made up to its last good state.
+    let mut halted = None;
+    for _ in 0..replay.frames {
+        session.begin_frame()?;
+        let snapshots = session.snapshots.clone();
+        if let Err(e) = session.step_frame() {
+            if session.sim.halted().is_none() {
+                return Err(e.context(file));
+            }
+            halted = Some(e);
+            break;
+        }
+        let f = session.frame - 1;
+        let mut ms_render = 0.0;
+        if let (Some(ctx), Some(cap), Some(dir)) = (&render_ctx, &mut capture, &dir) {
+            let wanted = f % args.every == 0 || !snapshots.is_empty();
+            if wanted {
+                let t = std::time::Instant::now();
+                cap.camera = session.camera;
+                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+                if f % args.every == 0 {
+                    save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
+                }
+                for name in &snapshots {
+                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
+                }
+                ms_render = t.elapsed().as_secs_f64() * 1e3;
+            }
+        }
+        if let Some(dir) = &dir {
+            snapshot_summaries(dir.path(), &session, &snapshots)?;
+        }
+        stats.push(format!("{},{ms_render:.3}", session.stats_row()));
+        if !session.sim.finite() {
+            bail!("{file}: frame {f}: the simulation blew up (positions are not finite)");
+        }
+        progress.inc(1);
+    }
+    drop(progress);
+    // The events at frame = frames come once the last frame is complete: a snapshot there
+    // is of the final state.
+    if halted.is_none() {
+        session.end_frames().with_context(|| file.clone())?;
+        let snapshots = session.snapshots.clone();
+        if let (Some(dir), false) = (&dir, snapshots.is_empty()) {
+            if let (Some(ctx), Some(cap)) = (&render_ctx, &mut capture) {
+                cap.camera = session.camera;
+                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+                for name in &snapshots {
+                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
+                }
+            }
+            snapshot_summaries(dir.path(), &session, &snapshots)?;
+        }
+    }
+    let summary = session.summary();
+    if let (Some(dir), Some(out)) = (dir, &args.out) {
+        crate::output::write_lines(dir.path(), "stats.csv", &stats)?;
+        crate::output::write_lines(
+            dir.path(),
+            "summary.json",
+            &[serde_json::to_string_pretty(&summary)?],
+        )?;
+        crate::output::write_file(&dir.path().join("state.bin"), &session.state_bytes())?;
+        dir.finish()?;
+        log::info!(
+            "played {} frames of {}: wrote {}",
+            session.frame,
+            file,
+            out.display()
+        );
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    }
+    match halted {
+        Some(e) => Err(e.context(file)),
+        None => Ok(()),
+    }
+}
