@@ -6,11 +6,9 @@ use anyhow::{Context as _, bail};
 use clap::Args;
 
 use super::{BodyArgs, OutArgs, check_frame_time, load_scene};
-use crate::body;
 use crate::output::{OutputDir, Progress};
 use crate::scene::Scene;
-use crate::session::{Backend, Replay, Session};
-use crate::sim::Simulation;
+use crate::session::{Backend, Replay, Session, Setup};
 use crate::surface::{self, FieldSettings, MaterialSurface, MeshFormat};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -67,157 +65,145 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         ExportFormat::Ply => MeshFormat::Ply,
     };
     let dir = OutputDir::create("--out", &args.out.out, args.out.force)?;
-    if let Some(file) = &args.replay {
-        return export_replay(args, file, frames, format, dir);
-    }
-    let scene = load_scene(&args.body)?;
-    let built = body::build(&scene)?;
-    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
-    // What to write: (file stem, steps to simulate before it).
-    let substeps = sim.substeps_per_frame(args.frame_time) as u64;
-    let schedule: Vec<(String, u64)> = match (args.steps, frames) {
-        (Some(n), _) => vec![(format!("step_{n:07}"), n)],
-        (None, Some((a, b))) => (a..=b)
-            .map(|f| {
-                let before = if f == a {
-                    a as u64 * substeps
-                } else {
-                    substeps
-                };
-                (format!("frame_{f:05}"), before)
-            })
-            .collect(),
-        (None, None) => vec![("frame_00000".to_string(), 0)],
-    };
-    let settings = FieldSettings::default();
-    let total_steps: u64 = schedule.iter().map(|(_, n)| n).sum();
-    let mut progress = Progress::new("export: steps", total_steps.max(1));
-    let (mut field_ms, mut extract_ms, mut write_ms) = (0.0, 0.0, 0.0);
-    let mut files = 0;
-    let mut halted = None;
-    for (stem, steps) in &schedule {
-        sim.run_with(*steps, |_, _| progress.inc(1));
-        if let Some(why) = sim.halted() {
-            halted = Some(format!("{stem}: {why}"));
-            break;
+    // The session to export: a replay's (its events and its own frame time), or the scene's.
+    let (mut session, what) = match &args.replay {
+        Some(file) => {
+            let mut replay = Replay::from_file(file)?;
+            replay.setup.backend = Backend::Cpu;
+            let body = &args.body;
+            replay.setup.beads = body.beads.or(replay.setup.beads);
+            replay.setup.connections = body.connections.or(replay.setup.connections);
+            replay.setup.seed = body.seed.or(replay.setup.seed);
+            let last = replay.frames.min(u64::from(MAX_EXPORT_FRAME)) as u32;
+            if let Some((a, b)) = frames
+                && u64::from(b) > replay.frames
+            {
+                bail!(
+                    "--frames {a}..{b}: out of range (allowed: 0 to {}, the replay's frames)",
+                    replay.frames
+                );
+            }
+            let session =
+                Session::for_replay(&replay, None).with_context(|| file.display().to_string())?;
+            let what = What::Frames(frames.unwrap_or((0, last)));
+            (session, (what, format!("{}: ", file.display())))
         }
-        let made = surface::surfaces(
-            &sim.state.pos,
-            &sim.material,
-            scene.materials.len(),
-            built.spacing_m,
-            &settings,
-        );
-        let t = std::time::Instant::now();
-        files += write_surfaces(&made, &scene, dir.path(), stem, format)?;
-        let write = t.elapsed().as_secs_f64() * 1e3;
-        let field: f64 = made.iter().map(|s| s.field_ms).sum();
-        let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
-        let triangles: Vec<String> = made
-            .iter()
-            .map(|s| {
-                let name = &scene.materials[s.material as usize].name;
-                format!("{name} {}", s.mesh.triangles.len())
-            })
-            .collect();
-        log::debug!(
-            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {write:.1} ms ({} triangles)",
-            triangles.join(", ")
-        );
-        field_ms += field;
-        extract_ms += extract;
-        write_ms += write;
-    }
-    drop(progress);
+        None => {
+            let scene = load_scene(&args.body)?;
+            let setup = Setup {
+                frame_time_s: args.frame_time,
+                ..Setup::for_scene(&scene.name)
+            };
+            let what = match (args.steps, frames) {
+                (Some(n), _) => What::Steps(n),
+                (None, Some(range)) => What::Frames(range),
+                (None, None) => What::Frames((0, 0)),
+            };
+            (
+                Session::with_scene(&setup, None, scene, None)?,
+                (what, String::new()),
+            )
+        }
+    };
+    let (what, prefix) = what;
+    let mut sink = MeshSink {
+        dir: &dir,
+        format,
+        files: 0,
+        settings: FieldSettings::default(),
+    };
+    let halted = match what {
+        What::Steps(n) => match session.step_frame_of(n) {
+            Ok(()) => sink
+                .write(&session, &format!("step_{n:07}"))
+                .map(|()| None)?,
+            Err(e) => halt(&session, e, &format!("step_{n:07}"))?,
+        },
+        What::Frames((a, b)) => {
+            let mut progress = Progress::new("export: frames", u64::from(b) + 1);
+            let mut halted = None;
+            for f in 0..=b {
+                let stem = format!("frame_{f:05}");
+                if f > 0
+                    && let Err(e) = session.step_frame()
+                {
+                    halted = halt(&session, e, &stem)?;
+                    break;
+                }
+                progress.inc(1);
+                if f >= a {
+                    sink.write(&session, &stem)?;
+                }
+            }
+            halted
+        }
+    };
+    let files = sink.files;
     dir.finish()?;
     let out = args.out.out.display();
     if let Some(why) = halted {
-        bail!("{why} (wrote {files} mesh files to {out})");
+        bail!("{prefix}{why} (wrote {files} mesh files to {out})");
     }
-    let n = schedule.len().max(1) as f64;
     log::info!(
-        "wrote {files} mesh files ({} frames) of {} beads to {out}: per frame field {:.1} ms, extraction {:.1} ms, write {:.1} ms ({} threads)",
-        schedule.len(),
-        sim.beads(),
-        field_ms / n,
-        extract_ms / n,
-        write_ms / n,
+        "{prefix}wrote {files} mesh files of {} beads to {out} ({} threads)",
+        session.sim.beads(),
         rayon::current_num_threads()
     );
     Ok(())
 }
 
-/// `export --replay`: the replay's frames A..B (default: all), frame f being the state after
-/// f frames of the replay (0: as built).
-fn export_replay(
-    args: &ExportArgs,
-    file: &Path,
-    frames: Option<(u32, u32)>,
-    format: MeshFormat,
-    dir: OutputDir,
-) -> anyhow::Result<()> {
-    let mut replay = Replay::from_file(file)?;
-    replay.setup.backend = Backend::Cpu;
-    let body = &args.body;
-    replay.setup.beads = body.beads.or(replay.setup.beads);
-    replay.setup.connections = body.connections.or(replay.setup.connections);
-    replay.setup.seed = body.seed.or(replay.setup.seed);
-    let (a, b) = frames.unwrap_or((0, replay.frames.min(u32::MAX as u64) as u32));
-    if b as u64 > replay.frames {
-        bail!(
-            "--frames {a}..{b}: out of range (allowed: 0 to {}, the replay's frames)",
-            replay.frames
-        );
+/// What `export` writes: the state after N steps, or frames A to B.
+enum What {
+    Steps(u64),
+    Frames((u32, u32)),
+}
+
+/// A frame the blow-up guard stopped: why, for the error after the files so far; any other
+/// error as it is.
+fn halt(session: &Session, e: anyhow::Error, stem: &str) -> anyhow::Result<Option<String>> {
+    match session.sim.halted() {
+        Some(why) => Ok(Some(format!("{stem}: {why}"))),
+        None => Err(e),
     }
-    let mut session =
-        Session::for_replay(&replay, None).with_context(|| file.display().to_string())?;
-    let settings = FieldSettings::default();
-    let mut progress = Progress::new("export: frames", (b + 1) as u64);
-    let mut files = 0;
-    let mut halted = None;
-    for f in 0..=b {
-        if f > 0
-            && let Err(e) = session.step_frame()
-        {
-            if session.sim.halted().is_none() {
-                return Err(e);
-            }
-            halted = Some(e);
-            break;
-        }
-        progress.inc(1);
-        if f < a {
-            continue;
-        }
+}
+
+/// The mesh files of a session's frames.
+struct MeshSink<'a> {
+    dir: &'a OutputDir,
+    format: MeshFormat,
+    files: usize,
+    settings: FieldSettings,
+}
+
+impl MeshSink<'_> {
+    /// Each material's surface of the session's state now, as `STEM_MATERIAL.EXT`.
+    fn write(&mut self, session: &Session, stem: &str) -> anyhow::Result<()> {
+        let sim = &session.sim;
         let made = surface::surfaces(
-            &session.sim.state.pos,
-            &session.sim.material,
+            &sim.state.pos,
+            &sim.material,
             session.scene.materials.len(),
             session.body.spacing_m,
-            &settings,
+            &self.settings,
         );
-        files += write_surfaces(
-            &made,
-            &session.scene,
-            dir.path(),
-            &format!("frame_{f:05}"),
-            format,
-        )?;
+        let t = std::time::Instant::now();
+        self.files += write_surfaces(&made, &session.scene, self.dir.path(), stem, self.format)?;
+        let field: f64 = made.iter().map(|s| s.field_ms).sum();
+        let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        let triangles: Vec<String> = made
+            .iter()
+            .map(|s| {
+                let name = &session.scene.materials[s.material as usize].name;
+                format!("{name} {}", s.mesh.triangles.len())
+            })
+            .collect();
+        log::debug!(
+            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {:.1} ms ({} triangles)",
+            t.elapsed().as_secs_f64() * 1e3,
+            triangles.join(", ")
+        );
+        Ok(())
     }
-    drop(progress);
-    dir.finish()?;
-    let out = args.out.out.display();
-    if let Some(e) = halted {
-        return Err(e.context(format!(
-            "{}: wrote {files} mesh files to {out}",
-            file.display()
-        )));
-    }
-    log::info!(
-        "wrote {files} mesh files of frames {a} to {b} of {} to {out}",
-        file.display()
-    );
-    Ok(())
 }
 
 /// Writes each material's surface as `STEM_MATERIAL.EXT` into `dir`; returns the files

@@ -185,10 +185,15 @@ fn check_ranges(flags: &[(&str, u32, u32, u32)]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Checks `--frame-time`: above 0, at most 10 s.
+/// Checks `--frame-time` against the range a replay's `frame_time_s` has.
 fn check_frame_time(seconds: f32) -> anyhow::Result<()> {
-    if !(seconds.is_finite() && seconds > 0.0 && seconds <= 10.0) {
-        bail!("--frame-time {seconds}: out of range (allowed: above 0 to 10 s)");
+    let range = crate::session::replay::FRAME_TIME_S;
+    if !(seconds.is_finite() && range.contains(&seconds)) {
+        bail!(
+            "--frame-time {seconds}: out of range (allowed: {} to {} s)",
+            range.start(),
+            range.end()
+        );
     }
     Ok(())
 }

@@ -1,6 +1,8 @@
 //! `springbead render`: frames drawn headless, PNGs and stats.csv.
 
 use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
 
 use anyhow::bail;
 use clap::Args;
@@ -8,13 +10,11 @@ use clap::Args;
 use super::{
     BACKEND_HELP, BodyArgs, OutArgs, check_frame_time, check_ranges, check_sphere_push, load_scene,
 };
-use crate::body;
 use crate::output::{OutputDir, Progress};
-use crate::render::{Capture, mesh::MeshCapture, save_png};
+use crate::render::{Offscreen, RenderSettings, save_png};
 use crate::scene::Scene;
-use crate::session::{Backend, guard_gpu, push_velocity};
-use crate::sim::Simulation;
-use crate::sim::gpu::{GpuContext, GpuSolver};
+use crate::session::{Backend, Picture, PictureKind, Session, Setup};
+use crate::sim::gpu::GpuContext;
 
 #[derive(Args)]
 pub(super) struct RenderArgs {
@@ -117,21 +117,11 @@ impl RenderJob {
 }
 
 /// Renders `job` of `scene` into the folder `out` (see [`OutputDir`]; `force` as
-/// `--force`).
+/// `--force`): a session with a picture, drawn after every frame into an offscreen target.
 pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> anyhow::Result<()> {
     job.check()?;
     let dir = OutputDir::create("--out", out, force)?;
-    let built = body::build(&scene)?;
-    let mut sim = Simulation::for_scene(&scene, &built, scene.solver.integrator)?;
-    if let Some(speed) = job.sphere_push {
-        let mut p = sim.params;
-        let Some(sphere) = p.sphere.as_mut() else {
-            bail!("--sphere-push: scene `{}` has no sphere", scene.name);
-        };
-        sphere.velocity_m_per_s = push_velocity(sphere.center_m, &built.positions, speed);
-        sim.set_params(p)?;
-    }
-    let ctx = std::sync::Arc::new(
+    let ctx = Arc::new(
         GpuContext::new().map_err(|e| anyhow::anyhow!("render needs a GPU adapter: {e}"))?,
     );
     log::info!(
@@ -140,95 +130,64 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
         ctx.adapter.backend,
         ctx.adapter.device_type
     );
-    let mut solver = match job.backend.simulates_on(&ctx) {
-        false => None,
-        true => Some(GpuSolver::new(ctx.clone(), &sim)?),
+    let setup = Setup {
+        backend: job.backend,
+        frame_time_s: job.frame_time_s,
+        ..Setup::for_scene(&scene.name)
     };
-    let volume_of = |s: &Option<GpuSolver>| match s {
-        Some(s) if !job.offline => crate::render::gpu_volume::GpuVolume::new(&ctx, s).map(Some),
-        _ => Ok(None),
-    };
-    let mut gpu_volume = volume_of(&solver)?;
-    // The slice renderer, or with --offline the mesh renderer; the rest of the frame loop
-    // (simulation, PNG, stats.csv) is the same for both.
-    let mut pictures = if job.offline {
-        Pictures::Meshes(MeshCapture::new(&ctx, &scene, job.width, job.height)?)
+    let gpu = job.backend.simulates_on(&ctx).then(|| ctx.clone());
+    let mut session = Session::with_scene(&setup, None, scene, gpu)?;
+    if let Some(speed) = job.sphere_push {
+        // The push lasts until the last frame written.
+        session.push_sphere(speed, u64::from(job.frames.saturating_sub(1)).max(1))?;
+    }
+    let kind = if job.offline {
+        PictureKind::Meshes
     } else {
-        let mut c = Capture::new(&ctx, &scene, job.width, job.height, job.slices)?;
-        c.settings.opacity = job.opacity;
-        Pictures::Slices(c)
+        PictureKind::Slices
     };
-    let stages = pictures.stages();
+    session.set_picture(Some(Picture::new(
+        ctx.clone(),
+        kind,
+        job.width,
+        job.height,
+    )?));
+    let target = Offscreen::new(&ctx, job.width, job.height)?;
+    let settings = RenderSettings {
+        slices: job.slices,
+        opacity: job.opacity,
+        ..RenderSettings::for_scene(&session.scene)
+    };
+    let stages = session.picture().map_or([""; 4], Picture::stages);
     let mut stats = vec![format!(
         "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
         stages.map(|s| format!("ms_{s}")).join(",")
     )];
-    let substeps = sim.substeps_per_frame(job.frame_time_s) as u64;
     let mut progress = Progress::new("render: frames", job.frames as u64);
     let mut totals = [0.0f64; 4];
     let mut halted = None;
     let mut written = 0;
     for f in 0..job.frames {
-        let t = std::time::Instant::now();
-        if f > 0 {
-            match &mut solver {
-                Some(s) => {
-                    s.run(substeps)?;
-                    // The CPU's blow-up guard, once a frame; the volume reads the new
-                    // solver's buffers.
-                    if guard_gpu(s, &mut sim)? {
-                        gpu_volume = volume_of(&solver)?;
-                    }
+        let t = Instant::now();
+        if f > 0
+            && let Err(e) = session.step_frame()
+        {
+            match session.sim.halted() {
+                Some(why) => {
+                    halted = Some(format!("frame {f}: {why}"));
+                    break;
                 }
-                None => sim.run(substeps),
-            }
-            if let Some(why) = sim.halted() {
-                halted = Some(format!("frame {f}: {why}"));
-                break;
+                None => return Err(e),
             }
         }
         let ms_sim = t.elapsed().as_secs_f64() * 1e3;
-        let (img, mut times) = match (&mut pictures, &solver, &gpu_volume) {
-            // When the GPU simulates, its positions go to the slices without leaving the GPU.
-            (Pictures::Slices(capture), Some(s), Some(v)) => {
-                let clock = s.download_clock()?;
-                sim.time_s = s.time_s;
-                sim.springs_cut = clock.springs_cut as u64 / 2;
-                let (img, t) = capture.frame_gpu(&ctx, s, v, built.spacing_m)?;
-                (
-                    img,
-                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
-                )
-            }
-            (Pictures::Slices(capture), _, _) => {
-                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
-                (
-                    img,
-                    [t.upload_ms, t.gradient_ms, t.slices_ms, t.readback_ms],
-                )
-            }
-            // The surface is extracted on the CPU: the GPU's positions come down first.
-            (Pictures::Meshes(capture), s, _) => {
-                if let Some(s) = s {
-                    s.download_into(&mut sim)?;
-                }
-                let (img, t) = capture.frame(&ctx, &sim, built.spacing_m)?;
-                (
-                    img,
-                    [
-                        t.surface_ms,
-                        t.upload_ms + t.shadow_ms,
-                        t.draw_ms,
-                        t.readback_ms,
-                    ],
-                )
-            }
-        };
-        let t = std::time::Instant::now();
+        let (img, mut times) = session.draw_image(&target, &settings)?;
+        let t = Instant::now();
         save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
         written += 1;
         times[3] += t.elapsed().as_secs_f64() * 1e3;
         let ms_render: f64 = times.iter().sum();
+        let sim = &session.sim;
         stats.push(format!(
             "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{}",
             sim.time_s,
@@ -264,21 +223,4 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
         per_stage.join(", ")
     );
     Ok(())
-}
-
-/// What `render` draws with.
-enum Pictures {
-    Slices(Capture),
-    Meshes(MeshCapture),
-}
-
-impl Pictures {
-    /// The four timed stages of a frame, as stats.csv names them.
-    fn stages(&self) -> [&'static str; 4] {
-        match self {
-            Pictures::Slices(_) => ["upload", "gradient", "slices", "readback"],
-            // "surface": field and marching cubes; "shadow": the upload and the shadow map.
-            Pictures::Meshes(_) => ["surface", "shadow", "draw", "readback"],
-        }
-    }
 }

@@ -8,8 +8,8 @@ use clap::Args;
 
 use super::{BACKEND_HELP, check_ranges};
 use crate::output::{OutputDir, Progress};
-use crate::render::{Capture, save_png};
-use crate::session::{Backend, Replay, Session, gpu_for};
+use crate::render::{Offscreen, RenderSettings, save_png};
+use crate::session::{Backend, Picture, PictureKind, Replay, Session, gpu_for};
 use crate::sim::gpu::GpuContext;
 
 #[derive(Args)]
@@ -93,15 +93,18 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
             anyhow::anyhow!("pictures need a GPU adapter ({e}); give --no-frames for stats only")
         })?)),
     };
-    let mut capture = match &render_ctx {
-        Some(ctx) => Some(Capture::new(
-            ctx,
-            &session.scene,
-            args.width,
-            args.height,
-            args.slices,
-        )?),
+    // The session draws each wanted frame into this target.
+    let target = match &render_ctx {
+        Some(ctx) => {
+            let picture = Picture::new(ctx.clone(), PictureKind::Slices, args.width, args.height)?;
+            session.set_picture(Some(picture));
+            Some(Offscreen::new(ctx, args.width, args.height)?)
+        }
         None => None,
+    };
+    let settings = RenderSettings {
+        slices: args.slices,
+        ..RenderSettings::for_scene(&session.scene)
     };
     let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
     let mut progress = Progress::new("replay: frames", replay.frames);
@@ -119,12 +122,11 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         }
         let f = session.frame - 1;
         let mut ms_render = 0.0;
-        if let (Some(ctx), Some(cap), Some(dir)) = (&render_ctx, &mut capture, &dir) {
+        if let (Some(target), Some(dir)) = (&target, &dir) {
             let wanted = f % args.every == 0 || !snapshots.is_empty();
             if wanted {
                 let t = std::time::Instant::now();
-                cap.camera = session.camera;
-                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+                let (img, _) = session.draw_image(target, &settings)?;
                 if f % args.every == 0 {
                     save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
                 }
@@ -150,9 +152,8 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         session.end_frames().with_context(|| file.clone())?;
         let snapshots = session.snapshots.clone();
         if let (Some(dir), false) = (&dir, snapshots.is_empty()) {
-            if let (Some(ctx), Some(cap)) = (&render_ctx, &mut capture) {
-                cap.camera = session.camera;
-                let (img, _) = cap.frame(ctx, &session.sim, session.body.spacing_m)?;
+            if let Some(target) = &target {
+                let (img, _) = session.draw_image(target, &settings)?;
                 for name in &snapshots {
                     save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
                 }

@@ -66,11 +66,38 @@ impl Default for RenderSettings {
     }
 }
 
+impl RenderSettings {
+    /// The defaults in the scene's material colours (a scene of one material: both its).
+    pub fn for_scene(scene: &crate::scene::Scene) -> Self {
+        let color = |i: usize| {
+            scene
+                .materials
+                .get(i)
+                .or(scene.materials.first())
+                .map_or(Vec3::ONE, |m| Vec3::from(m.color))
+        };
+        Self {
+            colors: [color(0), color(1)],
+            ..Default::default()
+        }
+    }
+}
+
 /// What is in the picture besides the body.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Solids {
     pub sphere: Option<(Vec3, f32)>,
     pub floor: Option<f32>,
+}
+
+impl Solids {
+    /// The sphere and the floor of `params`.
+    pub fn of(params: &crate::sim::Params) -> Self {
+        Self {
+            sphere: params.sphere.map(|s| (Vec3::from(s.center_m), s.radius_m)),
+            floor: params.floor.map(|f| f.height_m),
+        }
+    }
 }
 
 /// Milliseconds of one frame's stages.
@@ -775,6 +802,17 @@ impl VolumeRenderer {
         }))
     }
 
+    /// Uploads the volume of the simulation's beads as they are now, made on the CPU
+    /// ([`Volume::of_beads`]; `spacing_m` is the body's bead spacing).
+    pub fn upload_beads(
+        &mut self,
+        ctx: &GpuContext,
+        sim: &crate::sim::Simulation,
+        spacing_m: f32,
+    ) -> Result<(), GpuError> {
+        self.upload_volume(ctx, &Volume::of_beads(sim, spacing_m))
+    }
+
     /// Uploads the volume, the camera and the solids for the next frame.
     pub fn update(
         &mut self,
@@ -1109,7 +1147,8 @@ pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> anyhow::Resul
 }
 
 /// One scene's frames into an offscreen target: the renderer, the target, the camera and the
-/// settings, as `springbead render` and the tests use them.
+/// settings, for the tests that look at the renderer without a session (the commands draw
+/// through [`crate::session::Session::draw`], with the same frame functions).
 pub struct Capture {
     pub renderer: VolumeRenderer,
     pub target: Offscreen,
@@ -1125,22 +1164,20 @@ impl Capture {
         height: u32,
         slices: u32,
     ) -> Result<Self, GpuError> {
-        let color =
-            |i: usize| Vec3::from(scene.materials.get(i).unwrap_or(&scene.materials[0]).color);
         Ok(Self {
             renderer: VolumeRenderer::new(ctx, width, height)?,
             target: Offscreen::new(ctx, width, height)?,
             camera: Camera::from(&scene.camera),
             settings: RenderSettings {
                 slices,
-                colors: [color(0), color(1)],
-                ..Default::default()
+                ..RenderSettings::for_scene(scene)
             },
         })
     }
 
-    /// Renders the simulation as it is now (`spacing_m`: the body's bead spacing, the cell
-    /// of the volume) and reads the picture back.
+    /// Renders the simulation as it is now (`spacing_m`: the body's bead spacing) with
+    /// the volume made on the CPU, and reads the picture back. A session draws the same
+    /// frame ([`crate::session::Session::draw`]).
     pub fn frame(
         &mut self,
         ctx: &GpuContext,
@@ -1148,21 +1185,12 @@ impl Capture {
         spacing_m: f32,
     ) -> Result<(image::RgbaImage, FrameTimes), GpuError> {
         let t = Instant::now();
-        let volume = Volume::from_beads(&sim.state.pos, &sim.material, spacing_m, 1.0);
-        let solids = Solids {
-            sphere: sim
-                .params
-                .sphere
-                .map(|s| (Vec3::from(s.center_m), s.radius_m)),
-            floor: sim.params.floor.map(|f| f.height_m),
-        };
+        self.renderer.upload_beads(ctx, sim, spacing_m)?;
         self.renderer
-            .update(ctx, &volume, &self.camera, &solids, &self.settings)?;
+            .update_view(ctx, &self.camera, &Solids::of(&sim.params), &self.settings);
         self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
     }
-}
 
-impl Capture {
     /// Draws the prepared frame and reads it back; `upload_ms` is what preparing it took.
     fn draw_and_read(
         &self,
@@ -1191,15 +1219,12 @@ impl Capture {
         let t = Instant::now();
         volume.build(ctx, solver, &mut self.renderer, spacing_m)?;
         let clock = solver.download_clock()?;
-        let p = solver.params();
-        let solids = Solids {
-            sphere: p
-                .sphere
-                .map(|s| (Vec3::from_slice(&clock.sphere_center[..3]), s.radius_m)),
-            floor: p.floor.map(|f| f.height_m),
-        };
+        let mut params = *solver.params();
+        if let Some(s) = &mut params.sphere {
+            s.center_m = glam::Vec3A::from_slice(&clock.sphere_center[..3]);
+        }
         self.renderer
-            .update_view(ctx, &self.camera, &solids, &self.settings);
+            .update_view(ctx, &self.camera, &Solids::of(&params), &self.settings);
         self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
     }
 }

@@ -88,7 +88,9 @@ impl Volume {
         }
     }
 
-    pub fn box_center(&self) -> Vec3 {
-        (self.box_min + self.box_max) * 0.5
+    /// The volume the slices show of a simulation's beads: cells of one bead spacing
+    /// (`spacing_m`), one bead per cell at rest.
+    pub fn of_beads(sim: &crate::sim::Simulation, spacing_m: f32) -> Self {
+        Self::from_beads(&sim.state.pos, &sim.material, spacing_m, 1.0)
     }
 }

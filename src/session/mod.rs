@@ -1,4 +1,5 @@
-//! The frame loop that the viewer, `springbead replay` and the tests share.
+//! The one frame loop: the viewer, `render`, `replay`, `export`, the demo and the tests
+//! drive it.
 //!
 //! A [`Session`] holds a built scene, its simulation (on the CPU, or on the GPU with the CPU
 //! copy refreshed after every frame), the camera and a timeline of [`replay::Event`]s. One
@@ -7,7 +8,13 @@
 //! [`Session::advance`] runs the frame's steps, all at once or within a time budget (the
 //! viewer). The viewer's inputs become events of the same timeline ([`Session::input`]), so
 //! a recording of them replays the same simulation.
+//!
+//! A session may own a [`Picture`] and draw each frame into a `wgpu::TextureView`
+//! ([`Session::draw`]): `render`, `replay`, `export`, the viewer and the demo are only event
+//! sources (a replay's timeline, a person's input, `--sphere-push`) and sinks (PNGs, mesh
+//! files, a window) around this one frame loop.
 
+pub mod picture;
 pub mod replay;
 
 use std::path::{Path, PathBuf};
@@ -23,6 +30,7 @@ use crate::scene::Scene;
 use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
+pub use picture::{Picture, PictureKind, StageTimes};
 pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
 
 /// Fastest the viewer moves the sphere, m/s: at the bunny's time step a bead-spacing takes
@@ -136,6 +144,10 @@ pub struct Session {
     frame_sim_ms: f64,
     total_sim_ms: f64,
     gpu_steps: u64,
+    /// Bumped whenever the GPU solver is made again (a picture's GPU volume reads its
+    /// buffers).
+    gpu_generation: u64,
+    picture: Option<Picture>,
 }
 
 impl Session {
@@ -147,6 +159,17 @@ impl Session {
         gpu: Option<Arc<GpuContext>>,
     ) -> anyhow::Result<Self> {
         let scene = setup.load_scene(base)?;
+        Self::with_scene(setup, base, scene, gpu)
+    }
+
+    /// A session of `scene` as given (a `--mesh` body, command-line overrides) rather
+    /// than the one `setup` names; `setup` gives the rest (the frame time, `[params]`).
+    pub fn with_scene(
+        setup: &Setup,
+        base: Option<&Path>,
+        scene: Scene,
+        gpu: Option<Arc<GpuContext>>,
+    ) -> anyhow::Result<Self> {
         let body = body::build(&scene)?;
         log::info!(
             "built {} beads ({} springs) in {:.0} ms",
@@ -209,6 +232,8 @@ impl Session {
             frame_sim_ms: 0.0,
             total_sim_ms: 0.0,
             gpu_steps: 0,
+            gpu_generation: 0,
+            picture: None,
         })
     }
 
@@ -301,6 +326,32 @@ impl Session {
     /// [`MAX_SPHERE_SPEED`]; the motion becomes sphere keyframes (recorded).
     pub fn steer_sphere(&mut self, target: Vec3A) {
         self.steer = Some(target);
+    }
+
+    /// Drives the sphere at `speed_m_per_s` towards the body's centre (see
+    /// [`push_velocity`]) from the next frame to begin until frame `until`: two sphere
+    /// keyframes on the timeline (`render --sphere-push`).
+    pub fn push_sphere(&mut self, speed_m_per_s: f32, until: u64) -> anyhow::Result<()> {
+        let Some(sphere) = self.sim.params.sphere else {
+            anyhow::bail!("--sphere-push: scene `{}` has no sphere", self.scene.name);
+        };
+        let from = self.input_frame();
+        let until = until.max(from + 1);
+        let v = push_velocity(sphere.center_m, &self.sim.state.pos, speed_m_per_s);
+        let span_s = (until - from) as f32 * self.frame_sim_time();
+        for (frame, center) in [
+            (from, sphere.center_m),
+            (until, sphere.center_m + v * span_s),
+        ] {
+            self.schedule(Event {
+                sphere: Some(SphereKey {
+                    center_m: center.into(),
+                    radius_m: Some(sphere.radius_m),
+                }),
+                ..Event::at(frame)
+            });
+        }
+        Ok(())
     }
 
     /// Turns a pending steer into keyframes for the frame about to begin.
@@ -455,6 +506,7 @@ impl Session {
         if rebuild && let Some(g) = &self.gpu {
             let ctx = g.context().clone();
             self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+            self.gpu_generation += 1;
         } else if params_changed && let Some(g) = &mut self.gpu {
             g.set_params(&self.sim.params);
         }
@@ -475,7 +527,15 @@ impl Session {
         if let Some(c) = self.camera_at(self.frame) {
             self.camera = c;
         }
+        self.picture_changed();
         self.sync_gpu(rebuild_gpu, params_changed)
+    }
+
+    /// What the picture shows changed: its volume or meshes are made again when drawn.
+    fn picture_changed(&mut self) {
+        if let Some(p) = &mut self.picture {
+            p.mark_stale();
+        }
     }
 
     fn apply(
@@ -559,12 +619,16 @@ impl Session {
                 break;
             }
         }
+        self.picture_changed();
         let complete = self.steps_left == 0 && self.sim.halted().is_none();
-        if complete
-            && let Some(g) = &mut self.gpu
-            && guard_gpu(g, &mut self.sim)?
-            && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES
-        {
+        let restored = match &mut self.gpu {
+            Some(g) if complete => guard_gpu(g, &mut self.sim)?,
+            _ => false,
+        };
+        if restored {
+            self.gpu_generation += 1;
+        }
+        if restored && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES {
             log::warn!(
                 "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
                 self.frame,
@@ -590,6 +654,16 @@ impl Session {
     /// Runs one whole frame.
     pub fn step_frame(&mut self) -> anyhow::Result<()> {
         self.advance(None).map(|_| ())
+    }
+
+    /// Runs one whole frame of exactly `steps` steps instead of the frame time's
+    /// (`export --steps`); none while paused.
+    pub fn step_frame_of(&mut self, steps: u64) -> anyhow::Result<()> {
+        self.begin_frame()?;
+        if !self.paused {
+            self.steps_left = steps;
+        }
+        self.step_frame()
     }
 
     /// The heading of [`Session::stats_row`].
@@ -710,7 +784,9 @@ impl Session {
         if let Some(g) = &self.gpu {
             let ctx = g.context().clone();
             self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+            self.gpu_generation += 1;
         }
+        self.picture_changed();
         Ok(())
     }
 

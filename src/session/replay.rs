@@ -326,6 +326,10 @@ fn line_of(text: &str, offset: usize) -> usize {
 
 pub const MAX_FRAMES: u64 = 10_000_000;
 
+/// The simulated seconds a frame may cover: a replay's `frame_time_s` and the commands'
+/// `--frame-time`.
+pub const FRAME_TIME_S: std::ops::RangeInclusive<f32> = 1e-5..=10.0;
+
 impl Replay {
     /// Reads and checks a replay file.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
@@ -360,13 +364,15 @@ impl Replay {
             .as_ref()
             .map_or(default_frame_time(), |f| *f.get_ref());
         if let Some(f) = &raw.frame_time_s
-            && !(f.get_ref().is_finite() && (1e-5..=1.0).contains(f.get_ref()))
+            && !(f.get_ref().is_finite() && FRAME_TIME_S.contains(f.get_ref()))
         {
             return Err(err(
                 line_of(text, f.span().start),
                 format!(
-                    "field `frame_time_s` = {}: out of range (allowed: 1e-5 to 1 s)",
-                    f.get_ref()
+                    "field `frame_time_s` = {}: out of range (allowed: {} to {} s)",
+                    f.get_ref(),
+                    FRAME_TIME_S.start(),
+                    FRAME_TIME_S.end()
                 ),
             ));
         }

@@ -1,7 +1,7 @@
 //! The window: winit's `ApplicationHandler`, the surface, egui, and one frame per redraw.
 //!
-//! Each frame the slice renderer draws into an offscreen target (the same frame code as the
-//! headless renderer), egui paints the panel over it, and a blit copies it to the surface;
+//! Each frame the session draws into an offscreen target (the same frame code as the
+//! headless commands), egui paints the panel over it, and a blit copies it to the surface;
 //! screenshots read the offscreen target, so they are exactly what the window shows.
 
 use std::path::{Path, PathBuf};
@@ -15,9 +15,8 @@ use winit::event_loop::{ActiveEventLoop, EventLoop};
 use winit::window::{Window, WindowId};
 
 use super::Viewer;
-use crate::render::volume::Volume;
-use crate::render::{Offscreen, Solids, VolumeRenderer, save_png};
-use crate::session::{Replay, Session, Setup};
+use crate::render::{Offscreen, save_png};
+use crate::session::{Picture, PictureKind, Replay, Session, Setup};
 use crate::sim::gpu::GpuContext;
 
 /// What `springbead view` was asked for.
@@ -84,7 +83,6 @@ struct Gfx {
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     ctx: Arc<GpuContext>,
-    renderer: VolumeRenderer,
     frame: Offscreen,
     blit: wgpu::RenderPipeline,
     blit_layout: wgpu::BindGroupLayout,
@@ -275,12 +273,12 @@ impl Gfx {
             .as_ref()
             .map_or(opts.setup.backend, |r| r.setup.backend);
         let sim_gpu = backend.simulates_on(&ctx).then(|| ctx.clone());
-        let session = match &opts.replay {
+        let mut session = match &opts.replay {
             Some(r) => Session::for_replay(r, sim_gpu)?,
             None => Session::new(&opts.setup, opts.base.as_deref(), sim_gpu)?,
         };
         let (w, h) = (config.width, config.height);
-        let renderer = VolumeRenderer::new(&ctx, w, h)?;
+        session.set_picture(Some(Picture::new(ctx.clone(), PictureKind::Slices, w, h)?));
         let frame = Offscreen::new(&ctx, w, h)?;
         let blit_source = BlitSource::for_surface(format, &frame);
         let (blit, blit_layout) = blit_pipeline(&ctx, format, blit_source);
@@ -309,7 +307,6 @@ impl Gfx {
             surface,
             config,
             ctx,
-            renderer,
             frame,
             blit,
             blit_layout,
@@ -331,7 +328,9 @@ impl Gfx {
         self.config.width = width;
         self.config.height = height;
         self.surface.configure(&self.ctx.device, &self.config);
-        self.renderer.resize(&self.ctx, width, height);
+        if let Some(p) = self.viewer.session.picture_mut() {
+            p.resize(width, height);
+        }
         self.frame = Offscreen::new(&self.ctx, width, height)?;
         self.viewer.dirty = true;
         Ok(())
@@ -371,31 +370,18 @@ impl Gfx {
         Ok(())
     }
 
+    /// The session's frame, into the offscreen target.
     fn draw_volume(&mut self) -> anyhow::Result<()> {
         let v = &mut self.viewer;
-        let sim = &v.session.sim;
-        let solids = Solids {
-            sphere: sim
-                .params
-                .sphere
-                .map(|s| (glam::Vec3::from(s.center_m), s.radius_m)),
-            floor: sim.params.floor.map(|f| f.height_m),
-        };
-        let t = Instant::now();
-        if v.dirty {
-            let volume =
-                Volume::from_beads(&sim.state.pos, &sim.material, v.session.body.spacing_m, 1.0);
-            self.renderer.upload_volume(&self.ctx, &volume)?;
-            v.dirty = false;
+        if std::mem::take(&mut v.dirty)
+            && let Some(p) = v.session.picture_mut()
+        {
+            p.mark_stale();
         }
-        self.renderer
-            .update_view(&self.ctx, &v.session.camera, &solids, &v.settings);
-        v.stats.ms_upload = t.elapsed().as_secs_f64() * 1e3;
-        let times = self
-            .renderer
-            .render(&self.ctx, &self.frame.view, &v.settings)?;
-        v.stats.ms_gradient = times.gradient_ms;
-        v.stats.ms_slices = times.slices_ms;
+        let [upload, gradient, slices, _] = v.session.draw(&self.frame.view, &v.settings)?;
+        v.stats.ms_upload = upload;
+        v.stats.ms_gradient = gradient;
+        v.stats.ms_slices = slices;
         Ok(())
     }
 

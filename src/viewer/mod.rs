@@ -83,14 +83,9 @@ pub struct Viewer {
 
 impl Viewer {
     pub fn new(session: Session) -> Self {
-        let scene = &session.scene;
-        let color = |i: usize| {
-            glam::Vec3::from(scene.materials.get(i).unwrap_or(&scene.materials[0]).color)
-        };
         let settings = RenderSettings {
             slices: 96,
-            colors: [color(0), color(1)],
-            ..Default::default()
+            ..RenderSettings::for_scene(&session.scene)
         };
         let edit = panel::Edits::for_session(&session);
         Self {
@@ -211,8 +206,7 @@ impl Viewer {
             Request::Rebuild(setup) => {
                 let base = self.session.base_dir.clone();
                 let recording = self.session.recording.is_some();
-                self.session = Session::new(&setup, base.as_deref(), gpu)?;
-                self.reset_view();
+                self.replace_session(Session::new(&setup, base.as_deref(), gpu)?);
                 if recording {
                     self.message = Some("rebuilt: the recording starts again".into());
                     self.session.start_recording()?;
@@ -236,23 +230,22 @@ impl Viewer {
             }
             Request::Replay(path) => {
                 let replay = Replay::from_file(&path)?;
-                self.session = Session::for_replay(&replay, gpu)?;
-                self.reset_view();
+                self.replace_session(Session::for_replay(&replay, gpu)?);
                 self.message = Some(format!("playing {}", path.display()));
             }
         }
         Ok(())
     }
 
+    /// Puts `session` in place of the current one, with the current one's picture.
+    fn replace_session(&mut self, mut session: Session) {
+        session.set_picture(self.session.take_picture());
+        self.session = session;
+        self.reset_view();
+    }
+
     fn reset_view(&mut self) {
-        let colors = self
-            .session
-            .scene
-            .materials
-            .iter()
-            .map(|m| glam::Vec3::from(m.color))
-            .collect::<Vec<_>>();
-        self.settings.colors = [colors[0], *colors.get(1).unwrap_or(&colors[0])];
+        self.settings.colors = RenderSettings::for_scene(&self.session.scene).colors;
         self.controls.forget_sphere();
         self.edit = panel::Edits::for_session(&self.session);
         self.bound_key = None;
