@@ -16,6 +16,7 @@
 
 pub mod picture;
 pub mod replay;
+mod scene_setup;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
