@@ -13,14 +13,16 @@ use toml::Spanned;
 use crate::scene::Scene;
 use crate::sim::{IntegratorKind, Params};
 
-/// Where the model runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+/// Where the model runs (the command line's `--backend` and a replay's `backend`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     #[default]
     Cpu,
+    /// The GPU, on any adapter: a software one (lavapipe) too.
     Gpu,
-    /// The GPU when an adapter exists, else the CPU (with one line saying so).
+    /// The GPU when a hardware adapter with what the solver needs exists, else the CPU
+    /// (with one line saying why): see [`Backend::simulates_on`].
     Auto,
 }
 
@@ -325,6 +327,10 @@ fn line_of(text: &str, offset: usize) -> usize {
 
 pub const MAX_FRAMES: u64 = 10_000_000;
 
+/// The simulated seconds a frame may cover: a replay's `frame_time_s` and the commands'
+/// `--frame-time`.
+pub const FRAME_TIME_S: std::ops::RangeInclusive<f32> = 1e-5..=10.0;
+
 impl Replay {
     /// Reads and checks a replay file.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
@@ -359,13 +365,15 @@ impl Replay {
             .as_ref()
             .map_or(default_frame_time(), |f| *f.get_ref());
         if let Some(f) = &raw.frame_time_s
-            && !(f.get_ref().is_finite() && (1e-5..=1.0).contains(f.get_ref()))
+            && !(f.get_ref().is_finite() && FRAME_TIME_S.contains(f.get_ref()))
         {
             return Err(err(
                 line_of(text, f.span().start),
                 format!(
-                    "field `frame_time_s` = {}: out of range (allowed: 1e-5 to 1 s)",
-                    f.get_ref()
+                    "field `frame_time_s` = {}: out of range (allowed: {} to {} s)",
+                    f.get_ref(),
+                    FRAME_TIME_S.start(),
+                    FRAME_TIME_S.end()
                 ),
             ));
         }

@@ -1,0 +1,232 @@
+//! `springbead export`: each frame's iso-surface, one mesh file per material.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use clap::Args;
+
+use super::{BodyArgs, OutArgs, check_frame_time, load_scene};
+use crate::output::{OutputDir, Progress};
+use crate::scene::Scene;
+use crate::session::{Backend, Replay, Session, Setup};
+use crate::surface::{self, FieldSettings, MaterialSurface, MeshFormat};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ExportFormat {
+    Obj,
+    Ply,
+}
+
+#[derive(Args)]
+pub(super) struct ExportArgs {
+    #[command(flatten)]
+    body: BodyArgs,
+    /// A replay file instead of a scene: its frames (with its own frame time) are exported.
+    #[arg(long, conflicts_with_all = ["scene", "mesh", "steps"])]
+    replay: Option<PathBuf>,
+    /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "frames")]
+    steps: Option<u64>,
+    /// Write frames A to B inclusive (`frame_0000A_MATERIAL.EXT`), frame f at f × frame time.
+    /// Without --steps or --frames: frame 0, the body as built.
+    #[arg(long, value_name = "A..B")]
+    frames: Option<String>,
+    /// Simulated seconds per frame.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0 / 30.0)]
+    frame_time: f32,
+    #[arg(long, value_enum)]
+    format: ExportFormat,
+    #[command(flatten)]
+    out: OutArgs,
+}
+
+/// Most frames one `export --frames` may write.
+const MAX_EXPORT_FRAME: u32 = 1_000_000;
+
+/// `--frames A..B` → (A, B), with 0 ≤ A ≤ B ≤ [`MAX_EXPORT_FRAME`].
+fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
+    let range = text.split_once("..").and_then(|(a, b)| {
+        let a: u32 = a.trim().parse().ok()?;
+        let b: u32 = b.trim().parse().ok()?;
+        (a <= b && b <= MAX_EXPORT_FRAME).then_some((a, b))
+    });
+    range.ok_or_else(|| {
+        anyhow::anyhow!(
+            "--frames {text}: expected A..B with 0 <= A <= B <= {MAX_EXPORT_FRAME} (frames A to B inclusive)"
+        )
+    })
+}
+
+pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
+    check_frame_time(args.frame_time)?;
+    let frames = args.frames.as_deref().map(parse_frames).transpose()?;
+    let format = match args.format {
+        ExportFormat::Obj => MeshFormat::Obj,
+        ExportFormat::Ply => MeshFormat::Ply,
+    };
+    let dir = OutputDir::create("--out", &args.out.out, args.out.force)?;
+    // The session to export: a replay's (its events and its own frame time), or the scene's.
+    let (mut session, what) = match &args.replay {
+        Some(file) => {
+            let mut replay = Replay::from_file(file)?;
+            replay.setup.backend = Backend::Cpu;
+            let body = &args.body;
+            replay.setup.beads = body.beads.or(replay.setup.beads);
+            replay.setup.connections = body.connections.or(replay.setup.connections);
+            replay.setup.seed = body.seed.or(replay.setup.seed);
+            let last = replay.frames.min(u64::from(MAX_EXPORT_FRAME)) as u32;
+            if let Some((a, b)) = frames
+                && u64::from(b) > replay.frames
+            {
+                bail!(
+                    "--frames {a}..{b}: out of range (allowed: 0 to {}, the replay's frames)",
+                    replay.frames
+                );
+            }
+            let session =
+                Session::for_replay(&replay, None).with_context(|| file.display().to_string())?;
+            let what = What::Frames(frames.unwrap_or((0, last)));
+            (session, (what, format!("{}: ", file.display())))
+        }
+        None => {
+            let scene = load_scene(&args.body)?;
+            let setup = Setup {
+                frame_time_s: args.frame_time,
+                ..Setup::for_scene(&scene.name)
+            };
+            let what = match (args.steps, frames) {
+                (Some(n), _) => What::Steps(n),
+                (None, Some(range)) => What::Frames(range),
+                (None, None) => What::Frames((0, 0)),
+            };
+            (
+                Session::with_scene(&setup, None, scene, None)?,
+                (what, String::new()),
+            )
+        }
+    };
+    let (what, prefix) = what;
+    let mut sink = MeshSink {
+        dir: &dir,
+        format,
+        files: 0,
+        settings: FieldSettings::default(),
+    };
+    let halted = match what {
+        What::Steps(n) => match session.step_frame_of(n) {
+            Ok(()) => sink
+                .write(&session, &format!("step_{n:07}"))
+                .map(|()| None)?,
+            Err(e) => halt(&session, e, &format!("step_{n:07}"))?,
+        },
+        What::Frames((a, b)) => {
+            let mut progress = Progress::new("export: frames", u64::from(b) + 1);
+            let mut halted = None;
+            for f in 0..=b {
+                let stem = format!("frame_{f:05}");
+                if f > 0
+                    && let Err(e) = session.step_frame()
+                {
+                    halted = halt(&session, e, &stem)?;
+                    break;
+                }
+                progress.inc(1);
+                if f >= a {
+                    sink.write(&session, &stem)?;
+                }
+            }
+            halted
+        }
+    };
+    let files = sink.files;
+    dir.finish()?;
+    let out = args.out.out.display();
+    if let Some(why) = halted {
+        bail!("{prefix}{why} (wrote {files} mesh files to {out})");
+    }
+    log::info!(
+        "{prefix}wrote {files} mesh files of {} beads to {out} ({} threads)",
+        session.sim.beads(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}
+
+/// What `export` writes: the state after N steps, or frames A to B.
+enum What {
+    Steps(u64),
+    Frames((u32, u32)),
+}
+
+/// A frame the blow-up guard stopped: why, for the error after the files so far; any other
+/// error as it is.
+fn halt(session: &Session, e: anyhow::Error, stem: &str) -> anyhow::Result<Option<String>> {
+    match session.sim.halted() {
+        Some(why) => Ok(Some(format!("{stem}: {why}"))),
+        None => Err(e),
+    }
+}
+
+/// The mesh files of a session's frames.
+struct MeshSink<'a> {
+    dir: &'a OutputDir,
+    format: MeshFormat,
+    files: usize,
+    settings: FieldSettings,
+}
+
+impl MeshSink<'_> {
+    /// Each material's surface of the session's state now, as `STEM_MATERIAL.EXT`.
+    fn write(&mut self, session: &Session, stem: &str) -> anyhow::Result<()> {
+        let sim = &session.sim;
+        let made = surface::surfaces(
+            &sim.state.pos,
+            &sim.material,
+            session.scene.materials.len(),
+            session.body.spacing_m,
+            &self.settings,
+        );
+        let t = std::time::Instant::now();
+        self.files += write_surfaces(&made, &session.scene, self.dir.path(), stem, self.format)?;
+        let field: f64 = made.iter().map(|s| s.field_ms).sum();
+        let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        let triangles: Vec<String> = made
+            .iter()
+            .map(|s| {
+                let name = &session.scene.materials[s.material as usize].name;
+                format!("{name} {}", s.mesh.triangles.len())
+            })
+            .collect();
+        log::debug!(
+            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {:.1} ms ({} triangles)",
+            t.elapsed().as_secs_f64() * 1e3,
+            triangles.join(", ")
+        );
+        Ok(())
+    }
+}
+
+/// Writes each material's surface as `STEM_MATERIAL.EXT` into `dir`; returns the files
+/// written (a material without a surface is named in a warning).
+fn write_surfaces(
+    made: &[MaterialSurface],
+    scene: &Scene,
+    dir: &Path,
+    stem: &str,
+    format: MeshFormat,
+) -> anyhow::Result<usize> {
+    for (i, m) in scene.materials.iter().enumerate() {
+        if !made.iter().any(|s| s.material as usize == i) {
+            log::warn!(
+                "{stem}: material `{}` has no surface; no file written",
+                m.name
+            );
+        }
+    }
+    for s in made {
+        let name = &scene.materials[s.material as usize].name;
+        let path = dir.join(format!("{stem}_{name}.{}", format.extension()));
+        surface::write_mesh(&s.mesh, &path, format)?;
+    }
+    Ok(made.len())
+}
