@@ -178,8 +178,8 @@ fn sphere_driven_into_the_bunny_cuts_springs_on_both_ends() {
     let (scene, b) = bunny(20_000);
     let mut p = Params::from_scene(&scene, &b);
     let sphere = p.sphere.as_mut().expect("bunny has a sphere");
-    let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
-    sphere.velocity_m_per_s = (centre - sphere.center_m).normalize() * 0.6;
+    sphere.velocity_m_per_s =
+        springbead::session::push_velocity(sphere.center_m, &b.positions, 0.6);
     let mut sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
     let alive0 = sim.table().alive();
     let empty0 = sim

@@ -327,10 +327,8 @@ pub mod bunny {
         let body = body::build(&scene).expect("the bunny builds");
         let mut p = Params::from_scene(&scene, &body);
         p.cutting = false;
-        let centre =
-            body.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / body.positions.len() as f32;
         if let Some(s) = p.sphere.as_mut() {
-            let dir = (centre - s.center_m).normalize();
+            let dir = crate::session::push_velocity(s.center_m, &body.positions, 1.0);
             s.center_m += dir * 0.05;
             s.velocity_m_per_s = dir;
         }

@@ -69,13 +69,7 @@ impl Default for RenderSettings {
 impl RenderSettings {
     /// The defaults in the scene's material colours (a scene of one material: both its).
     pub fn for_scene(scene: &crate::scene::Scene) -> Self {
-        let color = |i: usize| {
-            scene
-                .materials
-                .get(i)
-                .or(scene.materials.first())
-                .map_or(Vec3::ONE, |m| Vec3::from(m.color))
-        };
+        let color = |i: usize| Vec3::from(scene.material_color(i));
         Self {
             colors: [color(0), color(1)],
             ..Default::default()

@@ -244,6 +244,15 @@ impl Default for CameraDesc {
 }
 
 impl Scene {
+    /// The display colour of material `i` (linear RGB), the first material's where the
+    /// scene has fewer (white for a scene of none): the one rule every picture colours by.
+    pub fn material_color(&self, i: usize) -> [f32; 3] {
+        self.materials
+            .get(i)
+            .or(self.materials.first())
+            .map_or([1.0; 3], |m| m.color)
+    }
+
     /// Reads and checks a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();

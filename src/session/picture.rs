@@ -182,8 +182,8 @@ impl Session {
                 let meshes: Vec<(&SurfaceMesh, Vec3)> = surfaces
                     .iter()
                     .map(|s| {
-                        let m = self.scene.materials.get(s.material as usize);
-                        (&s.mesh, m.map_or(Vec3::ONE, |m| Vec3::from(m.color)))
+                        let color = self.scene.material_color(s.material as usize);
+                        (&s.mesh, Vec3::from(color))
                     })
                     .collect();
                 renderer.update(ctx, &meshes, &self.camera, &solids, settings);

@@ -71,7 +71,6 @@ pub struct Viewer {
     pub message: Option<String>,
     /// The stability bound of the current springs and parameters.
     pub bound: Option<StabilityBound>,
-    bound_key: Option<(crate::sim::Params, usize)>,
     pub controls: Controls,
     /// The panel's editable copies (bead count, connections, paths).
     pub edit: panel::Edits,
@@ -101,7 +100,6 @@ impl Viewer {
             screenshot_requested: false,
             message: None,
             bound: None,
-            bound_key: None,
             controls: Controls::default(),
             edit,
             frames_drawn: 0,
@@ -182,22 +180,10 @@ impl Viewer {
         self.frames_drawn
     }
 
-    /// Estimates the bound again when the parameters or 2 % of the springs changed.
+    /// The bound of the springs as they are, from the simulation's one cache (estimated
+    /// again when the materials, the drag or 2 % of the springs changed).
     fn refresh_bound(&mut self) {
-        let sim = &self.session.sim;
-        let alive = sim.table().alive();
-        let stale = match &self.bound_key {
-            None => true,
-            Some((p, a)) => {
-                let mut q = *p;
-                q.sphere = sim.params.sphere;
-                q != sim.params || alive.abs_diff(*a) * 50 > *a
-            }
-        };
-        if stale {
-            self.bound = Some(sim.stability_bound(40));
-            self.bound_key = Some((sim.params, alive));
-        }
+        self.bound = Some(self.session.sim.current_bound());
     }
 
     fn request(&mut self, r: Request) -> anyhow::Result<()> {
@@ -248,7 +234,6 @@ impl Viewer {
         self.settings.colors = RenderSettings::for_scene(&self.session.scene).colors;
         self.controls.forget_sphere();
         self.edit = panel::Edits::for_session(&self.session);
-        self.bound_key = None;
         self.dirty = true;
     }
 }
