@@ -6,15 +6,26 @@
 use glam::Vec3;
 
 use super::VolumeRenderer;
+use super::stages::STAGES;
 use super::volume::{RANGE, SOLID_LEVEL};
-use crate::sim::gpu::{COMMON, GpuContext, GpuError, GpuSolver, Needs};
+use crate::sim::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
+use crate::sim::gpu::{GpuContext, GpuError, GpuSolver, Needs};
 
+/// Keep in sync with `VolumeUniforms` in shaders/render/render_volume.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct VolumeUniforms {
     full: f32,
-    _pad: [f32; 3],
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
 }
+
+pub(super) const VOLUME_UNIFORMS: Mirror = mirror!(
+    "VolumeUniforms",
+    VolumeUniforms,
+    [full, _pad0, _pad1, _pad2]
+);
 
 pub struct GpuVolume {
     layout: wgpu::BindGroupLayout,
@@ -33,75 +44,11 @@ impl GpuVolume {
         let d = &ctx.device;
         let staged = super::staged_3d_writes(ctx);
         ctx.scoped("creating the GPU volume", || {
-            let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            };
-            let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            };
-            let layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("render volume"),
-                entries: &[
-                    uniform(0),
-                    storage(1, true),
-                    storage(2, true),
-                    storage(3, true),
-                    storage(4, false),
-                    if staged {
-                        storage(7, false)
-                    } else {
-                        wgpu::BindGroupLayoutEntry {
-                            binding: 5,
-                            visibility: wgpu::ShaderStages::COMPUTE,
-                            ty: wgpu::BindingType::StorageTexture {
-                                access: wgpu::StorageTextureAccess::WriteOnly,
-                                format: wgpu::TextureFormat::Rgba8Unorm,
-                                view_dimension: wgpu::TextureViewDimension::D3,
-                            },
-                            count: None,
-                        }
-                    },
-                    uniform(6),
-                ],
-            });
-            let source = super::SHADERS
-                .iter()
-                .find(|(n, _, _)| *n == "render_volume")
-                .map(|(_, s, _)| format!("{COMMON}\n{s}"))
-                .unwrap_or_default();
-            let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("render volume"),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            });
-            let pl = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("render volume"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let pipe = |entry: &str| {
-                d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(entry),
-                    layout: Some(&pl),
-                    module: &module,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    cache: None,
-                })
-            };
+            let stage = Stage::find(STAGES, "render_volume")?;
+            let layout = stage.bind_group_layout(d, 0, staged)?;
+            let module = stage.module(d);
+            let pl = pipeline_layout(d, "render volume", &[&layout]);
+            let pipe = |entry: &str| stage.compute_pipeline(d, &pl, &module, entry, staged);
             let accum = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("render volume accumulator"),
                 size: solver.capacity() as u64 * 8,
@@ -114,20 +61,20 @@ impl GpuVolume {
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            Self {
-                clear: pipe("volume_clear"),
-                splat: pipe("volume_splat"),
+            Ok(Self {
+                clear: pipe("volume_clear")?,
+                splat: pipe("volume_splat")?,
                 write: pipe(if staged {
                     "volume_write_staged"
                 } else {
                     "volume_write"
-                }),
+                })?,
                 layout,
                 staged,
                 accum,
                 uniforms,
-            }
-        })
+            })
+        })?
     }
 
     /// Makes the renderer's volume from the solver's current state, on the GPU, on the
@@ -151,7 +98,9 @@ impl GpuVolume {
         let beads_per_cell = (cell / spacing_m.max(1e-9)).powi(3);
         let u = VolumeUniforms {
             full: RANGE * beads_per_cell,
-            _pad: [0.0; 3],
+            _pad0: 0.0,
+            _pad1: 0.0,
+            _pad2: 0.0,
         };
         ctx.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
@@ -162,46 +111,24 @@ impl GpuVolume {
             .transpose()?;
         ctx.scoped("making the GPU volume", || {
             let out = match &staged {
-                Some(buffer) => wgpu::BindGroupEntry {
-                    binding: 7,
-                    resource: buffer.as_entire_binding(),
-                },
-                None => wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::TextureView(&target.view),
-                },
+                Some(buffer) => ("staged", buffer.as_entire_binding()),
+                None => ("volume", wgpu::BindingResource::TextureView(&target.view)),
             };
-            let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("render volume"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: grid_buf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: pos.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: material.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: self.accum.as_entire_binding(),
-                    },
+            let bind = Stage::find(STAGES, "render_volume")?.bind_group(
+                &ctx.device,
+                0,
+                self.staged,
+                &self.layout,
+                &[
+                    ("params", params.as_entire_binding()),
+                    ("grid", grid_buf.as_entire_binding()),
+                    ("pos", pos.as_entire_binding()),
+                    ("material", material.as_entire_binding()),
+                    ("accum", self.accum.as_entire_binding()),
                     out,
-                    wgpu::BindGroupEntry {
-                        binding: 6,
-                        resource: self.uniforms.as_entire_binding(),
-                    },
+                    ("vol", self.uniforms.as_entire_binding()),
                 ],
-            });
+            )?;
             let mut enc = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = enc.begin_compute_pass(&Default::default());
@@ -221,7 +148,8 @@ impl GpuVolume {
                 super::copy_staged(&mut enc, buffer, &target.texture, target.dims);
             }
             ctx.queue.submit([enc.finish()]);
-        })?;
+            Ok::<_, GpuError>(())
+        })??;
         ctx.wait()
     }
 }

@@ -11,14 +11,14 @@ use std::time::Instant;
 
 use glam::{Mat4, Vec3};
 
-use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, SHADERS, Solids, Vertex};
+use super::stages::STAGES;
+use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, Solids, Vertex};
 use crate::scene::MAX_MATERIALS;
+use crate::sim::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
 use crate::sim::gpu::{GpuContext, GpuError, Needs};
 use crate::surface::{FieldSettings, SurfaceMesh};
 
-/// Side of the shadow map, texels. 2048 keeps the shadow's edge under a bead spacing for
-/// bodies a metre across.
-pub const SHADOW_SIZE: u32 = 2048;
+pub use crate::sim::gpu::SHADOW_SIZE;
 const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The sphere, the floor, then one mesh per material.
 const INSTANCES: usize = 2 + MAX_MATERIALS;
@@ -43,6 +43,13 @@ struct Instance {
     place: [f32; 4],
     color: [f32; 4],
 }
+
+pub(super) const MESH_UNIFORMS: Mirror = mirror!(
+    "MeshUniforms",
+    MeshUniforms,
+    [view_proj, light_view_proj, eye, light, shadow]
+);
+pub(super) const MESH_INSTANCE: Mirror = mirror!("Instance", Instance, [place, color]);
 
 /// Milliseconds of one offline frame's stages.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -97,9 +104,12 @@ fn light_view_proj(toward_light: Vec3, center: Vec3, radius: f32) -> Mat4 {
 fn mesh_pipeline(
     d: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
+    stage: &Stage,
     module: &wgpu::ShaderModule,
     shadow: bool,
-) -> wgpu::RenderPipeline {
+) -> Result<wgpu::RenderPipeline, GpuError> {
+    let vertex = stage.entry(if shadow { "vs_shadow" } else { "vs_mesh" }, false)?;
+    let fragment = stage.entry("fs_mesh", false)?;
     let buffers = [Some(wgpu::VertexBufferLayout {
         array_stride: std::mem::size_of::<Vertex>() as u64,
         step_mode: wgpu::VertexStepMode::Vertex,
@@ -110,19 +120,19 @@ fn mesh_pipeline(
         blend: None,
         write_mask: wgpu::ColorWrites::ALL,
     })];
-    d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+    Ok(d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(if shadow { "mesh shadow" } else { "mesh" }),
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module,
-            entry_point: Some(if shadow { "vs_shadow" } else { "vs_mesh" }),
+            entry_point: Some(vertex),
             compilation_options: Default::default(),
             buffers: &buffers,
         },
         // The shadow pass writes depth only.
         fragment: (!shadow).then(|| wgpu::FragmentState {
             module,
-            entry_point: Some("fs_mesh"),
+            entry_point: Some(fragment),
             compilation_options: Default::default(),
             targets: &targets,
         }),
@@ -147,7 +157,7 @@ fn mesh_pipeline(
         multisample: Default::default(),
         multiview_mask: None,
         cache: None,
-    })
+    }))
 }
 
 impl MeshRenderer {
@@ -156,59 +166,15 @@ impl MeshRenderer {
         ctx.require(&Needs::MESH)?;
         let d = &ctx.device;
         ctx.scoped("creating the mesh renderer", || {
-            let buffer_entry =
-                |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
-                    binding,
-                    visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                };
-            let scene_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("mesh scene"),
-                entries: &[
-                    buffer_entry(0, wgpu::BufferBindingType::Uniform),
-                    buffer_entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
-                ],
-            });
-            let shadow_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("mesh shadow map"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Texture {
-                            sample_type: wgpu::TextureSampleType::Depth,
-                            view_dimension: wgpu::TextureViewDimension::D2,
-                            multisampled: false,
-                        },
-                        count: None,
-                    },
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 1,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
-                        count: None,
-                    },
-                ],
-            });
-            let module = super::shader(d, "mesh", mesh_source());
+            let stage = Stage::find(STAGES, "mesh")?;
+            let scene_layout = stage.bind_group_layout(d, 0, false)?;
+            let shadow_layout = stage.bind_group_layout(d, 1, false)?;
+            let module = stage.module(d);
             // The shadow pass binds only the scene group: the shadow map is its target.
-            let shadow_layout_p = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("mesh shadow"),
-                bind_group_layouts: &[Some(&scene_layout)],
-                immediate_size: 0,
-            });
-            let main_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("mesh"),
-                bind_group_layouts: &[Some(&scene_layout), Some(&shadow_layout)],
-                immediate_size: 0,
-            });
-            let pipeline = mesh_pipeline(d, &main_layout, &module, false);
-            let shadow_pipeline = mesh_pipeline(d, &shadow_layout_p, &module, true);
+            let shadow_layout_p = pipeline_layout(d, "mesh shadow", &[&scene_layout]);
+            let main_layout = pipeline_layout(d, "mesh", &[&scene_layout, &shadow_layout]);
+            let pipeline = mesh_pipeline(d, &main_layout, stage, &module, false)?;
+            let shadow_pipeline = mesh_pipeline(d, &shadow_layout_p, stage, &module, true)?;
             let uniforms = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("mesh uniforms"),
                 size: std::mem::size_of::<MeshUniforms>() as u64,
@@ -221,20 +187,16 @@ impl MeshRenderer {
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            let scene_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("mesh scene"),
-                layout: &scene_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: uniforms.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: instances.as_entire_binding(),
-                    },
+            let scene_bind = stage.bind_group(
+                d,
+                0,
+                false,
+                &scene_layout,
+                &[
+                    ("u", uniforms.as_entire_binding()),
+                    ("instances", instances.as_entire_binding()),
                 ],
-            });
+            )?;
             let shadow_view = d
                 .create_texture(&wgpu::TextureDescriptor {
                     label: Some("shadow map"),
@@ -259,21 +221,20 @@ impl MeshRenderer {
                 compare: Some(wgpu::CompareFunction::LessEqual),
                 ..Default::default()
             });
-            let shadow_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("mesh shadow map"),
-                layout: &shadow_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: wgpu::BindingResource::TextureView(&shadow_view),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::Sampler(&sampler),
-                    },
+            let shadow_bind = stage.bind_group(
+                d,
+                1,
+                false,
+                &shadow_layout,
+                &[
+                    (
+                        "shadow_map",
+                        wgpu::BindingResource::TextureView(&shadow_view),
+                    ),
+                    ("shadow_sampler", wgpu::BindingResource::Sampler(&sampler)),
                 ],
-            });
-            Self {
+            )?;
+            Ok(Self {
                 width,
                 height,
                 depth: super::depth_view(d, width, height),
@@ -286,8 +247,8 @@ impl MeshRenderer {
                 shadow_bind,
                 geometry: None,
                 draws: Vec::new(),
-            }
-        })
+            })
+        })?
     }
 
     /// New target size (a minimised window is 0 × 0: nothing to do until it returns).
@@ -433,13 +394,6 @@ impl MeshRenderer {
     }
 }
 
-fn mesh_source() -> &'static str {
-    SHADERS
-        .iter()
-        .find(|(name, _, _)| *name == "mesh")
-        .map_or("", |(_, source, _)| source)
-}
-
 /// One scene's offline frames into an offscreen target, as `springbead render --offline`
 /// and the tests use them.
 pub struct MeshCapture {
@@ -528,32 +482,5 @@ impl MeshCapture {
         let img = self.target.read(ctx)?;
         times.readback_ms = t.elapsed().as_secs_f64() * 1e3;
         Ok((img, times))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The byte size naga lays out for a WGSL struct of the mesh shader.
-    fn wgsl_size(name: &str) -> usize {
-        let m = naga::front::wgsl::parse_str(mesh_source()).expect("mesh.wgsl parses");
-        let mut layouter = naga::proc::Layouter::default();
-        layouter.update(m.to_ctx()).expect("layout");
-        let (handle, _) = m
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .expect("the struct");
-        layouter[handle].size as usize
-    }
-
-    #[test]
-    fn the_uniform_and_instance_structs_match_the_wgsl() {
-        assert_eq!(
-            wgsl_size("MeshUniforms"),
-            std::mem::size_of::<MeshUniforms>()
-        );
-        assert_eq!(wgsl_size("Instance"), std::mem::size_of::<Instance>());
     }
 }

@@ -8,6 +8,7 @@
 pub mod camera;
 pub mod gpu_volume;
 pub mod mesh;
+pub mod stages;
 pub mod volume;
 
 use std::time::Instant;
@@ -18,10 +19,12 @@ use wgpu::util::DeviceExt as _;
 pub use camera::Camera;
 pub use volume::Volume;
 
+use crate::sim::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
 use crate::sim::gpu::{GpuContext, GpuError, Needs};
+use stages::STAGES;
 
 /// Colour format of every render target.
-pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub use crate::sim::gpu::FORMAT;
 /// [`FORMAT`] without the sRGB encoding (a view format of every target on adapters with
 /// `DownlevelFlags::VIEW_FORMATS`; GL has none).
 pub const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -82,6 +85,7 @@ pub struct FrameTimes {
     pub readback_ms: f64,
 }
 
+/// Keep in sync with `SliceUniforms` in shaders/render/slices.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct SliceUniforms {
@@ -95,6 +99,7 @@ struct SliceUniforms {
     transfer: [f32; 4],
 }
 
+/// Keep in sync with `SolidUniforms` in shaders/render/solids.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct SolidUniforms {
@@ -102,12 +107,23 @@ struct SolidUniforms {
     light: [f32; 4],
 }
 
+/// Keep in sync with `Instance` in shaders/render/solids.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct SolidInstance {
     place: [f32; 4],
     color: [f32; 4],
 }
+
+const SLICE_UNIFORMS: Mirror = mirror!(
+    "SliceUniforms",
+    SliceUniforms,
+    [
+        view_proj, box_min, box_max, eye, light, color0, color1, transfer
+    ]
+);
+const SOLID_UNIFORMS: Mirror = mirror!("SolidUniforms", SolidUniforms, [view_proj, light]);
+const SOLID_INSTANCE: Mirror = mirror!("Instance", SolidInstance, [place, color]);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -317,47 +333,6 @@ pub(crate) fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu
         .create_view(&Default::default())
 }
 
-pub(crate) fn shader(device: &wgpu::Device, name: &str, source: &str) -> wgpu::ShaderModule {
-    device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(name),
-        source: wgpu::ShaderSource::Wgsl(source.into()),
-    })
-}
-
-/// The render shaders: name, source, and whether it is compiled after `common.wgsl`.
-pub const SHADERS: &[(&str, &str, bool)] = &[
-    (
-        "volume_gradient",
-        include_str!("../../shaders/render/volume_gradient.wgsl"),
-        false,
-    ),
-    (
-        "slices",
-        include_str!("../../shaders/render/slices.wgsl"),
-        false,
-    ),
-    (
-        "solids",
-        include_str!("../../shaders/render/solids.wgsl"),
-        false,
-    ),
-    (
-        "blit",
-        include_str!("../../shaders/render/blit.wgsl"),
-        false,
-    ),
-    (
-        "render_volume",
-        include_str!("../../shaders/render/render_volume.wgsl"),
-        true,
-    ),
-    (
-        "mesh",
-        include_str!("../../shaders/render/mesh.wgsl"),
-        false,
-    ),
-];
-
 impl VolumeRenderer {
     /// Frame code for targets of `width` × `height` in [`FORMAT`].
     pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Self, GpuError> {
@@ -365,117 +340,27 @@ impl VolumeRenderer {
         let d = &ctx.device;
         let staged = staged_3d_writes(ctx);
         ctx.scoped("creating the renderer", || {
-            let tex3 = |binding: u32| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::FRAGMENT | wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                    view_dimension: wgpu::TextureViewDimension::D3,
-                    multisampled: false,
-                },
-                count: None,
-            };
-            let uniform = |binding: u32, vis: wgpu::ShaderStages| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: vis,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            };
-            let slice_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("slices"),
-                entries: &[
-                    uniform(0, wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT),
-                    tex3(1),
-                    tex3(2),
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 3,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                        count: None,
-                    },
-                ],
-            });
-            let gradient_out = if staged {
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: false },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                }
-            } else {
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: wgpu::TextureFormat::Rgba8Snorm,
-                        view_dimension: wgpu::TextureViewDimension::D3,
-                    },
-                    count: None,
-                }
-            };
-            let gradient_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("volume gradient"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::COMPUTE,
-                        ty: wgpu::BindingType::Texture {
-                            sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                            view_dimension: wgpu::TextureViewDimension::D3,
-                            multisampled: false,
-                        },
-                        count: None,
-                    },
-                    gradient_out,
-                ],
-            });
-            let solid_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("solids"),
-                entries: &[
-                    uniform(0, wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT),
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 1,
-                        visibility: wgpu::ShaderStages::VERTEX,
-                        ty: wgpu::BindingType::Buffer {
-                            ty: wgpu::BufferBindingType::Storage { read_only: true },
-                            has_dynamic_offset: false,
-                            min_binding_size: None,
-                        },
-                        count: None,
-                    },
-                ],
-            });
-            let slices_src = shader(d, "slices", SHADERS[1].1);
-            let solids_src = shader(d, "solids", SHADERS[2].1);
-            let gradient_src = shader(d, "volume_gradient", SHADERS[0].1);
-            let layout = |l: &wgpu::BindGroupLayout| {
-                d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                    label: None,
-                    bind_group_layouts: &[Some(l)],
-                    immediate_size: 0,
-                })
-            };
+            let slices = Stage::find(STAGES, "slices")?;
+            let solids = Stage::find(STAGES, "solids")?;
+            let gradient = Stage::find(STAGES, "volume_gradient")?;
+            let slice_layout = slices.bind_group_layout(d, 0, staged)?;
+            let gradient_layout = gradient.bind_group_layout(d, 0, staged)?;
+            let solid_layout = solids.bind_group_layout(d, 0, staged)?;
+            let slices_src = slices.module(d);
+            let solids_src = solids.module(d);
+            let gradient_src = gradient.module(d);
             let slice_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("slices"),
-                layout: Some(&layout(&slice_layout)),
+                layout: Some(&pipeline_layout(d, "slices", &[&slice_layout])),
                 vertex: wgpu::VertexState {
                     module: &slices_src,
-                    entry_point: Some("vs_slice"),
+                    entry_point: Some(slices.entry("vs_slice", staged)?),
                     compilation_options: Default::default(),
                     buffers: &[],
                 },
                 fragment: Some(wgpu::FragmentState {
                     module: &slices_src,
-                    entry_point: Some("fs_slice"),
+                    entry_point: Some(slices.entry("fs_slice", staged)?),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: FORMAT,
@@ -497,10 +382,10 @@ impl VolumeRenderer {
             });
             let solid_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("solids"),
-                layout: Some(&layout(&solid_layout)),
+                layout: Some(&pipeline_layout(d, "solids", &[&solid_layout])),
                 vertex: wgpu::VertexState {
                     module: &solids_src,
-                    entry_point: Some("vs_solid"),
+                    entry_point: Some(solids.entry("vs_solid", staged)?),
                     compilation_options: Default::default(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<Vertex>() as u64,
@@ -510,7 +395,7 @@ impl VolumeRenderer {
                 },
                 fragment: Some(wgpu::FragmentState {
                     module: &solids_src,
-                    entry_point: Some("fs_solid"),
+                    entry_point: Some(solids.entry("fs_solid", staged)?),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: FORMAT,
@@ -530,18 +415,17 @@ impl VolumeRenderer {
                 multiview_mask: None,
                 cache: None,
             });
-            let gradient_pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("volume gradient"),
-                layout: Some(&layout(&gradient_layout)),
-                module: &gradient_src,
-                entry_point: Some(if staged {
+            let gradient_pipeline = gradient.compute_pipeline(
+                d,
+                &pipeline_layout(d, "volume gradient", &[&gradient_layout]),
+                &gradient_src,
+                if staged {
                     "volume_gradient_staged"
                 } else {
                     "volume_gradient"
-                }),
-                compilation_options: Default::default(),
-                cache: None,
-            });
+                },
+                staged,
+            )?;
             let (verts, idx, sphere_range, floor_range) = meshes();
             let (vertices, indices) = geometry_buffers(d, "solid", &verts, &idx);
             let uniform_buffer = |label: &str, size: usize| {
@@ -562,27 +446,23 @@ impl VolumeRenderer {
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            let solid_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("solids"),
-                layout: &solid_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: solid_uniforms.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: instances.as_entire_binding(),
-                    },
+            let solid_bind = solids.bind_group(
+                d,
+                0,
+                staged,
+                &solid_layout,
+                &[
+                    ("u", solid_uniforms.as_entire_binding()),
+                    ("instances", instances.as_entire_binding()),
                 ],
-            });
+            )?;
             let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
                 label: Some("volume"),
                 mag_filter: wgpu::FilterMode::Linear,
                 min_filter: wgpu::FilterMode::Linear,
                 ..Default::default()
             });
-            Self {
+            Ok(Self {
                 width,
                 height,
                 depth: depth_view(d, width, height),
@@ -604,8 +484,8 @@ impl VolumeRenderer {
                 solid_bind,
                 draw_solids: [false; 2],
                 volume_box: (Vec3::ZERO, Vec3::ONE, 0.2),
-            }
-        })
+            })
+        })?
     }
 
     /// New target size (a minimised window is 0 × 0: nothing to do until it returns).
@@ -673,49 +553,32 @@ impl VolumeRenderer {
                 .transpose()?;
             let dv = density.create_view(&Default::default());
             let nv = normals.create_view(&Default::default());
-            let slice_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("slices"),
-                layout: &self.slice_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: self.slice_uniforms.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&dv),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::TextureView(&nv),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: wgpu::BindingResource::Sampler(&self.sampler),
-                    },
+            let slice_bind = Stage::find(STAGES, "slices")?.bind_group(
+                d,
+                0,
+                self.staged,
+                &self.slice_layout,
+                &[
+                    ("u", self.slice_uniforms.as_entire_binding()),
+                    ("density", wgpu::BindingResource::TextureView(&dv)),
+                    ("normals", wgpu::BindingResource::TextureView(&nv)),
+                    ("linear", wgpu::BindingResource::Sampler(&self.sampler)),
                 ],
-            });
+            )?;
             let gradient_out = match &staged_normals {
-                Some(buffer) => wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: buffer.as_entire_binding(),
-                },
-                None => wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&nv),
-                },
+                Some(buffer) => ("staged", buffer.as_entire_binding()),
+                None => ("normals", wgpu::BindingResource::TextureView(&nv)),
             };
-            let gradient_bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("volume gradient"),
-                layout: &self.gradient_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: wgpu::BindingResource::TextureView(&dv),
-                    },
+            let gradient_bind = Stage::find(STAGES, "volume_gradient")?.bind_group(
+                d,
+                0,
+                self.staged,
+                &self.gradient_layout,
+                &[
+                    ("density", wgpu::BindingResource::TextureView(&dv)),
                     gradient_out,
                 ],
-            });
+            )?;
             self.volume = Some(VolumeTextures {
                 dims,
                 density,

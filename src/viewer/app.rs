@@ -18,7 +18,8 @@ use super::Viewer;
 use crate::render::volume::Volume;
 use crate::render::{Offscreen, Solids, VolumeRenderer, save_png};
 use crate::session::{Backend, Replay, Session, Setup};
-use crate::sim::gpu::GpuContext;
+use crate::sim::gpu::stages::{Stage, pipeline_layout};
+use crate::sim::gpu::{GpuContext, GpuError};
 
 /// What `springbead view` was asked for.
 #[derive(Clone, Debug)]
@@ -290,7 +291,7 @@ impl Gfx {
         let renderer = VolumeRenderer::new(&ctx, w, h)?;
         let frame = Offscreen::new(&ctx, w, h)?;
         let blit_source = BlitSource::for_surface(format, &frame);
-        let (blit, blit_layout) = blit_pipeline(&ctx, format, blit_source);
+        let (blit, blit_layout) = blit_pipeline(&ctx, format, blit_source)?;
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
@@ -541,46 +542,31 @@ fn blit_pipeline(
     ctx: &GpuContext,
     format: wgpu::TextureFormat,
     source: BlitSource,
-) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+) -> Result<(wgpu::RenderPipeline, wgpu::BindGroupLayout), GpuError> {
     let d = &ctx.device;
-    let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("blit"),
-        source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/render/blit.wgsl").into()),
-    });
-    let layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("blit"),
-        entries: &[wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Texture {
-                sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                view_dimension: wgpu::TextureViewDimension::D2,
-                multisampled: false,
-            },
-            count: None,
-        }],
-    });
-    let pipeline_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("blit"),
-        bind_group_layouts: &[Some(&layout)],
-        immediate_size: 0,
-    });
+    let stage = Stage::find(crate::render::stages::STAGES, "blit")?;
+    let module = stage.module(d);
+    let layout = stage.bind_group_layout(d, 0, false)?;
+    let pipeline_layout = pipeline_layout(d, "blit", &[&layout]);
     let pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("blit"),
         layout: Some(&pipeline_layout),
         vertex: wgpu::VertexState {
             module: &module,
-            entry_point: Some("vs"),
+            entry_point: Some(stage.entry("vs", false)?),
             compilation_options: Default::default(),
             buffers: &[],
         },
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some(if source == BlitSource::SrgbEncoded {
-                "fs_encode"
-            } else {
-                "fs"
-            }),
+            entry_point: Some(stage.entry(
+                if source == BlitSource::SrgbEncoded {
+                    "fs_encode"
+                } else {
+                    "fs"
+                },
+                false,
+            )?),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,
@@ -594,5 +580,5 @@ fn blit_pipeline(
         multiview_mask: None,
         cache: None,
     });
-    (pipeline, layout)
+    Ok((pipeline, layout))
 }

@@ -8,6 +8,7 @@
 //! device) come back as [`GpuError`] values, never as a panic in the step loop.
 
 pub mod layout;
+pub mod stages;
 
 use std::sync::{Arc, Mutex};
 
@@ -22,47 +23,15 @@ use layout::{
     Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, Grid, Pair, SimParams, WORKGROUP,
 };
 
-/// `shaders/common.wgsl`, prepended to every stage.
-pub const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+pub use stages::{COMMON, STAGES, Stage};
 
-/// Every compute stage: its name (the file `shaders/<name>.wgsl`) and source.
-pub const STAGES: &[(&str, &str)] = &[
-    ("grid", include_str!("../../../shaders/grid.wgsl")),
-    (
-        "histogram_clear",
-        include_str!("../../../shaders/histogram_clear.wgsl"),
-    ),
-    (
-        "histogram_splat",
-        include_str!("../../../shaders/histogram_splat.wgsl"),
-    ),
-    (
-        "histogram_gradient",
-        include_str!("../../../shaders/histogram_gradient.wgsl"),
-    ),
-    ("springs", include_str!("../../../shaders/springs.wgsl")),
-    (
-        "explicit_euler",
-        include_str!("../../../shaders/explicit_euler.wgsl"),
-    ),
-    (
-        "symplectic_euler",
-        include_str!("../../../shaders/symplectic_euler.wgsl"),
-    ),
-    (
-        "velocity_verlet",
-        include_str!("../../../shaders/velocity_verlet.wgsl"),
-    ),
-    ("obstacles", include_str!("../../../shaders/obstacles.wgsl")),
-];
+/// Colour format of every render target (the adapter checks in [`Needs`] name it, so it
+/// lives here, below the renderer).
+pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 
-/// The full WGSL source of a stage (common definitions first).
-pub fn stage_source(stage: &str) -> Option<String> {
-    STAGES
-        .iter()
-        .find(|(n, _)| *n == stage)
-        .map(|(_, s)| format!("{COMMON}\n{s}"))
-}
+/// Side of the offline renderer's shadow map, texels. 2048 keeps the shadow's edge under a
+/// bead spacing for bodies a metre across.
+pub const SHADOW_SIZE: u32 = 2048;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
@@ -86,6 +55,10 @@ pub enum GpuError {
         needed: u64,
         limit: u64,
     },
+    /// A stage, entry point or binding that the stage tables (see [`stages`]) lack: a
+    /// programming error, reported before anything runs.
+    #[error("GPU stage {stage}: {problem}")]
+    Stage { stage: String, problem: String },
     /// The adapter lacks a capability (a downlevel flag, a limit, a texture format's use)
     /// that a part of springbead needs; nothing was created on the GPU for it.
     #[error("{what} cannot run on the GPU adapter {adapter}: it lacks {missing}")]
@@ -140,12 +113,12 @@ const F_WRITE: wgpu::TextureFormatFeatureFlags =
     wgpu::TextureFormatFeatureFlags::STORAGE_WRITE_ONLY;
 
 impl Needs {
-    /// The GPU backend: thirteen bindings (one uniform, twelve storage buffers) in every
-    /// compute stage, workgroups of [`WORKGROUP`].
+    /// The GPU backend: the bindings of [`stages::SOLVER_BINDINGS`] (one uniform, twelve
+    /// storage buffers) in every compute stage, workgroups of [`WORKGROUP`].
     pub const SOLVER: Needs = Needs {
         what: "the GPU solver",
         flags: wgpu::DownlevelFlags::COMPUTE_SHADERS,
-        storage_buffers: 12,
+        storage_buffers: stages::storage_buffers(stages::SOLVER_BINDINGS),
         storage_textures: 0,
         workgroup: WORKGROUP,
         texture_2d: 0,
@@ -174,7 +147,7 @@ impl Needs {
                 flags: F_FILTER.union(F_WRITE),
             },
             FormatNeed {
-                format: crate::render::FORMAT,
+                format: FORMAT,
                 usages: wgpu::TextureUsages::RENDER_ATTACHMENT.union(wgpu::TextureUsages::COPY_SRC),
                 flags: wgpu::TextureFormatFeatureFlags::BLENDABLE,
             },
@@ -204,7 +177,7 @@ impl Needs {
         storage_buffers: 1,
         storage_textures: 0,
         workgroup: 0,
-        texture_2d: crate::render::mesh::SHADOW_SIZE,
+        texture_2d: SHADOW_SIZE,
         formats: &[
             FormatNeed {
                 format: wgpu::TextureFormat::Depth32Float,
@@ -212,7 +185,7 @@ impl Needs {
                 flags: wgpu::TextureFormatFeatureFlags::empty(),
             },
             FormatNeed {
-                format: crate::render::FORMAT,
+                format: FORMAT,
                 usages: wgpu::TextureUsages::RENDER_ATTACHMENT.union(wgpu::TextureUsages::COPY_SRC),
                 flags: wgpu::TextureFormatFeatureFlags::empty(),
             },
@@ -592,24 +565,30 @@ struct Buffers {
     gradient: wgpu::Buffer,
 }
 
+/// A compute pipeline and its entry point.
+struct Kernel {
+    entry: &'static str,
+    pipeline: wgpu::ComputePipeline,
+}
+
 /// The compute pipelines, by entry point.
 struct Pipelines {
-    bounds_reset: wgpu::ComputePipeline,
-    bounds_beads: wgpu::ComputePipeline,
-    grid_finish: wgpu::ComputePipeline,
-    histogram_clear: wgpu::ComputePipeline,
-    histogram_splat: wgpu::ComputePipeline,
-    histogram_gradient: wgpu::ComputePipeline,
-    cut: wgpu::ComputePipeline,
-    forces: wgpu::ComputePipeline,
-    forces_estimated: wgpu::ComputePipeline,
-    forces_if_cut: wgpu::ComputePipeline,
-    explicit_euler: wgpu::ComputePipeline,
-    symplectic_euler: wgpu::ComputePipeline,
-    kick_drift: wgpu::ComputePipeline,
-    kick: wgpu::ComputePipeline,
-    obstacles: wgpu::ComputePipeline,
-    advance: wgpu::ComputePipeline,
+    bounds_reset: Kernel,
+    bounds_beads: Kernel,
+    grid_finish: Kernel,
+    histogram_clear: Kernel,
+    histogram_splat: Kernel,
+    histogram_gradient: Kernel,
+    cut: Kernel,
+    forces: Kernel,
+    forces_estimated: Kernel,
+    forces_if_cut: Kernel,
+    explicit_euler: Kernel,
+    symplectic_euler: Kernel,
+    kick_drift: Kernel,
+    kick: Kernel,
+    obstacles: Kernel,
+    advance: Kernel,
 }
 
 /// A body simulating on the GPU.
@@ -630,37 +609,6 @@ pub struct GpuSolver {
     pub steps: u64,
     /// Seconds simulated on the GPU.
     pub time_s: f64,
-}
-
-/// The bindings every stage shares (a stage declares the ones it uses).
-fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-    let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    };
-    let mut entries = vec![wgpu::BindGroupLayoutEntry {
-        binding: 0,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }];
-    for b in 1..=12 {
-        entries.push(storage(b, b == 9 || b == 10));
-    }
-    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("springbead stages"),
-        entries: &entries,
-    })
 }
 
 /// The GPU form of the parameters.
@@ -730,7 +678,6 @@ fn vec4s(v: &[Vec3A]) -> Vec<[f32; 4]> {
 }
 
 impl GpuSolver {
-    /// Uploads a CPU simulation (its state, springs, parameters and step count) to the GPU.
     /// Whether the GPU has a twin of this integrator (the explicit ones but RK4).
     pub fn supports(kind: IntegratorKind) -> bool {
         matches!(
@@ -745,6 +692,7 @@ impl GpuSolver {
         &self.ctx
     }
 
+    /// Uploads a CPU simulation (its state, springs, parameters and step count) to the GPU.
     pub fn new(ctx: Arc<GpuContext>, sim: &Simulation) -> Result<Self, GpuError> {
         let kind = sim.integrator();
         if !Self::supports(kind) {
@@ -854,89 +802,62 @@ impl GpuSolver {
                 counts: zeroed("histogram", capacity as u64 * 4),
                 gradient: zeroed("gradient", capacity as u64 * 16),
             };
-            let layout = bind_group_layout(d);
+            // Every stage shares one layout and one bind group.
+            let table = Stage::find(STAGES, "springs")?;
+            let layout = table.bind_group_layout(d, 0, false)?;
             let b = &buffers;
-            let all = [
-                &b.params,
-                &b.clock,
-                &b.grid,
-                &b.bounds,
-                &b.pos,
-                &b.vel,
-                &b.vel_est,
-                &b.acc,
-                &b.partner,
-                &b.rest,
-                &b.material,
-                &b.counts,
-                &b.gradient,
+            let resources = [
+                ("params", b.params.as_entire_binding()),
+                ("clock", b.clock.as_entire_binding()),
+                ("grid", b.grid.as_entire_binding()),
+                ("bounds", b.bounds.as_entire_binding()),
+                ("pos", b.pos.as_entire_binding()),
+                ("vel", b.vel.as_entire_binding()),
+                ("vel_est", b.vel_est.as_entire_binding()),
+                ("acc", b.acc.as_entire_binding()),
+                ("partner", b.partner.as_entire_binding()),
+                ("rest", b.rest.as_entire_binding()),
+                ("material", b.material.as_entire_binding()),
+                ("counts", b.counts.as_entire_binding()),
+                ("gradient", b.gradient.as_entire_binding()),
             ];
-            let entries: Vec<wgpu::BindGroupEntry> = all
-                .iter()
-                .enumerate()
-                .map(|(i, buf)| wgpu::BindGroupEntry {
-                    binding: i as u32,
-                    resource: buf.as_entire_binding(),
-                })
-                .collect();
-            let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("springbead stages"),
-                layout: &layout,
-                entries: &entries,
-            });
-            let pipeline_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("springbead stages"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let modules: Vec<(&str, wgpu::ShaderModule)> = STAGES
-                .iter()
-                .map(|(name, _)| {
-                    let source = stage_source(name).unwrap_or_default();
-                    (
-                        *name,
-                        d.create_shader_module(wgpu::ShaderModuleDescriptor {
-                            label: Some(name),
-                            source: wgpu::ShaderSource::Wgsl(source.into()),
-                        }),
-                    )
-                })
-                .collect();
+            let bind_group = table.bind_group(d, 0, false, &layout, &resources)?;
+            let pipeline_layout = stages::pipeline_layout(d, "springbead stages", &[&layout]);
+            let modules: Vec<wgpu::ShaderModule> = STAGES.iter().map(|s| s.module(d)).collect();
             let pipe = |stage: &str, entry: &str| {
-                let m = modules
-                    .iter()
-                    .find(|(n, _)| *n == stage)
-                    .map(|(_, m)| m)
-                    .unwrap_or(&modules[0].1);
-                d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(entry),
-                    layout: Some(&pipeline_layout),
-                    module: m,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    cache: None,
+                let i = stages::index(STAGES, stage)?;
+                let stage = &STAGES[i];
+                Ok::<_, GpuError>(Kernel {
+                    entry: stage.entry(entry, false)?,
+                    pipeline: stage.compute_pipeline(
+                        d,
+                        &pipeline_layout,
+                        &modules[i],
+                        entry,
+                        false,
+                    )?,
                 })
             };
             let pipelines = Pipelines {
-                bounds_reset: pipe("grid", "bounds_reset"),
-                bounds_beads: pipe("grid", "bounds_beads"),
-                grid_finish: pipe("grid", "grid_finish"),
-                histogram_clear: pipe("histogram_clear", "histogram_clear"),
-                histogram_splat: pipe("histogram_splat", "histogram_splat"),
-                histogram_gradient: pipe("histogram_gradient", "histogram_gradient"),
-                cut: pipe("springs", "cut"),
-                forces: pipe("springs", "forces"),
-                forces_estimated: pipe("springs", "forces_estimated"),
-                forces_if_cut: pipe("springs", "forces_if_cut"),
-                explicit_euler: pipe("explicit_euler", "explicit_euler"),
-                symplectic_euler: pipe("symplectic_euler", "symplectic_euler"),
-                kick_drift: pipe("velocity_verlet", "kick_drift"),
-                kick: pipe("velocity_verlet", "kick"),
-                obstacles: pipe("obstacles", "obstacles"),
-                advance: pipe("obstacles", "advance"),
+                bounds_reset: pipe("grid", "bounds_reset")?,
+                bounds_beads: pipe("grid", "bounds_beads")?,
+                grid_finish: pipe("grid", "grid_finish")?,
+                histogram_clear: pipe("histogram_clear", "histogram_clear")?,
+                histogram_splat: pipe("histogram_splat", "histogram_splat")?,
+                histogram_gradient: pipe("histogram_gradient", "histogram_gradient")?,
+                cut: pipe("springs", "cut")?,
+                forces: pipe("springs", "forces")?,
+                forces_estimated: pipe("springs", "forces_estimated")?,
+                forces_if_cut: pipe("springs", "forces_if_cut")?,
+                explicit_euler: pipe("explicit_euler", "explicit_euler")?,
+                symplectic_euler: pipe("symplectic_euler", "symplectic_euler")?,
+                kick_drift: pipe("velocity_verlet", "kick_drift")?,
+                kick: pipe("velocity_verlet", "kick")?,
+                obstacles: pipe("obstacles", "obstacles")?,
+                advance: pipe("obstacles", "advance")?,
             };
-            (buffers, bind_group, pipelines)
-        })?;
+            Ok::<_, GpuError>((buffers, bind_group, pipelines))
+        })??;
         Ok(Self {
             ctx,
             kind,
@@ -1036,30 +957,60 @@ impl GpuSolver {
         n.div_ceil(WORKGROUP).max(1)
     }
 
-    fn histogram(&self, pass: &mut wgpu::ComputePass<'_>) {
+    /// The dispatches of the histogram: the grid, then the counts and their gradient.
+    fn histogram_dispatches(&self) -> [(&Kernel, u32); 6] {
         let p = &self.pipelines;
         let beads = self.groups(self.beads);
         let cells = self.groups(self.capacity);
-        for (pipe, groups) in [
+        [
             (&p.bounds_reset, 1),
             (&p.bounds_beads, beads),
             (&p.grid_finish, 1),
             (&p.histogram_clear, cells),
             (&p.histogram_splat, beads),
             (&p.histogram_gradient, cells),
-        ] {
-            pass.set_pipeline(pipe);
-            pass.dispatch_workgroups(groups, 1, 1);
+        ]
+    }
+
+    fn histogram(&self, pass: &mut wgpu::ComputePass<'_>) {
+        for (kernel, groups) in self.histogram_dispatches() {
+            self.dispatch(pass, kernel, groups);
         }
     }
 
-    fn dispatch(
-        &self,
-        pass: &mut wgpu::ComputePass<'_>,
-        pipe: &wgpu::ComputePipeline,
-        groups: u32,
-    ) {
-        pass.set_pipeline(pipe);
+    /// The dispatches of `stage` (`histogram`, `cut`, `springs`, `integrate` or
+    /// `obstacles`) in one step of this solver's integrator, as [`Self::encode_step`]
+    /// records them once the start-of-step acceleration is known; empty where the step
+    /// skips the stage (no pressure, no cutting, no obstacle), as the CPU's are then.
+    fn stage_dispatches(&self, stage: &str) -> Vec<(&Kernel, u32)> {
+        let p = &self.pipelines;
+        let n = self.groups(self.beads);
+        let verlet = self.kind == IntegratorKind::VelocityVerlet;
+        let pressure = self.params.pressure_n_m > 0.0;
+        let cuts = self.params.cutting || self.params.melt_rate_per_s > 0.0;
+        let obstacles = self.params.sphere.is_some() || self.params.floor.is_some();
+        match stage {
+            // Verlet evaluates the forces (and so the histogram) twice a step.
+            "histogram" if pressure => {
+                let once = self.histogram_dispatches();
+                let times = if verlet { 2 } else { 1 };
+                (0..times).flat_map(|_| once).collect()
+            }
+            "cut" if cuts => vec![(&p.cut, n)],
+            "springs" if verlet => vec![(&p.forces_if_cut, n), (&p.forces_estimated, n)],
+            "springs" => vec![(&p.forces, n)],
+            "integrate" => match self.kind {
+                IntegratorKind::VelocityVerlet => vec![(&p.kick_drift, n), (&p.kick, n)],
+                IntegratorKind::SymplecticEuler => vec![(&p.symplectic_euler, n)],
+                _ => vec![(&p.explicit_euler, n)],
+            },
+            "obstacles" if obstacles => vec![(&p.obstacles, n)],
+            _ => Vec::new(),
+        }
+    }
+
+    fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, kernel: &Kernel, groups: u32) {
+        pass.set_pipeline(&kernel.pipeline);
         pass.dispatch_workgroups(groups, 1, 1);
     }
 
@@ -1142,28 +1093,38 @@ impl GpuSolver {
         Ok(())
     }
 
+    /// The entry points that [`Self::time_stages`] times for `stage`, in order (empty where
+    /// the step skips it).
+    pub fn stage_kernels(&self, stage: &str) -> Vec<&'static str> {
+        self.stage_dispatches(stage)
+            .iter()
+            .map(|(k, _)| k.entry)
+            .collect()
+    }
+
     /// Wall-clock ms per step of each stage alone (`histogram`, `cut`, `springs`,
-    /// `integrate`, `obstacles`), each run `reps` times in one submission. The stages change
-    /// the state as they run; time a solver that is not used afterwards.
+    /// `integrate`, `obstacles`), each run `reps` times in one submission, with the kernels
+    /// of this solver's integrator (see [`Self::stage_dispatches`]; a stage the step skips
+    /// takes 0 ms). The stages change the state as they run; time a solver that is not
+    /// used afterwards.
     pub fn time_stages(&mut self, reps: u64) -> Result<Vec<(&'static str, f64)>, GpuError> {
         let ctx = self.ctx.clone();
-        let n = self.groups(self.beads);
         let mut out = Vec::new();
         for stage in ["histogram", "cut", "springs", "integrate", "obstacles"] {
+            let dispatches = self.stage_dispatches(stage);
+            if dispatches.is_empty() {
+                out.push((stage, 0.0));
+                continue;
+            }
             let t = std::time::Instant::now();
             ctx.scoped("timing a stage", || {
                 let mut encoder = ctx.device.create_command_encoder(&Default::default());
                 {
                     let mut pass = encoder.begin_compute_pass(&Default::default());
                     pass.set_bind_group(0, &self.bind_group, &[]);
-                    let p = &self.pipelines;
                     for _ in 0..reps {
-                        match stage {
-                            "histogram" => self.histogram(&mut pass),
-                            "cut" => self.dispatch(&mut pass, &p.cut, n),
-                            "springs" => self.dispatch(&mut pass, &p.forces, n),
-                            "integrate" => self.dispatch(&mut pass, &p.explicit_euler, n),
-                            _ => self.dispatch(&mut pass, &p.obstacles, n),
+                        for (pipe, groups) in &dispatches {
+                            self.dispatch(&mut pass, pipe, *groups);
                         }
                     }
                 }
