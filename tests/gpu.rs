@@ -314,3 +314,41 @@ fn vulkan_metal_and_dx12_adapters_come_before_gl() {
         }
     }
 }
+
+#[test]
+fn each_integrator_times_its_own_kernels() {
+    let Some(ctx) = gpu() else { return };
+    let (b, p) = bunny(500);
+    for (kind, springs, integrate) in [
+        (
+            IntegratorKind::ExplicitEuler,
+            &["forces"][..],
+            &["explicit_euler"][..],
+        ),
+        (
+            IntegratorKind::SymplecticEuler,
+            &["forces"],
+            &["symplectic_euler"],
+        ),
+        (
+            IntegratorKind::VelocityVerlet,
+            &["forces_if_cut", "forces_estimated"],
+            &["kick_drift", "kick"],
+        ),
+    ] {
+        let sim = Simulation::new(&b, p, kind).expect("valid");
+        let mut solver = GpuSolver::new(ctx.clone(), &sim).expect("GPU solver");
+        assert_eq!(solver.stage_kernels("springs"), springs, "{kind:?}");
+        assert_eq!(solver.stage_kernels("integrate"), integrate, "{kind:?}");
+        let stages: Vec<&str> = solver
+            .time_stages(1)
+            .expect("timed")
+            .iter()
+            .map(|(s, _)| *s)
+            .collect();
+        assert_eq!(
+            stages,
+            ["histogram", "cut", "springs", "integrate", "obstacles"]
+        );
+    }
+}

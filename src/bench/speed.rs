@@ -286,14 +286,9 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
             }
         }
         if let Some(ctx) = &gpu {
-            for &kind in cfg.integrators.iter().filter(|k| {
-                matches!(
-                    k,
-                    IntegratorKind::ExplicitEuler
-                        | IntegratorKind::SymplecticEuler
-                        | IntegratorKind::VelocityVerlet
-                )
-            }) {
+            // Each GPU row times its own integrator's kernels (`GpuSolver::time_stages`);
+            // integrators without a GPU twin get no GPU rows.
+            for &kind in cfg.integrators.iter().filter(|&&k| GpuSolver::supports(k)) {
                 let sim = Simulation::new(&body, params, kind)?;
                 let mut solver = GpuSolver::new(ctx.clone(), &sim)?;
                 solver.run(cfg.warmup)?;
@@ -313,6 +308,13 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                     }
                 }
                 for (stage, ms) in std::iter::once(("step", full)).chain(stages) {
+                    // A stage row names the kernels it timed after the adapter.
+                    let kernels = solver.stage_kernels(stage).join("+");
+                    let ran_by = if kernels.is_empty() {
+                        ctx.adapter.name.clone()
+                    } else {
+                        format!("{}: {kernels}", ctx.adapter.name)
+                    };
                     let row = SpeedRow::from_samples(
                         "gpu",
                         "gpu",
@@ -322,7 +324,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                         stage,
                         ms,
                     )
-                    .ran_by(&ctx.adapter.name);
+                    .ran_by(&ran_by);
                     if stage == "step" {
                         progress(&format!(
                             "gpu       {} on {}",
