@@ -288,6 +288,12 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
         if let Some(ctx) = &gpu {
             // Each GPU row times its own integrator's kernels (`GpuSolver::time_stages`);
             // integrators without a GPU twin get no GPU rows.
+            for kind in cfg.integrators.iter().filter(|&&k| !GpuSolver::supports(k)) {
+                progress(&format!(
+                    "gpu       {}: no GPU implementation, no GPU rows",
+                    kind.name()
+                ));
+            }
             for &kind in cfg.integrators.iter().filter(|&&k| GpuSolver::supports(k)) {
                 let sim = Simulation::new(&body, params, kind)?;
                 let mut solver = GpuSolver::new(ctx.clone(), &sim)?;
@@ -309,7 +315,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
                 }
                 for (stage, ms) in std::iter::once(("step", full)).chain(stages) {
                     // A stage row names the kernels it timed after the adapter.
-                    let kernels = solver.stage_kernels(stage).join("+");
+                    let kernels = kernels_label(&solver.stage_kernels(stage));
                     let ran_by = if kernels.is_empty() {
                         ctx.adapter.name.clone()
                     } else {
@@ -338,6 +344,20 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
         }
     }
     Ok(rows)
+}
+
+/// The entry points a stage ran, `+`-joined, a repetition once with its count
+/// (Verlet's two histograms a step: `bounds_reset+...+histogram_gradient x2`).
+fn kernels_label(entries: &[&str]) -> String {
+    let n = entries.len();
+    let period = (1..=n)
+        .find(|&p| n % p == 0 && entries.chunks(p).all(|c| c == &entries[..p]))
+        .unwrap_or(n);
+    let once = entries[..period].join("+");
+    match n.checked_div(period) {
+        Some(times) if times > 1 => format!("{once} x{times}"),
+        _ => once,
+    }
 }
 
 /// Writes `speed.csv` into `dir` (through a temporary file, renamed when complete). The
@@ -412,7 +432,15 @@ pub fn write_chart(rows: &[SpeedRow], dir: &Path) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::model_name;
+    use super::{kernels_label, model_name};
+
+    #[test]
+    fn a_repeated_kernel_sequence_is_named_once_with_its_count() {
+        assert_eq!(kernels_label(&["a", "b", "a", "b"]), "a+b x2");
+        assert_eq!(kernels_label(&["kick_drift", "kick"]), "kick_drift+kick");
+        assert_eq!(kernels_label(&["forces"]), "forces");
+        assert_eq!(kernels_label(&[]), "");
+    }
 
     #[test]
     fn the_model_is_the_first_model_name_as_one_csv_field() {
