@@ -1,4 +1,5 @@
-//! The frame loop that the viewer, `springbead replay` and the tests share.
+//! The one frame loop: the viewer, `render`, `replay`, `export`, the demo and the tests
+//! drive it.
 //!
 //! A [`Session`] holds a built scene, its simulation (on the CPU, or on the GPU with the CPU
 //! copy refreshed after every frame), the camera and a timeline of [`replay::Event`]s. One
@@ -7,8 +8,15 @@
 //! [`Session::advance`] runs the frame's steps, all at once or within a time budget (the
 //! viewer). The viewer's inputs become events of the same timeline ([`Session::input`]), so
 //! a recording of them replays the same simulation.
+//!
+//! A session may own a [`Picture`] and draw each frame into a `wgpu::TextureView`
+//! ([`Session::draw`]): `render`, `replay`, `export`, the viewer and the demo are only event
+//! sources (a replay's timeline, a person's input, `--sphere-push`) and sinks (PNGs, mesh
+//! files, a window) around this one frame loop.
 
+pub mod picture;
 pub mod replay;
+mod scene_setup;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -23,6 +31,7 @@ use crate::scene::Scene;
 use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
+pub use picture::{Picture, PictureKind, StageTimes};
 pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
 
 /// Fastest the viewer moves the sphere, m/s: at the bunny's time step a bead-spacing takes
@@ -33,22 +42,57 @@ pub const MAX_SPHERE_SPEED: f32 = 2.0;
 /// its centre: the sphere pushes beads out of itself, so the reach goes a little beyond it.
 pub const CUT_REACH: f32 = 1.25;
 
-/// The GPU context a backend choice asks for: `None` for the CPU; for `auto`, the CPU with a
-/// warning when no adapter exists.
-pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
-    match backend {
-        Backend::Cpu => Ok(None),
-        Backend::Gpu => GpuContext::new().map(|c| Some(Arc::new(c))),
-        Backend::Auto => match GpuContext::new()
-            .and_then(|c| c.require(&crate::sim::gpu::Needs::SOLVER).map(|()| c))
-        {
-            Ok(c) => Ok(Some(Arc::new(c))),
-            Err(e) => {
-                log::warn!("backend auto: {e}; simulating on the CPU");
-                Ok(None)
+impl Backend {
+    /// Whether the model runs on the open adapter `ctx`: `cpu` never; `gpu` always; `auto`
+    /// when `ctx` is a hardware adapter with what the solver needs (a software GPU such as
+    /// lavapipe steps a body several times slower than the CPU path and shares its cores).
+    /// Says why when `auto` stays on the CPU.
+    pub fn simulates_on(self, ctx: &GpuContext) -> bool {
+        match self {
+            Backend::Cpu => false,
+            Backend::Gpu => true,
+            Backend::Auto => {
+                let a = &ctx.adapter;
+                if a.device_type == "Cpu" {
+                    log::info!(
+                        "backend auto: {} is a software adapter; simulating on the CPU",
+                        a.name
+                    );
+                    return false;
+                }
+                match ctx.require(&crate::sim::gpu::Needs::SOLVER) {
+                    Ok(()) => true,
+                    Err(e) => {
+                        log::warn!("backend auto: {e}; simulating on the CPU");
+                        false
+                    }
+                }
             }
-        },
+        }
     }
+}
+
+/// The GPU context a backend choice simulates on (see [`Backend::simulates_on`]): `None` for
+/// the CPU; `gpu` without any adapter is an error, `auto` the CPU with one line.
+pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
+    let ctx = match (backend, GpuContext::new()) {
+        (Backend::Cpu, _) => return Ok(None),
+        (_, Ok(ctx)) => ctx,
+        (Backend::Gpu, Err(e)) => return Err(e),
+        (Backend::Auto, Err(e)) => {
+            log::warn!("backend auto: {e}; simulating on the CPU");
+            return Ok(None);
+        }
+    };
+    Ok(backend.simulates_on(&ctx).then(|| Arc::new(ctx)))
+}
+
+/// The velocity that drives a sphere at `center_m` at `speed_m_per_s` towards the centre
+/// (the plain mean) of `positions`: `--sphere-push`'s direction (zero where they coincide).
+pub fn push_velocity(center_m: Vec3A, positions: &[Vec3A], speed_m_per_s: f32) -> Vec3A {
+    let n = positions.len().max(1) as f32;
+    let centre = positions.iter().fold(Vec3A::ZERO, |a, p| a + *p) / n;
+    (centre - center_m).normalize_or_zero() * speed_m_per_s
 }
 
 /// The CPU's blow-up guard on the state the GPU made: the state comes down into `sim`; one
@@ -101,6 +145,10 @@ pub struct Session {
     frame_sim_ms: f64,
     total_sim_ms: f64,
     gpu_steps: u64,
+    /// Bumped whenever the GPU solver is made again (a picture's GPU volume reads its
+    /// buffers).
+    gpu_generation: u64,
+    picture: Option<Picture>,
 }
 
 impl Session {
@@ -112,6 +160,17 @@ impl Session {
         gpu: Option<Arc<GpuContext>>,
     ) -> anyhow::Result<Self> {
         let scene = setup.load_scene(base)?;
+        Self::with_scene(setup, base, scene, gpu)
+    }
+
+    /// A session of `scene` as given (a `--mesh` body, command-line overrides) rather
+    /// than the one `setup` names; `setup` gives the rest (the frame time, `[params]`).
+    pub fn with_scene(
+        setup: &Setup,
+        base: Option<&Path>,
+        scene: Scene,
+        gpu: Option<Arc<GpuContext>>,
+    ) -> anyhow::Result<Self> {
         let body = body::build(&scene)?;
         log::info!(
             "built {} beads ({} springs) in {:.0} ms",
@@ -174,6 +233,8 @@ impl Session {
             frame_sim_ms: 0.0,
             total_sim_ms: 0.0,
             gpu_steps: 0,
+            gpu_generation: 0,
+            picture: None,
         })
     }
 
@@ -189,10 +250,6 @@ impl Session {
     /// The GPU solver, when the model runs on the GPU.
     pub fn gpu(&self) -> Option<&GpuSolver> {
         self.gpu.as_ref()
-    }
-
-    pub fn backend_name(&self) -> &'static str {
-        if self.gpu.is_some() { "gpu" } else { "cpu" }
     }
 
     /// Steps one frame takes at the current time step.
@@ -270,6 +327,32 @@ impl Session {
     /// [`MAX_SPHERE_SPEED`]; the motion becomes sphere keyframes (recorded).
     pub fn steer_sphere(&mut self, target: Vec3A) {
         self.steer = Some(target);
+    }
+
+    /// Drives the sphere at `speed_m_per_s` towards the body's centre (see
+    /// [`push_velocity`]) from the next frame to begin until frame `until`: two sphere
+    /// keyframes on the timeline (`render --sphere-push`).
+    pub fn push_sphere(&mut self, speed_m_per_s: f32, until: u64) -> anyhow::Result<()> {
+        let Some(sphere) = self.sim.params.sphere else {
+            anyhow::bail!("--sphere-push: scene `{}` has no sphere", self.scene.name);
+        };
+        let from = self.input_frame();
+        let until = until.max(from + 1);
+        let v = push_velocity(sphere.center_m, &self.sim.state.pos, speed_m_per_s);
+        let span_s = (until - from) as f32 * self.frame_sim_time();
+        for (frame, center) in [
+            (from, sphere.center_m),
+            (until, sphere.center_m + v * span_s),
+        ] {
+            self.schedule(Event {
+                sphere: Some(SphereKey {
+                    center_m: center.into(),
+                    radius_m: Some(sphere.radius_m),
+                }),
+                ..Event::at(frame)
+            });
+        }
+        Ok(())
     }
 
     /// Turns a pending steer into keyframes for the frame about to begin.
@@ -424,6 +507,7 @@ impl Session {
         if rebuild && let Some(g) = &self.gpu {
             let ctx = g.context().clone();
             self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+            self.gpu_generation += 1;
         } else if params_changed && let Some(g) = &mut self.gpu {
             g.set_params(&self.sim.params);
         }
@@ -444,7 +528,15 @@ impl Session {
         if let Some(c) = self.camera_at(self.frame) {
             self.camera = c;
         }
+        self.picture_changed();
         self.sync_gpu(rebuild_gpu, params_changed)
+    }
+
+    /// What the picture shows changed: its volume or meshes are made again when drawn.
+    fn picture_changed(&mut self) {
+        if let Some(p) = &mut self.picture {
+            p.mark_stale();
+        }
     }
 
     fn apply(
@@ -528,12 +620,16 @@ impl Session {
                 break;
             }
         }
+        self.picture_changed();
         let complete = self.steps_left == 0 && self.sim.halted().is_none();
-        if complete
-            && let Some(g) = &mut self.gpu
-            && guard_gpu(g, &mut self.sim)?
-            && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES
-        {
+        let restored = match &mut self.gpu {
+            Some(g) if complete => guard_gpu(g, &mut self.sim)?,
+            _ => false,
+        };
+        if restored {
+            self.gpu_generation += 1;
+        }
+        if restored && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES {
             log::warn!(
                 "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
                 self.frame,
@@ -559,6 +655,16 @@ impl Session {
     /// Runs one whole frame.
     pub fn step_frame(&mut self) -> anyhow::Result<()> {
         self.advance(None).map(|_| ())
+    }
+
+    /// Runs one whole frame of exactly `steps` steps instead of the frame time's
+    /// (`export --steps`); none while paused.
+    pub fn step_frame_of(&mut self, steps: u64) -> anyhow::Result<()> {
+        self.begin_frame()?;
+        if !self.paused {
+            self.steps_left = steps;
+        }
+        self.step_frame()
     }
 
     /// The heading of [`Session::stats_row`].
@@ -679,7 +785,9 @@ impl Session {
         if let Some(g) = &self.gpu {
             let ctx = g.context().clone();
             self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+            self.gpu_generation += 1;
         }
+        self.picture_changed();
         Ok(())
     }
 
