@@ -351,7 +351,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
 fn kernels_label(entries: &[&str]) -> String {
     let n = entries.len();
     let period = (1..=n)
-        .find(|&p| n % p == 0 && entries.chunks(p).all(|c| c == &entries[..p]))
+        .find(|&p| n.is_multiple_of(p) && entries.chunks(p).all(|c| c == &entries[..p]))
         .unwrap_or(n);
     let once = entries[..period].join("+");
     match n.checked_div(period) {

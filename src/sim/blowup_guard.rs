@@ -16,8 +16,8 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::integrators::State;
-use crate::model::SphereObstacle;
 use crate::model::NeighborTable;
+use crate::model::SphereObstacle;
 use crate::sim::cpu::CHUNK;
 
 /// A state the guard can go back to.

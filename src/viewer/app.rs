@@ -470,17 +470,22 @@ impl Gfx {
             (BlitSource::Linear, Some(linear)) => linear,
             _ => &self.frame.view,
         };
-        let bind = self
-            .ctx
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("blit"),
-                layout: &self.blit_layout,
-                entries: &[wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::TextureView(source),
-                }],
-            });
+        let bind = Stage::find(crate::render::stages::STAGES, "blit").and_then(|stage| {
+            stage.bind_group(
+                &self.ctx.device,
+                0,
+                false,
+                &self.blit_layout,
+                &[("frame", wgpu::BindingResource::TextureView(source))],
+            )
+        });
+        let bind = match bind {
+            Ok(b) => b,
+            Err(e) => {
+                log::error!("{e}");
+                return;
+            }
+        };
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {

@@ -1332,11 +1332,11 @@ mod beads16 {
 
     use glam::Vec3A;
 
+    use crate::model::{FloorObstacle, SphereObstacle};
     use crate::sim::blowup_guard::ChunkMeasure;
     use crate::sim::cpu::avx512::{self, V3};
     use crate::sim::cpu::obstacles;
     use crate::sim::grid::{GridSpec, ScaledBounds};
-    use crate::model::{FloorObstacle, SphereObstacle};
 
     /// [`GridSpec::locate`] of sixteen beads at `p`, lane by lane in its order (keep the two
     /// in step): the lower corner's index, the lanes it locates, and the offsets in cells
@@ -1687,8 +1687,8 @@ mod tests {
     use glam::Vec3A;
 
     use super::*;
-    use crate::sim::blowup_guard::BlowupGuard;
     use crate::model::{FloorObstacle, SphereObstacle};
+    use crate::sim::blowup_guard::BlowupGuard;
 
     /// The measurements the fused step takes while it writes the new state are the blow-up
     /// guard's own measurements of that state, bit for bit, and the cells it finds the new

@@ -14,8 +14,8 @@ use rayon::prelude::*;
 
 use super::spring_jacobian::{apply_stiffness, for_each_spring, per_bead};
 use super::{ForceField, Integrator, IntegratorKind, Network, State};
-use crate::sim::cpu::CHUNK;
 use crate::model::Params;
+use crate::sim::cpu::CHUNK;
 
 /// Relative residual at which the solve stops before its budget.
 const TOLERANCE: f64 = 1e-5;

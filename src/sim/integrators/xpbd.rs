@@ -15,8 +15,8 @@ use rayon::prelude::*;
 
 use super::{ForceField, Integrator, IntegratorKind, State};
 use crate::model::NO_PARTNER;
-use crate::sim::cpu::CHUNK;
 use crate::model::Params;
+use crate::sim::cpu::CHUNK;
 
 pub struct Xpbd {
     substeps: u32,
