@@ -148,9 +148,8 @@ fn gpu_matches_cpu_after_1000_steps_of_velocity_verlet() {
 #[test]
 fn gpu_cuts_the_same_springs_as_the_cpu() {
     let push = |p: &mut Params, b: &Body| {
-        let centre = b.positions.iter().fold(Vec3A::ZERO, |a, x| a + *x) / b.positions.len() as f32;
         let s = p.sphere.as_mut().expect("sphere");
-        s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+        s.velocity_m_per_s = springbead::session::push_velocity(s.center_m, &b.positions, 2.0);
     };
     let Some((rel, cpu, g)) = divergence(IntegratorKind::ExplicitEuler, 1200, push) else {
         return;

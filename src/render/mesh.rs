@@ -413,26 +413,14 @@ impl MeshCapture {
         width: u32,
         height: u32,
     ) -> Result<Self, GpuError> {
-        let colors: Vec<Vec3> = scene
-            .materials
-            .iter()
-            .map(|m| Vec3::from(m.color))
+        let colors: Vec<Vec3> = (0..scene.materials.len())
+            .map(|i| Vec3::from(scene.material_color(i)))
             .collect();
-        let color = |i: usize| {
-            colors
-                .get(i)
-                .or(colors.first())
-                .copied()
-                .unwrap_or(Vec3::ONE)
-        };
         Ok(Self {
             renderer: MeshRenderer::new(ctx, width, height)?,
             target: Offscreen::new(ctx, width, height)?,
             camera: Camera::from(&scene.camera),
-            settings: RenderSettings {
-                colors: [color(0), color(1)],
-                ..Default::default()
-            },
+            settings: RenderSettings::for_scene(scene),
             colors,
             field: FieldSettings::default(),
         })

@@ -18,7 +18,7 @@ use wgpu::util::DeviceExt as _;
 use super::grid::{MAX_CELLS, SPLAT_ONE};
 use super::integrators::{IntegratorKind, State};
 use super::{Coefficients, Params, Simulation};
-use crate::scene::MAX_MATERIALS;
+use crate::model::MAX_MATERIALS;
 use layout::{
     Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, Grid, Pair, SimParams, WORKGROUP,
 };
