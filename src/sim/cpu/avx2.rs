@@ -35,16 +35,6 @@ pub fn transpose(lo: [Vec3A; 4], hi: [Vec3A; 4]) -> V3 {
     ]
 }
 
-/// (x*x + y*y) + z*z per lane: the order of glam's `Vec3A::dot`.
-#[inline]
-#[target_feature(enable = "avx2")]
-pub fn dot(a: &V3, b: &V3) -> __m256 {
-    _mm256_add_ps(
-        _mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
-        _mm256_mul_ps(a[2], b[2]),
-    )
-}
-
 #[inline]
 #[target_feature(enable = "avx2")]
 pub fn untranspose([x, y, z]: V3) -> [Vec3A; 8] {

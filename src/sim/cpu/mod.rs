@@ -7,13 +7,16 @@
 pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512;
+mod bead_lanes;
 pub mod fused_step;
 pub mod histogram_clear;
 pub mod histogram_gradient;
 pub mod histogram_pressure;
 pub mod histogram_splat;
+pub(crate) mod lanes;
 pub mod obstacles;
 pub mod packed_rows;
+mod spring_lanes;
 pub mod springs;
 
 use glam::Vec3A;

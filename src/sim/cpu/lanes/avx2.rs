@@ -1,0 +1,496 @@
+//! Eight lanes in AVX2 registers ([`Avx2`]), and sixteen as two of them ([`Avx2x2`]), which
+//! run the sixteen-lane kernels on CPUs without AVX-512. The partners' vectors are loads and
+//! transposes (AVX2's gather instructions were no faster); the indices stay in general
+//! registers.
+//!
+//! Every operation is a safe method that runs AVX2 instructions: a token is made only by
+//! `new`, after checking that the CPU has AVX2 (and F16C for the sixteen lanes).
+
+#![expect(
+    unsafe_code,
+    reason = "AVX2 intrinsics behind a token that proves the CPU has AVX2"
+)]
+
+use std::arch::x86_64::*;
+
+use glam::Vec3A;
+
+use super::{Packed16, Simd, all_lanes};
+use crate::sim::cpu::avx2::{transpose, untranspose};
+
+/// Eight lanes in an AVX register.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2(());
+
+impl Avx2 {
+    pub(crate) fn new() -> Option<Self> {
+        is_x86_feature_detected!("avx2").then_some(Self(()))
+    }
+}
+
+/// Sixteen lanes in two AVX registers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2x2(Avx2);
+
+impl Avx2x2 {
+    pub(crate) fn new() -> Option<Self> {
+        Avx2::new()
+            .filter(|_| is_x86_feature_detected!("f16c"))
+            .map(Self)
+    }
+}
+
+/// Eight vectors as x, y, z rows.
+#[inline(always)]
+fn rows8(v: &[Vec3A]) -> [__m256; 3] {
+    let v = &v[..8];
+    // SAFETY: an `Avx2` token, which the caller holds, is made only where the CPU has AVX2.
+    unsafe { transpose([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]]) }
+}
+
+impl Simd<8> for Avx2 {
+    type F = __m256;
+    type I = [u32; 8];
+    type M = __m256;
+
+    #[inline(always)]
+    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: the token proves the CPU has AVX2.
+        unsafe { run(f) }
+    }
+
+    #[inline(always)]
+    fn splat(self, x: f32) -> __m256 {
+        // SAFETY (of this and every `unsafe` block of these impls): the token proves the CPU
+        // has AVX2; these intrinsics ask nothing else, and the loads and stores below read
+        // and write checked arrays (they take any alignment).
+        unsafe { _mm256_set1_ps(x) }
+    }
+    #[inline(always)]
+    fn add(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_add_ps(a, b) }
+    }
+    #[inline(always)]
+    fn sub(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_sub_ps(a, b) }
+    }
+    #[inline(always)]
+    fn mul(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_mul_ps(a, b) }
+    }
+    #[inline(always)]
+    fn div(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_div_ps(a, b) }
+    }
+    #[inline(always)]
+    fn sqrt(self, a: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_sqrt_ps(a) }
+    }
+    #[inline(always)]
+    fn abs(self, a: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), a) }
+    }
+    #[inline(always)]
+    fn floor(self, a: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_floor_ps(a) }
+    }
+    #[inline(always)]
+    fn min(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_min_ps(a, b) }
+    }
+    #[inline(always)]
+    fn max(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_max_ps(a, b) }
+    }
+
+    #[inline(always)]
+    fn gt(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn lt(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn le(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_cmp_ps::<_CMP_LE_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn not_le(self, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_cmp_ps::<_CMP_NLE_UQ>(a, b) }
+    }
+    #[inline(always)]
+    fn bits(self, m: __m256) -> u32 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_movemask_ps(m) as u32 }
+    }
+    #[inline(always)]
+    fn mask(self, bits: u32) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe {
+            let lane = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+            let b = _mm256_and_si256(_mm256_set1_epi32((bits & all_lanes(8)) as i32), lane);
+            _mm256_castsi256_ps(_mm256_cmpeq_epi32(b, lane))
+        }
+    }
+    #[inline(always)]
+    fn select(self, m: __m256, a: __m256, b: __m256) -> __m256 {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_blendv_ps(b, a, m) }
+    }
+
+    #[inline(always)]
+    fn load(self, v: &[f32; 8]) -> __m256 {
+        // SAFETY: see `splat`; `v` is 32 readable bytes.
+        unsafe { _mm256_loadu_ps(v.as_ptr()) }
+    }
+    #[inline(always)]
+    fn store(self, v: __m256) -> [f32; 8] {
+        let mut out = [0.0; 8];
+        // SAFETY: see `splat`; `out` is 32 writable bytes.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), v) };
+        out
+    }
+    #[inline(always)]
+    fn load3(self, v: &[Vec3A]) -> [__m256; 3] {
+        rows8(v)
+    }
+    #[inline(always)]
+    fn store3(self, v: &[__m256; 3], out: &mut [Vec3A]) {
+        // SAFETY: see `splat`.
+        let v = unsafe { untranspose(*v) };
+        out[..8].copy_from_slice(&v);
+    }
+
+    #[inline(always)]
+    fn load_idx(self, j: &[u32; 8]) -> [u32; 8] {
+        *j
+    }
+    #[inline(always)]
+    fn idx_array(self, j: [u32; 8]) -> [u32; 8] {
+        j
+    }
+    #[inline(always)]
+    fn own(self, i0: usize) -> [u32; 8] {
+        let i = i0 as u32;
+        [i, i + 1, i + 2, i + 3, i + 4, i + 5, i + 6, i + 7]
+    }
+    #[inline(always)]
+    fn ne_bits(self, j: [u32; 8], x: u32) -> u32 {
+        (0..8).fold(0, |m, l| m | ((j[l] != x) as u32) << l)
+    }
+    #[inline(always)]
+    fn select_idx(self, bits: u32, a: [u32; 8], b: [u32; 8]) -> [u32; 8] {
+        // Written out, not `from_fn`: a call left in the loop spills every register.
+        let pick = |l: usize| if bits & (1 << l) != 0 { a[l] } else { b[l] };
+        [
+            pick(0),
+            pick(1),
+            pick(2),
+            pick(3),
+            pick(4),
+            pick(5),
+            pick(6),
+            pick(7),
+        ]
+    }
+    #[inline(always)]
+    fn to_idx(self, a: __m256) -> [u32; 8] {
+        let mut out = [0u32; 8];
+        // SAFETY: see `splat`; `out` is 32 writable bytes.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), _mm256_cvttps_epi32(a)) };
+        out
+    }
+    #[inline(always)]
+    fn add_idx(self, a: [u32; 8], k: u32) -> [u32; 8] {
+        a.map(|x| x.wrapping_add(k))
+    }
+
+    #[inline(always)]
+    fn gather3(self, v: &[Vec3A], j: [u32; 8]) -> [__m256; 3] {
+        let at = |l: usize| v[j[l] as usize];
+        // SAFETY: see `splat`.
+        unsafe {
+            transpose(
+                [at(0), at(1), at(2), at(3)],
+                [at(4), at(5), at(6), at(7)],
+            )
+        }
+    }
+    #[inline(always)]
+    fn gather3_masked(self, v: &[Vec3A], j: [u32; 8], bits: u32) -> [__m256; 3] {
+        let at = |l: usize| {
+            if bits & (1 << l) != 0 {
+                v[j[l] as usize]
+            } else {
+                Vec3A::ZERO
+            }
+        };
+        // SAFETY: see `splat`.
+        unsafe {
+            transpose(
+                [at(0), at(1), at(2), at(3)],
+                [at(4), at(5), at(6), at(7)],
+            )
+        }
+    }
+
+    #[inline(always)]
+    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> [u32; 8] {
+        let (a, b) = (&rows[at..at + 4], &rows[g + at..g + at + 4]);
+        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+    }
+    #[inline(always)]
+    fn slot_f32(self, rests: &[f32], g: usize, at: usize) -> __m256 {
+        let four = |at: usize| -> __m128 { glam::Vec4::from_slice(&rests[at..at + 4]).into() };
+        // SAFETY: see `splat`.
+        unsafe { _mm256_set_m128(four(g + at), four(at)) }
+    }
+
+    #[inline(always)]
+    fn prefetch<T>(self, p: *const T) {
+        // SAFETY: a prefetch reads nothing and never faults, whatever the address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) }
+    }
+}
+
+/// Both halves of a sixteen-lane value.
+#[inline(always)]
+fn both<T, U>(a: [T; 2], f: impl Fn(T) -> U) -> [U; 2] {
+    let [lo, hi] = a;
+    [f(lo), f(hi)]
+}
+
+/// The halves of sixteen lanes' arrays.
+#[inline(always)]
+fn halves<T: Copy>(v: &[T; 16]) -> [[T; 8]; 2] {
+    [
+        [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]],
+        [v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15]],
+    ]
+}
+
+#[inline(always)]
+fn join<T: Copy>([a, b]: [[T; 8]; 2]) -> [T; 16] {
+    [
+        a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], b[0], b[1], b[2], b[3], b[4], b[5], b[6],
+        b[7],
+    ]
+}
+
+type F2 = [__m256; 2];
+
+impl Simd<16> for Avx2x2 {
+    type F = F2;
+    type I = [u32; 16];
+    type M = F2;
+
+    #[inline(always)]
+    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
+        #[target_feature(enable = "avx2,f16c")]
+        #[inline]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: the token proves the CPU has AVX2 and F16C.
+        unsafe { run(f) }
+    }
+
+    #[inline(always)]
+    fn splat(self, x: f32) -> F2 {
+        let h = self.0.splat(x);
+        [h, h]
+    }
+    #[inline(always)]
+    fn add(self, a: F2, b: F2) -> F2 {
+        [self.0.add(a[0], b[0]), self.0.add(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn sub(self, a: F2, b: F2) -> F2 {
+        [self.0.sub(a[0], b[0]), self.0.sub(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn mul(self, a: F2, b: F2) -> F2 {
+        [self.0.mul(a[0], b[0]), self.0.mul(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn div(self, a: F2, b: F2) -> F2 {
+        [self.0.div(a[0], b[0]), self.0.div(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn sqrt(self, a: F2) -> F2 {
+        both(a, |a| self.0.sqrt(a))
+    }
+    #[inline(always)]
+    fn abs(self, a: F2) -> F2 {
+        both(a, |a| self.0.abs(a))
+    }
+    #[inline(always)]
+    fn floor(self, a: F2) -> F2 {
+        both(a, |a| self.0.floor(a))
+    }
+    #[inline(always)]
+    fn min(self, a: F2, b: F2) -> F2 {
+        [self.0.min(a[0], b[0]), self.0.min(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn max(self, a: F2, b: F2) -> F2 {
+        [self.0.max(a[0], b[0]), self.0.max(a[1], b[1])]
+    }
+
+    #[inline(always)]
+    fn gt(self, a: F2, b: F2) -> F2 {
+        [self.0.gt(a[0], b[0]), self.0.gt(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn lt(self, a: F2, b: F2) -> F2 {
+        [self.0.lt(a[0], b[0]), self.0.lt(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn le(self, a: F2, b: F2) -> F2 {
+        [self.0.le(a[0], b[0]), self.0.le(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn not_le(self, a: F2, b: F2) -> F2 {
+        [self.0.not_le(a[0], b[0]), self.0.not_le(a[1], b[1])]
+    }
+    #[inline(always)]
+    fn bits(self, m: F2) -> u32 {
+        self.0.bits(m[0]) | self.0.bits(m[1]) << 8
+    }
+    #[inline(always)]
+    fn mask(self, bits: u32) -> F2 {
+        [self.0.mask(bits & 0xFF), self.0.mask((bits >> 8) & 0xFF)]
+    }
+    #[inline(always)]
+    fn select(self, m: F2, a: F2, b: F2) -> F2 {
+        [
+            self.0.select(m[0], a[0], b[0]),
+            self.0.select(m[1], a[1], b[1]),
+        ]
+    }
+
+    #[inline(always)]
+    fn load(self, v: &[f32; 16]) -> F2 {
+        let [lo, hi] = halves(v);
+        [self.0.load(&lo), self.0.load(&hi)]
+    }
+    #[inline(always)]
+    fn store(self, v: F2) -> [f32; 16] {
+        join([self.0.store(v[0]), self.0.store(v[1])])
+    }
+    #[inline(always)]
+    fn load3(self, v: &[Vec3A]) -> [F2; 3] {
+        let v = &v[..16];
+        let (lo, hi) = (rows8(&v[..8]), rows8(&v[8..]));
+        [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
+    }
+    #[inline(always)]
+    fn store3(self, v: &[F2; 3], out: &mut [Vec3A]) {
+        let out = &mut out[..16];
+        self.0.store3(&[v[0][0], v[1][0], v[2][0]], &mut out[..8]);
+        self.0.store3(&[v[0][1], v[1][1], v[2][1]], &mut out[8..]);
+    }
+
+    #[inline(always)]
+    fn load_idx(self, j: &[u32; 16]) -> [u32; 16] {
+        *j
+    }
+    #[inline(always)]
+    fn idx_array(self, j: [u32; 16]) -> [u32; 16] {
+        j
+    }
+    #[inline(always)]
+    fn own(self, i0: usize) -> [u32; 16] {
+        join([self.0.own(i0), self.0.own(i0 + 8)])
+    }
+    #[inline(always)]
+    fn ne_bits(self, j: [u32; 16], x: u32) -> u32 {
+        let [lo, hi] = halves(&j);
+        self.0.ne_bits(lo, x) | self.0.ne_bits(hi, x) << 8
+    }
+    #[inline(always)]
+    fn select_idx(self, bits: u32, a: [u32; 16], b: [u32; 16]) -> [u32; 16] {
+        let ([alo, ahi], [blo, bhi]) = (halves(&a), halves(&b));
+        join([
+            self.0.select_idx(bits & 0xFF, alo, blo),
+            self.0.select_idx(bits >> 8, ahi, bhi),
+        ])
+    }
+    #[inline(always)]
+    fn to_idx(self, a: F2) -> [u32; 16] {
+        join([self.0.to_idx(a[0]), self.0.to_idx(a[1])])
+    }
+    #[inline(always)]
+    fn add_idx(self, a: [u32; 16], k: u32) -> [u32; 16] {
+        a.map(|x| x.wrapping_add(k))
+    }
+
+    #[inline(always)]
+    fn gather3(self, v: &[Vec3A], j: [u32; 16]) -> [F2; 3] {
+        let [lo, hi] = halves(&j);
+        let (lo, hi) = (self.0.gather3(v, lo), self.0.gather3(v, hi));
+        [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
+    }
+    #[inline(always)]
+    fn gather3_masked(self, v: &[Vec3A], j: [u32; 16], bits: u32) -> [F2; 3] {
+        let [lo, hi] = halves(&j);
+        let (lo, hi) = (
+            self.0.gather3_masked(v, lo, bits & 0xFF),
+            self.0.gather3_masked(v, hi, bits >> 8),
+        );
+        [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
+    }
+
+    #[inline(always)]
+    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> [u32; 16] {
+        join([
+            self.0.slot_idx(rows, g, at),
+            self.0.slot_idx(&rows[2 * g..], g, at),
+        ])
+    }
+    #[inline(always)]
+    fn slot_f32(self, rests: &[f32], g: usize, at: usize) -> F2 {
+        [
+            self.0.slot_f32(rests, g, at),
+            self.0.slot_f32(&rests[2 * g..], g, at),
+        ]
+    }
+
+    #[inline(always)]
+    fn prefetch<T>(self, p: *const T) {
+        self.0.prefetch(p);
+    }
+}
+
+impl Packed16 for Avx2x2 {
+    #[inline(always)]
+    fn halves(self, h: &[u16; 16]) -> F2 {
+        // SAFETY: the token proves the CPU has F16C (and AVX2); `h` is 32 readable bytes.
+        unsafe {
+            let h = _mm256_loadu_si256(h.as_ptr().cast());
+            [
+                _mm256_cvtph_ps(_mm256_castsi256_si128(h)),
+                _mm256_cvtph_ps(_mm256_extracti128_si256::<1>(h)),
+            ]
+        }
+    }
+}
