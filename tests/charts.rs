@@ -230,7 +230,7 @@ fn bench_speed_names_the_cpu_and_the_kernel() {
     };
     let (cpu, simd, kernel, path) = (col("cpu"), col("simd"), col("kernel"), col("path"));
     let model = cpu_model();
-    let fused_kernel = springbead::sim::cpu::fused_step::FusedKernel::best(true).name();
+    let fused_kernel = springbead::sim::cpu::test_knobs::FusedKernel::best(true).name();
     #[cfg(target_arch = "x86_64")]
     let expected_simd = {
         let mut v = Vec::new();

@@ -3,7 +3,7 @@
 use glam::Vec3A;
 use springbead::body;
 use springbead::scene::registry;
-use springbead::sim::cpu::fused_step::{self, FusedKernel};
+use springbead::sim::cpu::test_knobs::{self, FusedKernel};
 use springbead::sim::{IntegratorKind, Params, Simulation};
 
 /// Runs both paths side by side with both Euler methods; returns the springs cut (the last
@@ -50,9 +50,10 @@ fn compare_with(
             fused.fused_kernel = k;
         }
         // The bunny's table packs (its rest lengths are rounded to half floats): where the
-        // widest kernel reads the packing, it must be what this test compares.
-        let packs =
-            kernel.is_none() && !unpackable && fused_step::packed_kernel_runs(fused.one_material());
+        // kernel reads the packing, it must be what this test compares.
+        let packs = !unpackable
+            && fused.fused_kernel.reads_packed(fused.one_material())
+            && (kernel.is_some() || test_knobs::packed_kernel_runs(fused.one_material()));
         for s in 0..steps {
             plain.step();
             fused.step();
@@ -105,7 +106,8 @@ fn fused_equals_plain_on_the_egg_with_two_materials_and_melting() {
 
 #[test]
 fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
-    // One material: the widest kernel this CPU runs (sixteen AVX-512 lanes, or eight AVX2),
+    // One material: the fastest kernel this CPU runs (sixteen AVX-512 lanes, or eight AVX2
+    // with the bead pass in sixteen),
     // with melting and strain cutting writing the table; 6003 beads leave a last chunk that
     // ends in a group of three, taken by the scalar rows.
     eprintln!("fused kernel: {}", FusedKernel::best(true).name());
@@ -158,6 +160,31 @@ fn every_fused_kernel_this_cpu_runs_equals_plain() {
 }
 
 #[test]
+fn the_sixteen_lane_kernels_in_portable_lanes_equal_plain_on_every_cpu() {
+    // The sixteen-lane spring and bead passes, in portable lanes (one scalar operation a
+    // lane), so their logic is tested on CPUs without sixteen-lane registers: reading the
+    // packed table (asserted in `compare_with`) and the table itself, with melting, tearing
+    // and a ragged last group. Where the CPU has them, the AVX-512 and two-AVX2-halves
+    // kernels run the same logic (above, as the widest kernel, or in the loop over kernels).
+    for unpackable in [false, true] {
+        let cut = compare_with(
+            "bunny",
+            4003,
+            300,
+            Some(FusedKernel::Portable16),
+            unpackable,
+            |p, pos| {
+                p.melt_rate_per_s = 2.0;
+                let centre = pos.iter().fold(Vec3A::ZERO, |a, x| a + *x) / pos.len() as f32;
+                let s = p.sphere.as_mut().expect("sphere");
+                s.velocity_m_per_s = (centre - s.center_m).normalize() * 2.0;
+            },
+        );
+        assert!(cut > 100, "unpackable {unpackable}: cut {cut}");
+    }
+}
+
+#[test]
 fn the_scalar_rows_equal_plain_on_two_materials() {
     // Two materials take the four SSE lanes; the scalar rows, picked here, read each
     // partner's material one bead at a time.
@@ -189,7 +216,7 @@ fn the_packed_table_follows_the_changes_made_between_steps() {
     let mut plain = Simulation::new(&b, p, kind).expect("valid");
     plain.fused = false;
     let mut fused = Simulation::new(&b, p, kind).expect("valid");
-    let packs = fused_step::packed_kernel_runs(true);
+    let packs = test_knobs::packed_kernel_runs(true);
     eprintln!("packed kernel on this CPU: {packs}");
     let mut cut_before_avx2 = 0;
     for step in 0..400 {

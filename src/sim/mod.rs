@@ -93,9 +93,9 @@ pub struct Simulation {
     /// bit-identical results to the plain stages; off, every stage runs on its own.
     pub fused: bool,
     fused_scratch: cpu::fused_step::FusedScratch,
-    /// The fused step's kernel (its spring pass's lanes, and with sixteen lanes its bead
-    /// pass's): the widest this CPU runs on the body unless a test or benchmark picks another
-    /// (one it cannot run gives way to the widest it can).
+    /// The fused step's kernel (its spring pass's lanes and its bead pass's): the fastest
+    /// this CPU runs on the body unless a test or benchmark picks another (one it cannot run
+    /// gives way to the fastest it can).
     pub fused_kernel: cpu::fused_step::FusedKernel,
     /// Every bead is material 0, so the springs need not look up their partner's material.
     one_material: bool,
@@ -268,9 +268,8 @@ impl Simulation {
 
     /// Whether the fused step holds the springs packed, as after a step that read them from
     /// the packed table (a change through [`Simulation::table_mut`] and the like clears it
-    /// until the next step; see
-    /// [`cpu::packed_rows`]): the sixteen-lane kernel on a CPU with AVX-512 VBMI, and a table
-    /// that packs exactly.
+    /// until the next step; see `cpu::packed_rows`): a sixteen-lane kernel that reads it
+    /// ([`cpu::test_knobs::FusedKernel::reads_packed`]), and a table that packs exactly.
     pub fn fused_table_packed(&self) -> bool {
         self.fused_scratch.packed()
     }

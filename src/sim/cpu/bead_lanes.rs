@@ -6,7 +6,7 @@
 
 use glam::Vec3A;
 
-use super::lanes::{Simd, V3, add3, all_lanes, dot, finite_bits, scale3, splat3, sub3};
+use super::lanes::{Kernel, Simd, V3, add3, all_lanes, dot, finite_bits, scale3, splat3, sub3};
 use super::obstacles;
 use crate::sim::blowup_guard::ChunkMeasure;
 use crate::sim::grid::{GridSpec, ScaledBounds};
@@ -51,11 +51,27 @@ pub(super) fn locate<const N: usize, S: Simd<N>>(
             s.mul(c[2], s.splat(sz as f32)),
         ),
     );
-    let frac = std::array::from_fn(|a| s.sub(s.sub(u[a], half), c[a]));
+    let frac = [
+        s.sub(s.sub(u[0], half), c[0]),
+        s.sub(s.sub(u[1], half), c[1]),
+        s.sub(s.sub(u[2], half), c[2]),
+    ];
     (s.to_idx(index), inside, frac)
 }
 
-/// `pressure_force` of `N` beads at `p` (zero for a bead outside the grid).
+/// `a.lerp(b, t)` = a * (1 - t) + b * t, component by component, as glam's.
+#[inline(always)]
+fn lerp<const N: usize, S: Simd<N>>(s: S, a: &V3<S, N>, b: &V3<S, N>, t: S::F) -> V3<S, N> {
+    let r = s.sub(s.splat(1.0), t);
+    [
+        s.add(s.mul(a[0], r), s.mul(b[0], t)),
+        s.add(s.mul(a[1], r), s.mul(b[1], t)),
+        s.add(s.mul(a[2], r), s.mul(b[2], t)),
+    ]
+}
+
+/// `pressure_force` of `N` beads at `p` (zero for a bead outside the grid). (No closures
+/// here: one that LLVM does not inline leaves its operations calls.)
 #[inline(always)]
 fn pressure<const N: usize, S: Simd<N>>(
     s: S,
@@ -66,23 +82,25 @@ fn pressure<const N: usize, S: Simd<N>>(
 ) -> V3<S, N> {
     let (base, inside, f) = locate(s, grid, p);
     let o = grid.corner_offsets();
-    let corner = |k: usize| s.gather3_masked(gradient, s.add_idx(base, o[k] as u32), inside);
-    let one = s.splat(1.0);
-    // a.lerp(b, t) = a * (1 - t) + b * t, component by component, as glam's.
-    let lerp = |a: &V3<S, N>, b: &V3<S, N>, t: S::F| -> V3<S, N> {
-        let r = s.sub(one, t);
-        std::array::from_fn(|c| s.add(s.mul(a[c], r), s.mul(b[c], t)))
-    };
-    let x00 = lerp(&corner(0), &corner(1), f[0]);
-    let x10 = lerp(&corner(2), &corner(3), f[0]);
-    let x01 = lerp(&corner(4), &corner(5), f[0]);
-    let x11 = lerp(&corner(6), &corner(7), f[0]);
-    let y0 = lerp(&x00, &x10, f[1]);
-    let y1 = lerp(&x01, &x11, f[1]);
+    let mut g = [[s.splat(0.0); 3]; 8];
+    for k in 0..8 {
+        g[k] = s.gather3_masked(gradient, s.add_idx(base, o[k] as u32), inside);
+    }
+    let x00 = lerp(s, &g[0], &g[1], f[0]);
+    let x10 = lerp(s, &g[2], &g[3], f[0]);
+    let x01 = lerp(s, &g[4], &g[5], f[0]);
+    let x11 = lerp(s, &g[6], &g[7], f[0]);
+    let y0 = lerp(s, &x00, &x10, f[1]);
+    let y1 = lerp(s, &x01, &x11, f[1]);
     let k = s.splat(-pressure_n_m);
     // An outside bead's pressure is zero, as the scalar path's.
     let (inside, zero) = (s.mask(inside), s.splat(0.0));
-    lerp(&y0, &y1, f[2]).map(|c| s.select(inside, s.mul(c, k), zero))
+    let r = lerp(s, &y0, &y1, f[2]);
+    [
+        s.select(inside, s.mul(r[0], k), zero),
+        s.select(inside, s.mul(r[1], k), zero),
+        s.select(inside, s.mul(r[2], k), zero),
+    ]
 }
 
 /// What every block of the pass shares.
@@ -197,13 +215,14 @@ impl Block<'_> {
         if self.pressure.is_some() {
             // ScaledBounds::add of the new positions, lane by lane.
             let at = if touching != 0 { s.load3(xs) } else { x };
-            let c = at.map(|v| s.mul(v, s.splat(self.inv_cell)));
+            let c = scale3(s, &at, s.splat(self.inv_cell));
             let (far, near) = (s.splat(1e6), s.splat(-1e6));
-            let ok = c.iter().fold(all_lanes(16), |ok, &c| {
-                ok & s.bits(s.lt(c, far)) & s.bits(s.gt(c, near))
-            });
+            let mut ok = all_lanes(16);
+            for c in c {
+                ok &= s.bits(s.lt(c, far)) & s.bits(s.gt(c, near));
+            }
             let ok = s.mask(ok);
-            for (a, &c) in c.iter().enumerate() {
+            for (a, c) in c.into_iter().enumerate() {
                 let (lo, hi) = (s.load(&bounds.0[a]), s.load(&bounds.0[3 + a]));
                 bounds.0[a] = s.store(s.select(ok, s.min(lo, c), lo));
                 bounds.0[3 + a] = s.store(s.select(ok, s.max(hi, c), hi));
@@ -224,12 +243,48 @@ impl Block<'_> {
     }
 }
 
+/// The blocks of sixteen of a chunk of the bead pass, as a [`Kernel`]: beads from `i0`,
+/// new states into `xs`, `vs` (which hold the spring forces until then); returns how many
+/// beads it advanced (the rest are left to the scalar loop).
+pub(super) struct Blocks<'a, 'b, S> {
+    pub s: S,
+    pub block: &'a Block<'b>,
+    pub i0: usize,
+    pub xs: &'a mut [Vec3A],
+    pub vs: &'a mut [Vec3A],
+    pub m: &'a mut ChunkMeasure,
+    pub bounds: &'a mut LaneBounds,
+}
+
+impl<S: Simd<16>> Kernel for Blocks<'_, '_, S> {
+    type Out = usize;
+    #[inline(always)]
+    fn run(self) -> usize {
+        let Blocks {
+            s,
+            block,
+            i0,
+            xs,
+            vs,
+            m,
+            bounds,
+        } = self;
+        let mut k = 0;
+        while xs.len() - k >= 16 {
+            let (x16, v16) = (&mut xs[k..k + 16], &mut vs[k..k + 16]);
+            block.advance(s, i0 + k, x16, v16, m, bounds);
+            k += 16;
+        }
+        k
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use glam::Vec3A;
 
     use super::*;
-    use crate::sim::cpu::lanes::{self, Packed16, Visit};
+    use crate::sim::cpu::lanes::{self, Closure, Packed16, Visit};
 
     /// The lanes locate beads as `GridSpec::locate` does: the same lanes inside, the same
     /// corner indices and the same offsets, bit for bit, with beads near the grid's edges,
@@ -243,7 +298,7 @@ mod tests {
         pos[40] = Vec3A::new(0.0, -1e30, 0.0);
         pos[41] = Vec3A::splat(3e4);
         let (mut inside, mut outside) = (0, 0);
-        s.vectorize(|| {
+        s.vectorize(Closure(|| {
             for block in pos.chunks_exact(N) {
                 let (index, lanes, frac) = locate(s, &grid, &s.load3(block));
                 let index = s.idx_array(index);
@@ -268,7 +323,7 @@ mod tests {
                     }
                 }
             }
-        });
+        }));
         assert!(
             inside > 1000 && outside > 500,
             "{inside} inside, {outside} outside"

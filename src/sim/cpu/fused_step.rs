@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use super::bead_lanes::{self, LaneBounds};
 use super::lanes::{self, Packed16, Simd, Visit, Width};
 use super::packed_rows::{self, PackedRows};
-use super::spring_lanes::{self, Inputs};
+use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, Histogram, obstacles, springs};
 use crate::body::NeighborTable;
 use crate::sim::blowup_guard::{self, ChunkMeasure};
@@ -70,17 +70,18 @@ impl FusedScratch {
     }
 }
 
-/// The kernels of the fused step, widest first: the spring pass's lanes, and for the
-/// sixteen-lane ones the bead pass's too. They give the same state bit for bit; the wide
-/// ones take a body of one material only.
+/// The kernels of the fused step, fastest first where the CPU runs them: the spring pass's
+/// lanes and the bead pass's. They give the same state bit for bit; the wide ones take a
+/// body of one material only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FusedKernel {
     /// Sixteen beads in AVX-512 lanes, in the spring pass and the bead pass.
     Avx512x16,
+    /// Eight beads in AVX2 lanes in the spring pass, sixteen (two halves of AVX2 lanes) in
+    /// the bead pass: on an AVX2 CPU, faster than sixteen in both (see `doc/decisions.md`).
+    Avx2x8,
     /// Sixteen beads in two halves of AVX2 lanes, in the spring pass and the bead pass.
     Avx2x16,
-    /// Eight beads in AVX2 lanes.
-    Avx2x8,
     /// Four beads in SSE lanes (four portable lanes elsewhere than x86-64).
     Sse4,
     /// The sixteen-lane kernels in portable lanes, one scalar operation a lane: slow, but
@@ -93,8 +94,8 @@ pub enum FusedKernel {
 impl FusedKernel {
     pub const ALL: [FusedKernel; 6] = [
         FusedKernel::Avx512x16,
-        FusedKernel::Avx2x16,
         FusedKernel::Avx2x8,
+        FusedKernel::Avx2x16,
         FusedKernel::Sse4,
         FusedKernel::Portable16,
         FusedKernel::Scalar,
@@ -103,8 +104,8 @@ impl FusedKernel {
     pub fn name(self) -> &'static str {
         match self {
             FusedKernel::Avx512x16 => "avx512 x16",
-            FusedKernel::Avx2x16 => "avx2 x16",
             FusedKernel::Avx2x8 => "avx2 x8",
+            FusedKernel::Avx2x16 => "avx2 x16",
             FusedKernel::Sse4 => "sse x4",
             FusedKernel::Portable16 => "portable x16",
             FusedKernel::Scalar => "scalar",
@@ -127,9 +128,9 @@ impl FusedKernel {
     fn bead_lanes(self) -> Option<Width> {
         match self {
             FusedKernel::Avx512x16 => Some(Width::Avx512),
-            FusedKernel::Avx2x16 => Some(Width::Avx2x2),
+            FusedKernel::Avx2x8 | FusedKernel::Avx2x16 => Some(Width::Avx2x2),
             FusedKernel::Portable16 => Some(Width::Portable16),
-            FusedKernel::Avx2x8 | FusedKernel::Sse4 | FusedKernel::Scalar => None,
+            FusedKernel::Sse4 | FusedKernel::Scalar => None,
         }
     }
 
@@ -146,7 +147,8 @@ impl FusedKernel {
         }
     }
 
-    /// The widest kernel this CPU runs on such a body.
+    /// The fastest kernel this CPU runs on such a body (the first in [`FusedKernel::ALL`]
+    /// that it runs).
     pub fn best(one_material: bool) -> Self {
         Self::ALL
             .into_iter()
@@ -344,13 +346,20 @@ impl SpringPass<'_> {
             .zip(self.force.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, ((slots, rests), fs))| {
-                let i0 = c * CHUNK;
-                s.vectorize(|| {
-                    if one_material {
-                        spring_lanes::chunk::<N, S, true>(s, i0, w, slots, rests, inputs, fs)
-                    } else {
-                        spring_lanes::chunk::<N, S, false>(s, i0, w, slots, rests, inputs, fs)
-                    }
+                let chunk = Chunk {
+                    s,
+                    i0: c * CHUNK,
+                    width: w,
+                    slots,
+                    rests,
+                    inputs,
+                    fs,
+                    packed: (),
+                };
+                (if one_material {
+                    s.vectorize((chunk, spring_lanes::Lanes::<N, true>))
+                } else {
+                    s.vectorize((chunk, spring_lanes::Lanes::<N, false>))
                 }) as u64
             })
             .sum()
@@ -377,9 +386,15 @@ impl SpringPass<'_> {
             )
             .enumerate()
             .map(|(c, (((slots, rests), fs), (pp, pr)))| {
-                let i0 = c * CHUNK;
-                s.vectorize(|| {
-                    spring_lanes::chunk_packed(s, i0, w, slots, rests, inputs, fs, (pp, pr, scale))
+                s.vectorize(Chunk {
+                    s,
+                    i0: c * CHUNK,
+                    width: w,
+                    slots,
+                    rests,
+                    inputs,
+                    fs,
+                    packed: (pp, pr, scale),
                 }) as u64
             })
             .sum()
@@ -501,12 +516,14 @@ impl BeadPass<'_> {
                 let mut k = 0;
                 if let Some(s) = wide {
                     let mut lanes = LaneBounds::default();
-                    s.vectorize(|| {
-                        while xs.len() - k >= 16 {
-                            let (x16, v16) = (&mut xs[k..k + 16], &mut vs[k..k + 16]);
-                            block.advance(s, c * CHUNK + k, x16, v16, &mut m, &mut lanes);
-                            k += 16;
-                        }
+                    k = s.vectorize(bead_lanes::Blocks {
+                        s,
+                        block: &block,
+                        i0: c * CHUNK,
+                        xs,
+                        vs,
+                        m: &mut m,
+                        bounds: &mut lanes,
                     });
                     b = lanes.reduce();
                 }

@@ -240,7 +240,7 @@ mod lanes8 {
             for l in (0..8).filter(|l| bits & (1 << l) != 0) {
                 let base = index[l] as usize;
                 // The corners come in pairs of neighbours along x: one two-cell update each
-                // (at 1M beads the histogram took 7.0-7.2 against 7.6-7.8 ms).
+                // (measured faster than eight single updates: see `doc/decisions.md`).
                 for pair in 0..4 {
                     let at = base + offsets[2 * pair];
                     let n: &mut [u32; 2] = (&mut counts[at..at + 2]).try_into().expect("x pair");

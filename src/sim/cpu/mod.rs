@@ -8,23 +8,30 @@ pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512;
 mod bead_lanes;
-pub mod fused_step;
-pub mod histogram_clear;
-pub mod histogram_gradient;
-pub mod histogram_pressure;
-pub mod histogram_splat;
+pub(crate) mod fused_step;
+pub(crate) mod histogram_clear;
+pub(crate) mod histogram_gradient;
+pub(crate) mod histogram_pressure;
+pub(crate) mod histogram_splat;
 pub(crate) mod lanes;
-pub mod obstacles;
-pub mod packed_rows;
+pub(crate) mod obstacles;
+pub(crate) mod packed_rows;
 mod spring_lanes;
-pub mod springs;
+pub(crate) mod springs;
+
+/// What tests and benchmarks may pick of the fused step ([`fused_step`]): its kernel (see
+/// [`crate::sim::Simulation::fused_kernel`]), and whether the default kernel reads the
+/// packed table on this CPU. The kernels themselves are the crate's own.
+pub mod test_knobs {
+    pub use super::fused_step::{FusedKernel, packed_kernel_runs};
+}
 
 use glam::Vec3A;
 use rayon::prelude::*;
 
-pub use histogram_clear::histogram_clear;
-pub use histogram_gradient::histogram_gradient;
-pub use histogram_splat::histogram_splat;
+pub(crate) use histogram_clear::histogram_clear;
+pub(crate) use histogram_gradient::histogram_gradient;
+pub(crate) use histogram_splat::histogram_splat;
 
 use super::grid::{self, GridSpec};
 use super::integrators::ForceField;
@@ -101,7 +108,7 @@ impl Histogram {
 
 /// The whole force on bead `i` divided by its mass. Both the plain and the fused paths call
 /// this, so they add the same terms in the same order (the fused path's sixteen-lane bead
-/// pass, `fused_step::beads16`, does these operations lane by lane: keep the two in step).
+/// pass, `bead_lanes`, does these operations lane by lane: keep the two in step).
 #[inline]
 #[expect(
     clippy::too_many_arguments,
@@ -149,7 +156,7 @@ pub fn acceleration_from_spring_force(
 
 /// [`acceleration_from_spring_force`] with the pressure force already sampled (None: no
 /// pressure term, which differs from adding zero only in the sign of a zero). The fused
-/// step's sixteen-lane bead pass (`fused_step::beads16`) does these operations lane by lane:
+/// step's sixteen-lane bead pass (`bead_lanes`) does these operations lane by lane:
 /// keep the two in step.
 #[inline(always)]
 pub fn acceleration_with_pressure(

@@ -89,6 +89,7 @@ impl PackedRows {
 
     /// Partner and rest length of slot `s` (below the width) of bead `i` (`None` for a bead
     /// left to the table); the rest length of a slot that never had a spring is 0.
+    #[cfg(test)]
     pub fn get(&self, i: usize, s: usize) -> Option<(u32, f32)> {
         if i >= self.beads / LANES * LANES {
             return None;

@@ -7,7 +7,7 @@
 
 use glam::Vec3A;
 
-use super::lanes::{Packed16, Simd, all_lanes, dot, sub3};
+use super::lanes::{Kernel, Packed16, Simd, all_lanes, dot, sub3};
 use super::packed_rows::{EMPTY, PARTNER_BYTES, SLOT_BYTES};
 use super::springs::{MIN_LENGTH_M, melt_cut, over_strained, spring_term};
 use crate::body::{NO_PARTNER, NeighborTable};
@@ -233,7 +233,8 @@ pub(super) fn springs<const N: usize, S: Simd<N>, T: Slots<N, S>, const ONE_MATE
         let rest = slots.rests(s, slot);
         if !ONE_MATERIAL {
             let jl = s.idx_array(jj);
-            let pair = |l: usize| coef.pair[material[i0 + l] as usize][material[jl[l] as usize] as usize];
+            let pair =
+                |l: usize| coef.pair[material[i0 + l] as usize][material[jl[l] as usize] as usize];
             let pc: [_; N] = std::array::from_fn(pair);
             k = s.load(&pc.map(|p| p.stiffness));
             c = s.load(&pc.map(|p| p.damping));
@@ -285,75 +286,97 @@ pub(super) fn springs<const N: usize, S: Simd<N>, T: Slots<N, S>, const ONE_MATE
     cuts
 }
 
-/// A chunk's spring forces (`fs`, beads from `i0`; `slots`/`rests` its groups' rows) with
-/// `N` lanes while `N` beads are left, then the [`tail`]. Returns the slots cut.
-#[inline(always)]
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a chunk's parts, borrowed apart by the pass"
-)]
-pub(super) fn chunk<const N: usize, S: Simd<N>, const ONE_MATERIAL: bool>(
-    s: S,
-    i0: usize,
-    width: usize,
-    slots: &mut [u32],
-    rests: &[f32],
-    inputs: &Inputs,
-    fs: &mut [Vec3A],
-) -> u32 {
-    let g = G * width;
-    let mut cuts = 0;
-    let mut k = 0;
-    while fs.len() - k >= N {
-        let q = k / G;
-        let mut rows = TableRows {
-            rows: &mut slots[q * g..(q + N / G) * g],
-            rests: &rests[q * g..(q + N / G) * g],
-            width,
-        };
-        cuts += springs::<N, S, _, ONE_MATERIAL>(s, i0 + k, &mut rows, inputs, &mut fs[k..k + N]);
-        k += N;
-    }
-    cuts + tail::<ONE_MATERIAL>(i0, k, width, slots, rests, inputs, fs)
+/// A chunk's spring forces (`fs`, beads from `i0`; `slots`/`rests` its groups' rows, `width`
+/// slots a bead), as a [`Kernel`]: `N` lanes while `N` beads are left (reading the packed
+/// table where `packed` gives the chunk's part of it), then the [`tail`]. Returns the slots
+/// cut.
+pub(super) struct Chunk<'a, S, P> {
+    pub s: S,
+    pub i0: usize,
+    pub width: usize,
+    pub slots: &'a mut [u32],
+    pub rests: &'a [f32],
+    pub inputs: &'a Inputs<'a>,
+    pub fs: &'a mut [Vec3A],
+    /// The chunk's part of [`super::packed_rows::PackedRows`]' `partner` and `rest`, and
+    /// the packing's scale; `()` for none.
+    pub packed: P,
 }
 
-/// [`chunk`] of sixteen lanes reading the packed table (the chunk's part of
-/// [`super::packed_rows::PackedRows`]' `partner` and `rest`, and its scale), for a body of
-/// one material.
-#[inline(always)]
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a chunk's parts, borrowed apart by the pass"
-)]
-pub(super) fn chunk_packed<S: Packed16>(
-    s: S,
-    i0: usize,
-    width: usize,
-    slots: &mut [u32],
-    rests: &[f32],
-    inputs: &Inputs,
-    fs: &mut [Vec3A],
-    (partner, rest, scale): (&mut [u8], &[u16], f32),
-) -> u32 {
-    let g = G * width;
-    let mut cuts = 0;
-    let mut k = 0;
-    while fs.len() - k >= 16 {
-        let (q, at) = (k / G, k * width);
-        let mut block = PackedSlots {
-            partner: &mut partner[at * PARTNER_BYTES..],
-            rest: &rest[at..],
-            scale,
-            rows: TableRows {
-                rows: &mut slots[q * g..(q + 16 / G) * g],
-                rests: &rests[q * g..(q + 16 / G) * g],
+/// A chunk's part of the packed table (see [`Chunk::packed`]).
+pub(super) type PackedChunk<'a> = (&'a mut [u8], &'a [u16], f32);
+
+impl<const N: usize, S: Simd<N>, const ONE_MATERIAL: bool> Kernel
+    for (Chunk<'_, S, ()>, Lanes<N, ONE_MATERIAL>)
+{
+    type Out = u32;
+    #[inline(always)]
+    fn run(self) -> u32 {
+        let Chunk {
+            s,
+            i0,
+            width,
+            slots,
+            rests,
+            inputs,
+            fs,
+            packed: (),
+        } = self.0;
+        let g = G * width;
+        let mut cuts = 0;
+        let mut k = 0;
+        while fs.len() - k >= N {
+            let q = k / G;
+            let mut rows = TableRows {
+                rows: &mut slots[q * g..(q + N / G) * g],
+                rests: &rests[q * g..(q + N / G) * g],
                 width,
-            },
-        };
-        cuts += springs::<16, S, _, true>(s, i0 + k, &mut block, inputs, &mut fs[k..k + 16]);
-        k += 16;
+            };
+            let out = &mut fs[k..k + N];
+            cuts += springs::<N, S, _, ONE_MATERIAL>(s, i0 + k, &mut rows, inputs, out);
+            k += N;
+        }
+        cuts + tail::<ONE_MATERIAL>(i0, k, width, slots, rests, inputs, fs)
     }
-    cuts + tail::<true>(i0, k, width, slots, rests, inputs, fs)
+}
+
+/// The lane count and the material case of a [`Chunk`] that reads the table.
+pub(super) struct Lanes<const N: usize, const ONE_MATERIAL: bool>;
+
+impl<S: Packed16> Kernel for Chunk<'_, S, PackedChunk<'_>> {
+    type Out = u32;
+    #[inline(always)]
+    fn run(self) -> u32 {
+        let Chunk {
+            s,
+            i0,
+            width,
+            slots,
+            rests,
+            inputs,
+            fs,
+            packed: (partner, rest, scale),
+        } = self;
+        let g = G * width;
+        let mut cuts = 0;
+        let mut k = 0;
+        while fs.len() - k >= 16 {
+            let (q, at) = (k / G, k * width);
+            let mut block = PackedSlots {
+                partner: &mut partner[at * PARTNER_BYTES..],
+                rest: &rest[at..],
+                scale,
+                rows: TableRows {
+                    rows: &mut slots[q * g..(q + 16 / G) * g],
+                    rests: &rests[q * g..(q + 16 / G) * g],
+                    width,
+                },
+            };
+            cuts += springs::<16, S, _, true>(s, i0 + k, &mut block, inputs, &mut fs[k..k + 16]);
+            k += 16;
+        }
+        cuts + tail::<true>(i0, k, width, slots, rests, inputs, fs)
+    }
 }
 
 /// The last beads of a chunk that fill no block: four lanes a full group, then the scalar
@@ -382,7 +405,13 @@ pub(super) fn tail<const ONE_MATERIAL: bool>(
                 rests: group_rest,
                 width,
             };
-            cuts += springs::<4, _, _, ONE_MATERIAL>(four, i0 + k, &mut rows, inputs, &mut fs[k..k + G]);
+            cuts += springs::<4, _, _, ONE_MATERIAL>(
+                four,
+                i0 + k,
+                &mut rows,
+                inputs,
+                &mut fs[k..k + G],
+            );
         } else {
             cuts += rows::<ONE_MATERIAL>(i0 + k, group, group_rest, inputs, &mut fs[k..k + beads]);
         }

@@ -20,7 +20,7 @@ impl ExplicitEuler {
 }
 
 /// The update of one bead; the fused fast path calls the same function (its sixteen-lane
-/// bead pass, `fused_step::beads16`, does these operations lane by lane: keep them in step).
+/// bead pass, `cpu::bead_lanes`, does these operations lane by lane: keep them in step).
 #[inline]
 pub fn update(x: &mut Vec3A, v: &mut Vec3A, a: Vec3A, h: f32) {
     *x += *v * h;

@@ -15,7 +15,7 @@ use std::arch::x86_64::*;
 
 use glam::Vec3A;
 
-use super::{Packed16, Simd, all_lanes};
+use super::{Kernel, Packed16, Simd, all_lanes};
 use crate::sim::cpu::avx2::{transpose, untranspose};
 
 /// Eight lanes in an AVX register.
@@ -54,11 +54,11 @@ impl Simd<8> for Avx2 {
     type M = __m256;
 
     #[inline(always)]
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
+    fn vectorize<K: Kernel>(self, f: K) -> K::Out {
         #[target_feature(enable = "avx2")]
         #[inline]
-        fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
+        fn run<K: Kernel>(f: K) -> K::Out {
+            f.run()
         }
         // SAFETY: the token proves the CPU has AVX2.
         unsafe { run(f) }
@@ -228,12 +228,7 @@ impl Simd<8> for Avx2 {
     fn gather3(self, v: &[Vec3A], j: [u32; 8]) -> [__m256; 3] {
         let at = |l: usize| v[j[l] as usize];
         // SAFETY: see `splat`.
-        unsafe {
-            transpose(
-                [at(0), at(1), at(2), at(3)],
-                [at(4), at(5), at(6), at(7)],
-            )
-        }
+        unsafe { transpose([at(0), at(1), at(2), at(3)], [at(4), at(5), at(6), at(7)]) }
     }
     #[inline(always)]
     fn gather3_masked(self, v: &[Vec3A], j: [u32; 8], bits: u32) -> [__m256; 3] {
@@ -245,12 +240,7 @@ impl Simd<8> for Avx2 {
             }
         };
         // SAFETY: see `splat`.
-        unsafe {
-            transpose(
-                [at(0), at(1), at(2), at(3)],
-                [at(4), at(5), at(6), at(7)],
-            )
-        }
+        unsafe { transpose([at(0), at(1), at(2), at(3)], [at(4), at(5), at(6), at(7)]) }
     }
 
     #[inline(always)]
@@ -270,13 +260,6 @@ impl Simd<8> for Avx2 {
         // SAFETY: a prefetch reads nothing and never faults, whatever the address.
         unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) }
     }
-}
-
-/// Both halves of a sixteen-lane value.
-#[inline(always)]
-fn both<T, U>(a: [T; 2], f: impl Fn(T) -> U) -> [U; 2] {
-    let [lo, hi] = a;
-    [f(lo), f(hi)]
 }
 
 /// The halves of sixteen lanes' arrays.
@@ -304,11 +287,11 @@ impl Simd<16> for Avx2x2 {
     type M = F2;
 
     #[inline(always)]
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
+    fn vectorize<K: Kernel>(self, f: K) -> K::Out {
         #[target_feature(enable = "avx2,f16c")]
         #[inline]
-        fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
+        fn run<K: Kernel>(f: K) -> K::Out {
+            f.run()
         }
         // SAFETY: the token proves the CPU has AVX2 and F16C.
         unsafe { run(f) }
@@ -337,15 +320,15 @@ impl Simd<16> for Avx2x2 {
     }
     #[inline(always)]
     fn sqrt(self, a: F2) -> F2 {
-        both(a, |a| self.0.sqrt(a))
+        [self.0.sqrt(a[0]), self.0.sqrt(a[1])]
     }
     #[inline(always)]
     fn abs(self, a: F2) -> F2 {
-        both(a, |a| self.0.abs(a))
+        [self.0.abs(a[0]), self.0.abs(a[1])]
     }
     #[inline(always)]
     fn floor(self, a: F2) -> F2 {
-        both(a, |a| self.0.floor(a))
+        [self.0.floor(a[0]), self.0.floor(a[1])]
     }
     #[inline(always)]
     fn min(self, a: F2, b: F2) -> F2 {

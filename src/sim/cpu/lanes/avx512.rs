@@ -15,7 +15,7 @@ use std::arch::x86_64::*;
 
 use glam::Vec3A;
 
-use super::{Packed16, Simd};
+use super::{Kernel, Packed16, Simd};
 use crate::sim::cpu::avx512::{gather3, transpose16, untranspose16};
 use crate::sim::cpu::packed_rows::EMPTY;
 
@@ -57,21 +57,19 @@ impl Simd<16> for Avx512 {
     type M = u16;
 
     #[inline(always)]
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
+    fn vectorize<K: Kernel>(self, f: K) -> K::Out {
         #[target_feature(enable = "avx512f")]
         #[inline]
-        fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
+        fn run<K: Kernel>(f: K) -> K::Out {
+            f.run()
         }
         #[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
         #[inline]
-        fn run_vbmi<R>(f: impl FnOnce() -> R) -> R {
-            f()
+        fn run_vbmi<K: Kernel>(f: K) -> K::Out {
+            f.run()
         }
         // SAFETY: the token proves the CPU has AVX-512F, and BW and VBMI where `vbmi`.
-        unsafe {
-            if self.vbmi { run_vbmi(f) } else { run(f) }
-        }
+        unsafe { if self.vbmi { run_vbmi(f) } else { run(f) } }
     }
 
     #[inline(always)]
@@ -261,8 +259,9 @@ impl Simd<16> for Avx512 {
     }
     #[inline(always)]
     fn slot_f32(self, rests: &[f32], g: usize, at: usize) -> __m512 {
-        let four =
-            |k: usize| -> __m128 { glam::Vec4::from_slice(&rests[k * g + at..k * g + at + 4]).into() };
+        let four = |k: usize| -> __m128 {
+            glam::Vec4::from_slice(&rests[k * g + at..k * g + at + 4]).into()
+        };
         // SAFETY: see `splat`.
         unsafe {
             _mm512_insertf32x4::<3>(

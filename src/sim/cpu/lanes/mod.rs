@@ -9,10 +9,11 @@
 //! [`avx2`] (8, and 16 as two halves) and [`avx512`] (16). A token of an x86 lane type is
 //! made only where the CPU has its features, so its safe operations never run elsewhere.
 //!
-//! A kernel enters its lanes through [`Simd::vectorize`], which runs it inside a function
-//! compiled for the lane type's features; every kernel function and every operation is
-//! `#[inline(always)]`, so the whole kernel is compiled there (a call left in the loop spills
-//! the vector registers).
+//! A kernel enters its lanes through [`Simd::vectorize`], which runs it ([`Kernel::run`])
+//! inside a function compiled for the lane type's features; `run`, every kernel function it
+//! calls and every operation are `#[inline(always)]`, so the whole kernel is compiled there.
+//! (A closure in their place is inlined only where LLVM finds it cheap enough: where it is
+//! not, every operation is left a call and the kernel runs ten times slower.)
 
 use glam::Vec3A;
 
@@ -103,6 +104,25 @@ pub(crate) fn visit<V: Visit>(width: Width, kernel: V) -> Option<V::Out> {
     }
 }
 
+/// A kernel for [`Simd::vectorize`]. Its `run` must be `#[inline(always)]`.
+pub(crate) trait Kernel {
+    type Out;
+    fn run(self) -> Self::Out;
+}
+
+/// A closure as a [`Kernel`], for tests: LLVM may leave its operations calls.
+#[cfg(test)]
+pub(crate) struct Closure<F>(pub F);
+
+#[cfg(test)]
+impl<R, F: FnOnce() -> R> Kernel for Closure<F> {
+    type Out = R;
+    #[inline(always)]
+    fn run(self) -> R {
+        (self.0)()
+    }
+}
+
 /// `N` lanes of `f32` (`F`), of `u32` indices (`I`) and of booleans (`M`), and what the
 /// kernels do with them. A token of the type (`self`) proves the CPU runs it.
 ///
@@ -113,8 +133,8 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
     type I: Copy;
     type M: Copy;
 
-    /// Runs `f` compiled for this lane type's CPU features.
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R;
+    /// Runs `kernel` compiled for this lane type's CPU features.
+    fn vectorize<K: Kernel>(self, kernel: K) -> K::Out;
 
     fn splat(self, x: f32) -> Self::F;
     fn add(self, a: Self::F, b: Self::F) -> Self::F;
@@ -198,7 +218,9 @@ pub(crate) trait Packed16: Simd<16> {
     }
     /// Sixteen half floats as floats (exact).
     fn halves(self, h: &[u16; 16]) -> Self::F {
-        self.load(&std::array::from_fn(|l| half::f16::from_bits(h[l]).to_f32()))
+        self.load(&std::array::from_fn(|l| {
+            half::f16::from_bits(h[l]).to_f32()
+        }))
     }
 }
 
@@ -242,8 +264,7 @@ pub(crate) fn dot<const N: usize, S: Simd<N>>(s: S, a: &V3<S, N>, b: &V3<S, N>) 
 #[inline(always)]
 pub(crate) fn finite_bits<const N: usize, S: Simd<N>>(s: S, v: &V3<S, N>) -> u32 {
     let inf = s.splat(f32::INFINITY);
-    let finite = |c: S::F| s.bits(s.lt(s.abs(c), inf));
-    finite(v[0]) & finite(v[1]) & finite(v[2])
+    s.bits(s.lt(s.abs(v[0]), inf)) & s.bits(s.lt(s.abs(v[1]), inf)) & s.bits(s.lt(s.abs(v[2]), inf))
 }
 
 /// Every lane's bit.
@@ -283,7 +304,7 @@ mod tests {
         let a: [f32; N] = std::array::from_fn(|l| values[l % 16]);
         let b: [f32; N] = std::array::from_fn(|l| values[(l * 7 + 3) % 16]);
         let bits = |v: [f32; N]| v.map(f32::to_bits);
-        s.vectorize(|| {
+        s.vectorize(Closure(|| {
             let (x, y) = (s.load(&a), s.load(&b));
             let (px, py) = (p.load(&a), p.load(&b));
             let f2: [(fn(S, S::F, S::F) -> S::F, _); 6] = [
@@ -303,9 +324,17 @@ mod tests {
                         std::array::from_fn(|l| if ok(b[l]) { b[l] } else { 2.0 }),
                     );
                     let r = s.store(f(s, s.load(&a2), s.load(&b2)));
-                    assert_eq!(bits(r), bits(p.store(g(p, p.load(&a2), p.load(&b2)))), "{k}");
+                    assert_eq!(
+                        bits(r),
+                        bits(p.store(g(p, p.load(&a2), p.load(&b2)))),
+                        "{k}"
+                    );
                 } else {
-                    assert_eq!(bits(s.store(f(s, x, y))), bits(p.store(g(p, px, py))), "{k}");
+                    assert_eq!(
+                        bits(s.store(f(s, x, y))),
+                        bits(p.store(g(p, px, py))),
+                        "{k}"
+                    );
                 }
             }
             assert_eq!(bits(s.store(s.sqrt(x))), bits(p.store(p.sqrt(px))));
@@ -335,17 +364,22 @@ mod tests {
             assert!((0..N).all(|l| out[l] == v[j[l] as usize]));
             let g = s.gather3_masked(&v, ji, 0b1011);
             s.store3(&g, &mut out);
-            assert!((0..N).all(|l| out[l] == if 0b1011 & (1 << l) != 0 {
-                v[j[l] as usize]
-            } else {
-                Vec3A::ZERO
-            }));
+            assert!((0..N).all(|l| out[l]
+                == if 0b1011 & (1 << l) != 0 {
+                    v[j[l] as usize]
+                } else {
+                    Vec3A::ZERO
+                }));
             assert_eq!(s.idx_array(s.own(7)), std::array::from_fn(|l| 7 + l as u32));
             assert_eq!(s.ne_bits(ji, 2), p.ne_bits(p.load_idx(&j), 2));
             let own = s.own(100);
             assert_eq!(
                 s.idx_array(s.select_idx(0b110, ji, own)),
-                std::array::from_fn(|l| if 0b110 & (1 << l) != 0 { j[l] } else { 100 + l as u32 })
+                std::array::from_fn(|l| if 0b110 & (1 << l) != 0 {
+                    j[l]
+                } else {
+                    100 + l as u32
+                })
             );
             let whole: [f32; N] = std::array::from_fn(|l| (l * 1000 + 3) as f32);
             assert_eq!(
@@ -354,9 +388,15 @@ mod tests {
             );
             let rows: Vec<u32> = (0..200).collect();
             let r: Vec<f32> = (0..200).map(|k| k as f32 * 0.5).collect();
-            assert_eq!(s.idx_array(s.slot_idx(&rows, 40, 8)), p.idx_array(p.slot_idx(&rows, 40, 8)));
-            assert_eq!(bits(s.store(s.slot_f32(&r, 40, 8))), bits(p.store(p.slot_f32(&r, 40, 8))));
-        });
+            assert_eq!(
+                s.idx_array(s.slot_idx(&rows, 40, 8)),
+                p.idx_array(p.slot_idx(&rows, 40, 8))
+            );
+            assert_eq!(
+                bits(s.store(s.slot_f32(&r, 40, 8))),
+                bits(p.store(p.slot_f32(&r, 40, 8)))
+            );
+        }));
     }
 
     #[test]
@@ -380,14 +420,21 @@ mod tests {
     /// The packed partners and half floats, as the packed table's own reader gives them.
     fn unpacks_as_portable<S: Packed16>(s: S) {
         let p = portable::Portable::<16>;
-        let bytes: [u8; 48] = std::array::from_fn(|k| if k / 3 == 5 { 0xFF } else { (k * 37) as u8 });
+        let bytes: [u8; 48] =
+            std::array::from_fn(|k| if k / 3 == 5 { 0xFF } else { (k * 37) as u8 });
         let h: [u16; 16] = std::array::from_fn(|l| half::f16::from_f32(0.1 * l as f32).to_bits());
-        s.vectorize(|| {
-            assert_eq!(s.idx_array(s.unpack_partners(&bytes)), p.idx_array(p.unpack_partners(&bytes)));
-            assert_eq!(p.idx_array(p.unpack_partners(&bytes))[5], crate::body::NO_PARTNER);
+        s.vectorize(Closure(|| {
+            assert_eq!(
+                s.idx_array(s.unpack_partners(&bytes)),
+                p.idx_array(p.unpack_partners(&bytes))
+            );
+            assert_eq!(
+                p.idx_array(p.unpack_partners(&bytes))[5],
+                crate::body::NO_PARTNER
+            );
             let bits = |v: [f32; 16]| v.map(f32::to_bits);
             assert_eq!(bits(s.store(s.halves(&h))), bits(p.store(p.halves(&h))));
-        });
+        }));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use glam::Vec3A;
 
-use super::{Packed16, Simd};
+use super::{Kernel, Packed16, Simd};
 
 /// `N` lanes, one scalar operation each.
 #[derive(Clone, Copy, Debug, Default)]
@@ -17,8 +17,8 @@ impl<const N: usize> Simd<N> for Portable<N> {
     type M = u32;
 
     #[inline(always)]
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
-        f()
+    fn vectorize<K: Kernel>(self, f: K) -> K::Out {
+        f.run()
     }
 
     #[inline(always)]

@@ -4,7 +4,7 @@
 use glam::{Vec3A, Vec4};
 use safe_arch::*;
 
-use super::Simd;
+use super::{Kernel, Simd};
 
 /// Four lanes in an SSE register.
 #[derive(Clone, Copy, Debug, Default)]
@@ -45,8 +45,8 @@ impl Simd<4> for Sse {
     type M = m128;
 
     #[inline(always)]
-    fn vectorize<R>(self, f: impl FnOnce() -> R) -> R {
-        f()
+    fn vectorize<K: Kernel>(self, f: K) -> K::Out {
+        f.run()
     }
 
     #[inline(always)]
