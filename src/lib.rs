@@ -7,6 +7,8 @@
 
 pub mod bench;
 pub mod body;
+pub mod cli;
+pub mod model;
 pub mod output;
 pub mod render;
 pub mod scene;

@@ -8,9 +8,9 @@ use glam::Vec3A;
 
 use super::lanes::{Kernel, Simd, V3, add3, all_lanes, dot, finite_bits, scale3, splat3, sub3};
 use super::obstacles;
+use crate::model::{FloorObstacle, SphereObstacle};
 use crate::sim::blowup_guard::ChunkMeasure;
 use crate::sim::grid::{GridSpec, ScaledBounds};
-use crate::sim::params::{FloorObstacle, SphereObstacle};
 
 /// [`GridSpec::locate`] of `N` beads at `p`, lane by lane (keep the two in step): the lower
 /// corner's index, the lanes it locates, and the offsets in cells (the index and offsets of

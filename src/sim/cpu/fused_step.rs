@@ -20,7 +20,7 @@ use super::lanes::{self, Packed16, Simd, Visit, Width};
 use super::packed_rows::{self, PackedRows};
 use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, Histogram, obstacles, springs};
-use crate::body::NeighborTable;
+use crate::model::NeighborTable;
 use crate::sim::blowup_guard::{self, ChunkMeasure};
 use crate::sim::grid::{Cells, ScaledBounds};
 use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
@@ -579,8 +579,8 @@ mod tests {
     use glam::Vec3A;
 
     use super::*;
+    use crate::model::{FloorObstacle, SphereObstacle};
     use crate::sim::blowup_guard::BlowupGuard;
-    use crate::sim::params::{FloorObstacle, SphereObstacle};
 
     /// The measurements the fused step takes while it writes the new state are the blow-up
     /// guard's own measurements of that state, bit for bit, and the cells it finds the new

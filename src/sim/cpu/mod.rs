@@ -36,7 +36,7 @@ pub(crate) use histogram_splat::histogram_splat;
 use super::grid::{self, GridSpec};
 use super::integrators::ForceField;
 use super::params::{Coefficients, Params};
-use crate::body::NeighborTable;
+use crate::model::NeighborTable;
 
 /// Beads per parallel work item: large enough to amortise scheduling, small enough that two
 /// cores share the work evenly.

@@ -10,7 +10,7 @@
 
 use half::f16;
 
-use crate::body::{NO_PARTNER, NeighborTable};
+use crate::model::{NO_PARTNER, NeighborTable};
 
 /// Beads in a block: one per AVX-512 lane.
 pub const LANES: usize = 16;

@@ -10,7 +10,7 @@ use glam::Vec3A;
 use super::lanes::{Kernel, Packed16, Simd, all_lanes, dot, sub3};
 use super::packed_rows::{EMPTY, PARTNER_BYTES, SLOT_BYTES};
 use super::springs::{MIN_LENGTH_M, melt_cut, over_strained, spring_term};
-use crate::body::{NO_PARTNER, NeighborTable};
+use crate::model::{NO_PARTNER, NeighborTable};
 use crate::sim::params::Coefficients;
 
 const G: usize = NeighborTable::GROUP;

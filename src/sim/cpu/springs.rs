@@ -7,7 +7,7 @@
 
 use glam::Vec3A;
 
-use crate::body::{NO_PARTNER, NeighborTable};
+use crate::model::{NO_PARTNER, NeighborTable};
 
 const GROUP: usize = NeighborTable::GROUP;
 use crate::sim::params::{Coefficients, PairCoef};

@@ -14,9 +14,9 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::{ForceField, Integrator, IntegratorKind, State};
-use crate::body::NO_PARTNER;
+use crate::model::NO_PARTNER;
+use crate::model::Params;
 use crate::sim::cpu::CHUNK;
-use crate::sim::params::Params;
 
 pub struct Xpbd {
     substeps: u32,

@@ -288,7 +288,7 @@ impl Packed16 for Avx512 {
             let j = std::array::from_fn(|l| {
                 let b = &bytes[3 * l..3 * l + 3];
                 match u32::from_le_bytes([b[0], b[1], b[2], 0]) {
-                    EMPTY => crate::body::NO_PARTNER,
+                    EMPTY => crate::model::NO_PARTNER,
                     j => j,
                 }
             });
@@ -302,7 +302,7 @@ impl Packed16 for Avx512 {
             let raw = _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, bytes.as_ptr().cast());
             let j24 = _mm512_maskz_permutexvar_epi8(0x7777_7777_7777_7777, spread, raw);
             let empty24 = _mm512_set1_epi32(EMPTY as i32);
-            let empty = _mm512_set1_epi32(crate::body::NO_PARTNER as i32);
+            let empty = _mm512_set1_epi32(crate::model::NO_PARTNER as i32);
             _mm512_mask_mov_epi32(j24, _mm512_cmpeq_epi32_mask(j24, empty24), empty)
         }
     }

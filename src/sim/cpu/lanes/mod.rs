@@ -204,13 +204,13 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
 /// Sixteen lanes that read the packed table ([`super::packed_rows::PackedRows`]).
 pub(crate) trait Packed16: Simd<16> {
     /// The sixteen three-byte partners of a slot (low byte first); `EMPTY` is
-    /// [`crate::body::NO_PARTNER`].
+    /// [`crate::model::NO_PARTNER`].
     fn unpack_partners(self, bytes: &[u8; 48]) -> Self::I {
         use super::packed_rows::EMPTY;
         let j = std::array::from_fn(|l| {
             let b = &bytes[3 * l..3 * l + 3];
             match u32::from_le_bytes([b[0], b[1], b[2], 0]) {
-                EMPTY => crate::body::NO_PARTNER,
+                EMPTY => crate::model::NO_PARTNER,
                 j => j,
             }
         });
@@ -430,7 +430,7 @@ mod tests {
             );
             assert_eq!(
                 p.idx_array(p.unpack_partners(&bytes))[5],
-                crate::body::NO_PARTNER
+                crate::model::NO_PARTNER
             );
             let bits = |v: [f32; 16]| v.map(f32::to_bits);
             assert_eq!(bits(s.store(s.halves(&h))), bits(p.store(p.halves(&h))));
