@@ -279,6 +279,9 @@ mod tests {
 
     use super::*;
 
+    /// A binary operation of a lane type.
+    type Op<const N: usize, T> = fn(T, <T as Simd<N>>::F, <T as Simd<N>>::F) -> <T as Simd<N>>::F;
+
     /// Every operation of a lane type against the portable lanes of its width, bit for bit,
     /// on values that include zeros of both signs, NaN, infinities and subnormals.
     fn same_as_portable<const N: usize, S: Simd<N>>(s: S) {
@@ -307,8 +310,8 @@ mod tests {
         s.vectorize(Closure(|| {
             let (x, y) = (s.load(&a), s.load(&b));
             let (px, py) = (p.load(&a), p.load(&b));
-            let f2: [(fn(S, S::F, S::F) -> S::F, _); 6] = [
-                (S::add, portable::Portable::<N>::add as fn(_, _, _) -> _),
+            let f2: [(Op<N, S>, Op<N, portable::Portable<N>>); 6] = [
+                (S::add, portable::Portable::<N>::add),
                 (S::sub, portable::Portable::<N>::sub),
                 (S::mul, portable::Portable::<N>::mul),
                 (S::div, portable::Portable::<N>::div),

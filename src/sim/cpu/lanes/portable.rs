@@ -77,7 +77,7 @@ impl<const N: usize> Simd<N> for Portable<N> {
     }
     #[inline(always)]
     fn not_le(self, a: [f32; N], b: [f32; N]) -> u32 {
-        bits_of::<N>(|l| !(a[l] <= b[l]))
+        bits_of::<N>(|l| a[l].partial_cmp(&b[l]).is_none_or(|o| o.is_gt()))
     }
     #[inline(always)]
     fn bits(self, m: u32) -> u32 {
