@@ -28,7 +28,12 @@ pub(crate) struct Avx512 {
 
 impl Avx512 {
     pub(crate) fn new() -> Option<Self> {
-        is_x86_feature_detected!("avx512f").then(|| Self {
+        // The lanes also use AVX2 and F16C instructions (every AVX-512F CPU has them; the
+        // check makes the token prove it rather than assume it).
+        (is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx2")
+            && is_x86_feature_detected!("f16c"))
+        .then(|| Self {
             vbmi: is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("avx512vbmi"),
         })
     }
@@ -75,7 +80,7 @@ impl Simd<16> for Avx512 {
     #[inline(always)]
     fn splat(self, x: f32) -> __m512 {
         // SAFETY (of this and every `unsafe` block of this impl): the token proves the CPU has
-        // AVX-512F; these intrinsics ask nothing else, and the loads and stores below read
+        // AVX-512F, AVX2 and F16C, all these intrinsics ask, and the loads and stores below read
         // and write checked arrays (they take any alignment).
         unsafe { _mm512_set1_ps(x) }
     }
