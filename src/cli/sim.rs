@@ -7,7 +7,7 @@ use super::{BACKEND_HELP, BodyArgs, check_sphere_push, load_scene};
 use crate::body;
 use crate::output::Progress;
 use crate::scene::Scene;
-use crate::session::{Backend, gpu_for, guard_gpu, push_velocity};
+use crate::session::{Backend, build_logged, gpu_for, guard_gpu, push_velocity};
 use crate::sim::gpu::GpuSolver;
 use crate::sim::{IntegratorKind, Simulation, Summary};
 
@@ -104,13 +104,7 @@ pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary
         // The given step, not an automatic one (which some bodies cannot have).
         scene.solver.dt_s = Some(dt);
     }
-    let built = body::build(&scene)?;
-    log::info!(
-        "built {} beads ({} springs) in {:.0} ms",
-        built.report.beads,
-        built.table.alive(),
-        built.report.build_ms
-    );
+    let built = build_logged(&scene)?;
     let kind = job.integrator.unwrap_or(scene.solver.integrator);
     let mut sim = Simulation::for_scene(&scene, &built, kind)?;
     let mut params = sim.params;

@@ -87,6 +87,18 @@ pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
     Ok(backend.simulates_on(&ctx).then(|| Arc::new(ctx)))
 }
 
+/// The scene's body, built, with one log line of what was built.
+pub fn build_logged(scene: &Scene) -> Result<body::Body, body::BuildError> {
+    let built = body::build(scene)?;
+    log::info!(
+        "built {} beads ({} springs) in {:.0} ms",
+        built.report.beads,
+        built.table.alive(),
+        built.report.build_ms
+    );
+    Ok(built)
+}
+
 /// The velocity that drives a sphere at `center_m` at `speed_m_per_s` towards the centre
 /// (the plain mean) of `positions`: `--sphere-push`'s direction (zero where they coincide).
 pub fn push_velocity(center_m: Vec3A, positions: &[Vec3A], speed_m_per_s: f32) -> Vec3A {
@@ -171,13 +183,7 @@ impl Session {
         scene: Scene,
         gpu: Option<Arc<GpuContext>>,
     ) -> anyhow::Result<Self> {
-        let body = body::build(&scene)?;
-        log::info!(
-            "built {} beads ({} springs) in {:.0} ms",
-            body.report.beads,
-            body.table.alive(),
-            body.report.build_ms
-        );
+        let body = build_logged(&scene)?;
         let mut sim = Simulation::for_scene(&scene, &body, scene.solver.integrator)?;
         if !setup.params.is_empty() {
             let mut p = sim.params;
