@@ -75,13 +75,16 @@ pub(crate) fn runs(width: Width) -> bool {
     }
 }
 
-/// Whether the lane type reads the packed table as fast as the table or faster, on this
-/// CPU: AVX-512 with the byte permute of VBMI, and the portable lanes (so that tests read
-/// the packing on every CPU).
+/// Whether the lane type reads the packed table where the table packs, on this CPU: AVX-512
+/// with the byte permute of VBMI, two AVX2 halves (faster than their own table reads at a
+/// million beads, though the eight-lane AVX2 kernel on the table is faster still: see
+/// doc/decisions.md), and the portable lanes (so that tests read the packing on every CPU).
 pub(crate) fn reads_packed(width: Width) -> bool {
     match width {
         #[cfg(target_arch = "x86_64")]
         Width::Avx512 => avx512::Avx512::new().is_some_and(avx512::Avx512::has_vbmi),
+        #[cfg(target_arch = "x86_64")]
+        Width::Avx2x2 => avx2::Avx2x2::new().is_some(),
         Width::Portable16 => true,
         _ => false,
     }
