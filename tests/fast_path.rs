@@ -121,7 +121,7 @@ fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
 
 #[test]
 fn the_widest_kernel_on_a_table_that_does_not_pack_equals_plain() {
-    // Where the CPU reads the packed table (AVX-512 VBMI), the tests above take the packed
+    // Where a kernel reads the packed table (AVX-512 VBMI, two AVX2 halves), it takes the packed
     // copy; this one makes the table unpackable, so the sixteen-lane kernel that reads the
     // table's own rows is compared too (on other CPUs it is the widest kernel anyway).
     let cut = compare_with("bunny", 4001, 300, None, true, |p, pos| {
