@@ -1,12 +1,11 @@
 //! `springbead bench`: accuracy, stability and speed, each a CSV and a chart.
 
-use std::path::PathBuf;
-
 use anyhow::bail;
 use clap::Subcommand;
 
+use super::OutArgs;
+
 use crate::bench::{accuracy, speed, stability};
-use crate::output::OutputDir;
 use crate::sim::IntegratorKind;
 
 #[derive(Subcommand)]
@@ -14,34 +13,26 @@ pub(super) enum BenchCommand {
     /// Error against cost of every integrator over a ladder of time steps, on analytic
     /// cases and the poked bunny (accuracy.csv, accuracy.png).
     Accuracy {
-        #[arg(long)]
-        out: PathBuf,
+        #[command(flatten)]
+        out: OutArgs,
         /// Fewer steps, smaller bodies, shorter runs (for CI).
         #[arg(long)]
         quick: bool,
-        /// Replace an existing output folder even when it holds files springbead did not
-        /// write (that folder is kept beside it under another name, never deleted).
-        #[arg(long)]
-        force: bool,
     },
     /// Measured against predicted critical time step over stiffness and connections
     /// (stability.csv, stability.png).
     Stability {
-        #[arg(long)]
-        out: PathBuf,
+        #[command(flatten)]
+        out: OutArgs,
         /// Fewer stiffnesses and connection counts, smaller bodies (for CI).
         #[arg(long)]
         quick: bool,
-        /// Replace an existing output folder even when it holds files springbead did not
-        /// write (that folder is kept beside it under another name, never deleted).
-        #[arg(long)]
-        force: bool,
     },
     /// Milliseconds per full step and per stage at several bead counts (speed.csv,
     /// speed.png).
     Speed {
-        #[arg(long)]
-        out: PathBuf,
+        #[command(flatten)]
+        out: OutArgs,
         /// Bead counts, comma separated.
         #[arg(long, allow_negative_numbers = true, value_delimiter = ',', default_values_t = [20_000u32, 100_000, 1_000_000])]
         sizes: Vec<u32>,
@@ -59,28 +50,27 @@ pub(super) enum BenchCommand {
         /// Leave the GPU columns out.
         #[arg(long)]
         no_gpu: bool,
-        /// Replace an existing output folder even when it holds files springbead did not
-        /// write (that folder is kept beside it under another name, never deleted).
-        #[arg(long)]
-        force: bool,
     },
 }
 
 pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
     match which {
-        BenchCommand::Accuracy { out, quick, force } => {
-            let dir = OutputDir::create("--out", &out, force)?;
+        BenchCommand::Accuracy { out, quick } => {
+            let dir = out.create()?;
             let rows = accuracy::run(accuracy::AccuracyConfig { quick }, |l| log::info!("{l}"));
             accuracy::write_outputs(&rows, dir.path())?;
             dir.finish()?;
-            log::info!("wrote {}/accuracy.csv and accuracy.png", out.display());
+            log::info!("wrote {}/accuracy.csv and accuracy.png", out.out.display());
         }
-        BenchCommand::Stability { out, quick, force } => {
-            let dir = OutputDir::create("--out", &out, force)?;
+        BenchCommand::Stability { out, quick } => {
+            let dir = out.create()?;
             let rows = stability::run(quick, |l| log::info!("{l}"));
             stability::write_outputs(&rows, dir.path())?;
             dir.finish()?;
-            log::info!("wrote {}/stability.csv and stability.png", out.display());
+            log::info!(
+                "wrote {}/stability.csv and stability.png",
+                out.out.display()
+            );
         }
         BenchCommand::Speed {
             out,
@@ -90,14 +80,13 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             repeats,
             integrator,
             no_gpu,
-            force,
         } => {
             if steps == 0 || repeats == 0 || sizes.contains(&0) {
                 bail!(
                     "--steps {steps}, --repeats {repeats}, --sizes {sizes:?}: out of range (allowed: 1 or more each)"
                 );
             }
-            let dir = OutputDir::create("--out", &out, force)?;
+            let dir = out.create()?;
             let cfg = speed::SpeedConfig {
                 sizes,
                 connections,
@@ -120,7 +109,7 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             speed::write_csv(&rows, dir.path())?;
             speed::write_chart(&rows, dir.path())?;
             dir.finish()?;
-            log::info!("wrote {}/speed.csv and speed.png", out.display());
+            log::info!("wrote {}/speed.csv and speed.png", out.out.display());
         }
     }
     Ok(())

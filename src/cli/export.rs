@@ -64,7 +64,7 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         ExportFormat::Obj => MeshFormat::Obj,
         ExportFormat::Ply => MeshFormat::Ply,
     };
-    let dir = OutputDir::create("--out", &args.out.out, args.out.force)?;
+    let dir = args.out.create()?;
     // The session to export: a replay's (its events and its own frame time), or the scene's.
     let (mut session, what) = match &args.replay {
         Some(file) => {

@@ -132,6 +132,15 @@ struct OutArgs {
     force: bool,
 }
 
+impl OutArgs {
+    /// The working folder of `--out` (see [`crate::output::OutputDir::create`]).
+    fn create(&self) -> anyhow::Result<crate::output::OutputDir> {
+        Ok(crate::output::OutputDir::create(
+            "--out", &self.out, self.force,
+        )?)
+    }
+}
+
 /// The scene a command names, with its command-line overrides applied and checked.
 fn load_scene(args: &BodyArgs) -> anyhow::Result<Scene> {
     let mut scene = match (&args.scene, &args.mesh) {
