@@ -21,7 +21,7 @@ const SLICES: u32 = 64;
 /// Mean absolute error per channel (0..255) a frame may have against its reference.
 /// lavapipe renders the same frame to the byte every time; other adapters filter and blend
 /// a little differently, which costs well under one level on average. Moving the camera by
-/// 8 degrees or halving the opacity costs several levels (tested below).
+/// 8 degrees or a much fainter transfer function costs several levels (tested below).
 ///
 /// tests/run.sh runs these tests a second time with `WGPU_BACKEND=gl` (Mesa's llvmpipe
 /// through EGL) against the same references made on Vulkan. There the target has no
@@ -60,7 +60,8 @@ fn a_changed_camera_or_transfer_function_fails_the_snapshot() {
     let Some(ctx) = gpu() else { return };
     let base = frame(&ctx, "bunny", |_| {});
     let turned = frame(&ctx, "bunny", |c| c.camera.yaw_deg += 8.0);
-    let fainter = frame(&ctx, "bunny", |c| c.settings.opacity *= 0.25);
+    // The body is opaque a few slices in, so only a faint transfer function shows through.
+    let fainter = frame(&ctx, "bunny", |c| c.settings.opacity *= 0.05);
     let recoloured = frame(&ctx, "bunny", |c| c.settings.colors[0] *= 0.8);
     for (what, img) in [
         ("camera", &turned),
@@ -238,4 +239,129 @@ fn an_unknown_adapter_name_is_one_error_line_not_a_panic() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("WGPU_ADAPTER_NAME"), "{err}");
     assert!(!dir.join("frame_00000.png").exists());
+}
+
+/// The bunny scene with its body replaced by a ball of `beads` beads, radius 0.3 m, at rest.
+fn ball_scene(beads: u32) -> springbead::scene::Scene {
+    use springbead::scene::{BodyDesc, ShapeDesc};
+    let mut s = registry::scene("bunny").expect("bunny scene");
+    s.beads = beads;
+    s.bodies = vec![BodyDesc {
+        material: s.materials[0].name.clone(),
+        shape: ShapeDesc::Sphere { radius_m: 0.3 },
+        center_m: [0.0, 0.5, 0.0],
+    }];
+    s
+}
+
+/// Luminance (Rec. 709 weights on the sRGB bytes, 0..255) of every pixel, row by row.
+fn luminance(img: &image::RgbaImage) -> Vec<f32> {
+    img.pixels()
+        .map(|p| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32)
+        .collect()
+}
+
+/// The shading noise of a picture: the RMS of the luminance minus its Gaussian blur
+/// (sigma 3 px), over the pixels whose whole blur footprint (3 sigma) lies inside the
+/// silhouette (pixels more than 8 levels from the background), so the silhouette's own edge
+/// is not counted as noise.
+fn shading_noise(img: &image::RgbaImage, background: [i32; 3]) -> (f64, usize) {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let lum = luminance(img);
+    let inside: Vec<bool> = img
+        .pixels()
+        .map(|p| (0..3).any(|c| (p[c] as i32 - background[c]).abs() > 8))
+        .collect();
+    let sigma = 3.0f32;
+    let r = (3.0 * sigma) as i64;
+    let kernel: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let total: f32 = kernel.iter().sum();
+    let blur_axis = |src: &[f32], dx: i64, dy: i64| -> Vec<f32> {
+        let mut out = vec![0.0f32; w * h];
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let mut acc = 0.0;
+                for (k, wt) in kernel.iter().enumerate() {
+                    let o = k as i64 - r;
+                    let (sx, sy) = (
+                        (x + o * dx).clamp(0, w as i64 - 1),
+                        (y + o * dy).clamp(0, h as i64 - 1),
+                    );
+                    acc += wt * src[(sy as usize) * w + sx as usize];
+                }
+                out[y as usize * w + x as usize] = acc / total;
+            }
+        }
+        out
+    };
+    let blurred = blur_axis(&blur_axis(&lum, 1, 0), 0, 1);
+    // A pixel counts when the square of half-width r around it is all inside.
+    let inside_f: Vec<f32> = inside.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for y in r..h as i64 - r {
+        for x in r..w as i64 - r {
+            let all = (-r..=r).all(|oy| {
+                (-r..=r).all(|ox| inside_f[((y + oy) as usize) * w + (x + ox) as usize] > 0.5)
+            });
+            if all {
+                let i = y as usize * w + x as usize;
+                let d = (lum[i] - blurred[i]) as f64;
+                sum += d * d;
+                n += 1;
+            }
+        }
+    }
+    ((sum / n.max(1) as f64).sqrt(), n)
+}
+
+/// The 8-bit sRGB colour the background clears to.
+fn background8(settings: &springbead::render::RenderSettings) -> [i32; 3] {
+    let bg = settings.background;
+    [bg.x, bg.y, bg.z].map(|c| {
+        let s = if c <= 0.0031308 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        (s * 255.0).round() as i32
+    })
+}
+
+/// The shading noise of a 20k-bead ball at rest in a `width` × `height` slice render.
+fn ball_noise(ctx: &GpuContext, width: u32, height: u32) -> (f64, usize) {
+    let scene = ball_scene(20_000);
+    let b = body::build(&scene).expect("builds");
+    let mut p = springbead::sim::Params::from_scene(&scene, &b);
+    // Only the ball in the picture, filling about half the frame's height.
+    p.sphere = None;
+    p.floor = None;
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let mut cap = Capture::new(ctx, &scene, width, height, 128).expect("renderer");
+    cap.camera.target = glam::Vec3::new(0.0, 0.5, 0.0);
+    cap.camera.distance_m = 1.4;
+    let (img, _) = cap.frame(ctx, &sim, b.spacing_m).expect("frame");
+    if let Ok(dir) = std::env::var("SPRINGBEAD_NOISE_PNG") {
+        springbead::render::save_png(&img, std::path::Path::new(&dir)).expect("png");
+    }
+    shading_noise(&img, background8(&cap.settings))
+}
+
+#[test]
+fn a_ball_at_rest_shades_smoothly() {
+    let Some(ctx) = gpu() else { return };
+    let (noise, pixels) = ball_noise(&ctx, WIDTH, HEIGHT);
+    eprintln!("ball shading noise at {WIDTH}x{HEIGHT}: {noise:.2} grey levels over {pixels} pixels");
+    assert!(pixels > 1000, "too few pixels inside the ball: {pixels}");
+    assert!(noise < 2.0, "shading noise {noise:.2} grey levels");
+}
+
+/// The figure at 640 × 360 (run with `--ignored`; slow on lavapipe).
+#[test]
+#[ignore = "measurement at 640x360, see doc/decisions.md"]
+fn measure_ball_noise_at_640x360() {
+    let Some(ctx) = gpu() else { return };
+    let (noise, pixels) = ball_noise(&ctx, 640, 360);
+    eprintln!("ball shading noise at 640x360: {noise:.2} grey levels over {pixels} pixels");
 }

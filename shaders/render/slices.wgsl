@@ -70,7 +70,10 @@ fn fs_slice(in: VsOut) -> @location(0) vec4<f32> {
     // Opacity of one slice so that the stack's total is independent of the slice count.
     let share = clamp(d.g, 0.0, 1.0);
     let opacity = mix(u.light.w, u.transfer.w, share);
-    let alpha = 1.0 - exp(-opacity * rho * 64.0 / slices);
+    // Density under about half the surface level is the cloud-in-cell fringe a cell past
+    // the outermost beads, not body: it fades out, so the silhouette sits at the beads.
+    let body = smoothstep(0.5, 1.0, rho);
+    let alpha = 1.0 - exp(-opacity * body * rho * 64.0 / slices);
     let base = mix(u.color0.rgb, u.color1.rgb, share);
     let nrm = textureSample(normals, linear, in.uvw);
     let n = normalize(nrm.xyz + vec3<f32>(0.0, 1e-4, 0.0));

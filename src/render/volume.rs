@@ -88,9 +88,12 @@ impl Volume {
         }
     }
 
-    /// The volume the slices show of a simulation's beads: cells of one bead spacing
-    /// (`spacing_m`), one bead per cell at rest.
+    /// The volume the slices show of a simulation's beads: on the simulation's histogram
+    /// cells (`Params::cell_m`), as the GPU makes it ([`super::gpu_volume`]), for a body of
+    /// bead spacing `spacing_m` (one bead per spacing³ at rest).
     pub fn of_beads(sim: &crate::sim::Simulation, spacing_m: f32) -> Self {
-        Self::from_beads(&sim.state.pos, &sim.material, spacing_m, 1.0)
+        let cell = sim.params.cell_m;
+        let per_cell = (cell / spacing_m.max(1e-9)).powi(3);
+        Self::from_beads(&sim.state.pos, &sim.material, cell, per_cell)
     }
 }
