@@ -17,9 +17,12 @@ struct MeshUniforms {
 struct Instance {
     // xyz: translation, w: uniform scale.
     place: vec4<f32>,
-    // rgb: linear colour, a: 1 for the floor's checker.
+    // rgb: linear colour, a: opacity (1: opaque; under 1: drawn blended after the opaque).
     color: vec4<f32>,
 }
+
+// The floor's instance (the sphere is 0, the meshes follow): it alone has the checker.
+const FLOOR_INSTANCE: u32 = 1u;
 
 @group(0) @binding(0) var<uniform> u: MeshUniforms;
 @group(0) @binding(1) var<storage, read> instances: array<Instance>;
@@ -78,13 +81,18 @@ fn fs_mesh(in: VsOut) -> @location(0) vec4<f32> {
     let inst = instances[in.k];
     var n = normalize(in.normal);
     let v = normalize(u.eye.xyz - in.world);
-    // A face seen from behind (a cut-open mesh, the floor from below) is lit as its front.
+    let opacity = inst.color.a;
     if dot(n, v) < 0.0 {
+        // A translucent mesh blends its front faces only (the normals point out of it).
+        if opacity < 1.0 {
+            discard;
+        }
+        // A face seen from behind (a cut-open mesh, the floor from below) is lit as its front.
         n = -n;
     }
     let l = normalize(u.light.xyz);
     var c = inst.color.rgb;
-    if inst.color.a > 0.5 {
+    if in.k == FLOOR_INSTANCE {
         let cell = floor(in.world.xz * 4.0);
         if (i32(cell.x + cell.y) & 1) == 1 {
             c = c * 0.85;
@@ -95,6 +103,7 @@ fn fs_mesh(in: VsOut) -> @location(0) vec4<f32> {
     let h = normalize(l + v);
     let specular = u.eye.w * pow(max(dot(n, h), 0.0), u.light.w) * step(0.0, dot(n, l));
     let ambient = u.shadow.z;
-    let rgb = c * (ambient + (1.0 - ambient) * diffuse * shade) + vec3<f32>(specular * shade);
-    return vec4<f32>(rgb, 1.0);
+    // Premultiplied: the body's colour by its opacity, the highlight on its surface whole.
+    let rgb = c * (ambient + (1.0 - ambient) * diffuse * shade) * opacity + vec3<f32>(specular * shade);
+    return vec4<f32>(rgb, opacity);
 }

@@ -69,12 +69,17 @@ fn fs_slice(in: VsOut) -> @location(0) vec4<f32> {
     let slices = u.box_min.w;
     // Opacity of one slice so that the stack's total is independent of the slice count.
     let share = clamp(d.g, 0.0, 1.0);
-    let opacity = mix(u.light.w, u.transfer.w, share);
+    // Each material absorbs by its own share of the density and its own opacity, and the
+    // light a cell sends is each material's colour by what it absorbs: a cell half white,
+    // half yolk looks like yolk when the white is nearly clear.
+    let w0 = (1.0 - share) * u.light.w;
+    let w1 = share * u.transfer.w;
+    let opacity = w0 + w1;
     // Density under about half the surface level is the cloud-in-cell fringe a cell past
     // the outermost beads, not body: it fades out, so the silhouette sits at the beads.
     let body = smoothstep(0.5, 1.0, rho);
     let alpha = 1.0 - exp(-opacity * body * rho * 64.0 / slices);
-    let base = mix(u.color0.rgb, u.color1.rgb, share);
+    let base = (u.color0.rgb * w0 + u.color1.rgb * w1) / max(opacity, 1e-6);
     let nrm = textureSample(normals, linear, in.uvw);
     let n = normalize(nrm.xyz + vec3<f32>(0.0, 1e-4, 0.0));
     let l = normalize(u.light.xyz);

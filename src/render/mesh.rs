@@ -67,6 +67,8 @@ struct Draw {
     base_vertex: i32,
     instance: u32,
     casts_shadow: bool,
+    /// Drawn after the opaque draws, blended over them by its opacity.
+    translucent: bool,
 }
 
 /// The frame code: meshes, a shadow pass and a shaded pass, for targets of one size.
@@ -76,6 +78,8 @@ pub struct MeshRenderer {
     depth: wgpu::TextureView,
     shadow_view: wgpu::TextureView,
     pipeline: wgpu::RenderPipeline,
+    /// The translucent meshes' pass: blended, depth-tested but not written.
+    blend_pipeline: wgpu::RenderPipeline,
     shadow_pipeline: wgpu::RenderPipeline,
     uniforms: wgpu::Buffer,
     instances: wgpu::Buffer,
@@ -101,13 +105,23 @@ fn light_view_proj(toward_light: Vec3, center: Vec3, radius: f32) -> Mat4 {
     proj * view
 }
 
+/// Which of the mesh pipelines.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    Shadow,
+    Opaque,
+    Translucent,
+}
+
 fn mesh_pipeline(
     d: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     stage: &Stage,
     module: &wgpu::ShaderModule,
-    shadow: bool,
+    pass: Pass,
 ) -> Result<wgpu::RenderPipeline, GpuError> {
+    let shadow = pass == Pass::Shadow;
+    let blend = pass == Pass::Translucent;
     let vertex = stage.entry(if shadow { "vs_shadow" } else { "vs_mesh" }, false)?;
     let fragment = stage.entry("fs_mesh", false)?;
     let buffers = [Some(wgpu::VertexBufferLayout {
@@ -117,11 +131,15 @@ fn mesh_pipeline(
     })];
     let targets = [Some(wgpu::ColorTargetState {
         format: FORMAT,
-        blend: None,
+        blend: blend.then_some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
         write_mask: wgpu::ColorWrites::ALL,
     })];
     Ok(d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some(if shadow { "mesh shadow" } else { "mesh" }),
+        label: Some(match pass {
+            Pass::Shadow => "mesh shadow",
+            Pass::Opaque => "mesh",
+            Pass::Translucent => "translucent mesh",
+        }),
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module,
@@ -139,7 +157,8 @@ fn mesh_pipeline(
         primitive: wgpu::PrimitiveState::default(),
         depth_stencil: Some(wgpu::DepthStencilState {
             format: if shadow { SHADOW_FORMAT } else { DEPTH },
-            depth_write_enabled: Some(true),
+            // Translucent faces hide nothing behind them.
+            depth_write_enabled: Some(!blend),
             depth_compare: Some(wgpu::CompareFunction::Less),
             stencil: Default::default(),
             // Slope-scaled bias keeps surfaces at a grazing angle to the light from
@@ -173,8 +192,9 @@ impl MeshRenderer {
             // The shadow pass binds only the scene group: the shadow map is its target.
             let shadow_layout_p = pipeline_layout(d, "mesh shadow", &[&scene_layout]);
             let main_layout = pipeline_layout(d, "mesh", &[&scene_layout, &shadow_layout]);
-            let pipeline = mesh_pipeline(d, &main_layout, stage, &module, false)?;
-            let shadow_pipeline = mesh_pipeline(d, &shadow_layout_p, stage, &module, true)?;
+            let pipeline = mesh_pipeline(d, &main_layout, stage, &module, Pass::Opaque)?;
+            let blend_pipeline = mesh_pipeline(d, &main_layout, stage, &module, Pass::Translucent)?;
+            let shadow_pipeline = mesh_pipeline(d, &shadow_layout_p, stage, &module, Pass::Shadow)?;
             let uniforms = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("mesh uniforms"),
                 size: std::mem::size_of::<MeshUniforms>() as u64,
@@ -240,6 +260,7 @@ impl MeshRenderer {
                 depth: super::depth_view(d, width, height),
                 shadow_view,
                 pipeline,
+                blend_pipeline,
                 shadow_pipeline,
                 uniforms,
                 instances,
@@ -261,12 +282,12 @@ impl MeshRenderer {
         self.depth = super::depth_view(&ctx.device, width, height);
     }
 
-    /// Uploads the meshes (each with its linear colour; at most one per material), the
-    /// camera, the solids and the light for the next frame.
+    /// Uploads the meshes (each with its linear colour and opacity, 0..1; at most one per
+    /// material), the camera, the solids and the light for the next frame.
     pub fn update(
         &mut self,
         ctx: &GpuContext,
-        meshes: &[(&SurfaceMesh, Vec3)],
+        meshes: &[(&SurfaceMesh, Vec3, f32)],
         camera: &Camera,
         solids: &Solids,
         settings: &RenderSettings,
@@ -278,13 +299,14 @@ impl MeshRenderer {
         if let Some((c, r)) = solids.sphere {
             instances[0] = Instance {
                 place: c.extend(r).to_array(),
-                color: [0.55, 0.6, 0.7, 0.0],
+                color: [0.55, 0.6, 0.7, 1.0],
             };
             self.draws.push(Draw {
                 indices: sphere_range,
                 base_vertex: 0,
                 instance: 0,
                 casts_shadow: true,
+                translucent: false,
             });
         }
         if let Some(h) = solids.floor {
@@ -298,11 +320,14 @@ impl MeshRenderer {
                 base_vertex: 0,
                 instance: 1,
                 casts_shadow: false,
+                translucent: false,
             });
         }
         // What the light's view must hold: the meshes and the sphere.
         let mut bounds: Option<(Vec3, Vec3)> = solids.sphere.map(|(c, r)| (c - r, c + r));
-        for (k, (mesh, color)) in meshes.iter().enumerate() {
+        for (k, (mesh, color, opacity)) in meshes.iter().enumerate() {
+            let opacity = opacity.clamp(0.0, 1.0);
+            let translucent = opacity < 1.0;
             let base = verts.len() as i32;
             let start = idx.len() as u32;
             verts.extend(
@@ -317,13 +342,16 @@ impl MeshRenderer {
             idx.extend(mesh.triangles.iter().flatten());
             instances[2 + k] = Instance {
                 place: [0.0, 0.0, 0.0, 1.0],
-                color: color.extend(0.0).to_array(),
+                color: color.extend(opacity).to_array(),
             };
+            // A translucent mesh casts no shadow: the light it lets through would otherwise
+            // leave what it holds (the yolk in the white) in its shadow.
             self.draws.push(Draw {
                 indices: start..idx.len() as u32,
                 base_vertex: base,
                 instance: 2 + k as u32,
-                casts_shadow: true,
+                casts_shadow: !translucent,
+                translucent,
             });
             if let Some((lo, hi)) = mesh.bounds() {
                 bounds = Some(bounds.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
@@ -353,13 +381,14 @@ impl MeshRenderer {
         self.geometry = Some(super::geometry_buffers(&ctx.device, "mesh", &verts, &idx));
     }
 
-    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, shadow: bool) {
+    /// Draws what `keep` selects.
+    fn draw_some(&self, pass: &mut wgpu::RenderPass<'_>, keep: impl Fn(&Draw) -> bool) {
         let Some((vertices, indices)) = &self.geometry else {
             return;
         };
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
-        for d in self.draws.iter().filter(|d| d.casts_shadow || !shadow) {
+        for d in self.draws.iter().filter(|d| keep(d)) {
             pass.draw_indexed(d.indices.clone(), d.base_vertex, d.instance..d.instance + 1);
         }
     }
@@ -376,7 +405,7 @@ impl MeshRenderer {
             let mut pass = super::clear_pass(enc, "shadow", None, &self.shadow_view);
             pass.set_pipeline(&self.shadow_pipeline);
             pass.set_bind_group(0, &self.scene_bind, &[]);
-            self.draw_all(&mut pass, true);
+            self.draw_some(&mut pass, |d| d.casts_shadow);
         })?;
         let draw_ms = super::timed_submit(ctx, "drawing the meshes", |enc| {
             let target = Some((target, settings.background));
@@ -384,7 +413,11 @@ impl MeshRenderer {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.scene_bind, &[]);
             pass.set_bind_group(1, &self.shadow_bind, &[]);
-            self.draw_all(&mut pass, false);
+            self.draw_some(&mut pass, |d| !d.translucent);
+            // Then the translucent meshes over everything opaque, their front faces only
+            // (the shader drops the rest), so each blends once where it is one layer.
+            pass.set_pipeline(&self.blend_pipeline);
+            self.draw_some(&mut pass, |d| d.translucent);
         })?;
         Ok(MeshFrameTimes {
             shadow_ms,
@@ -403,6 +436,8 @@ pub struct MeshCapture {
     pub settings: RenderSettings,
     /// Linear colour of each material, from the scene.
     pub colors: Vec<Vec3>,
+    /// Opacity of each material (0..1), from the scene.
+    pub opacities: Vec<f32>,
     pub field: FieldSettings,
 }
 
@@ -416,12 +451,16 @@ impl MeshCapture {
         let colors: Vec<Vec3> = (0..scene.materials.len())
             .map(|i| Vec3::from(scene.material_color(i)))
             .collect();
+        let opacities = (0..scene.materials.len())
+            .map(|i| scene.material_opacity(i))
+            .collect();
         Ok(Self {
             renderer: MeshRenderer::new(ctx, width, height)?,
             target: Offscreen::new(ctx, width, height)?,
             camera: Camera::from(&scene.camera),
             settings: RenderSettings::for_scene(scene),
             colors,
+            opacities,
             field: FieldSettings::default(),
         })
     }
@@ -444,11 +483,13 @@ impl MeshCapture {
         );
         let surface_ms = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        let meshes: Vec<(&SurfaceMesh, Vec3)> = surfaces
+        let meshes: Vec<(&SurfaceMesh, Vec3, f32)> = surfaces
             .iter()
             .map(|s| {
-                let c = self.colors.get(s.material as usize).copied();
-                (&s.mesh, c.unwrap_or(Vec3::ONE))
+                let m = s.material as usize;
+                let c = self.colors.get(m).copied();
+                let a = self.opacities.get(m).copied();
+                (&s.mesh, c.unwrap_or(Vec3::ONE), a.unwrap_or(1.0))
             })
             .collect();
         let solids = Solids {

@@ -37,8 +37,8 @@ pub struct RenderSettings {
     pub slices: u32,
     /// Opacity scale of the transfer function. Default 1.
     pub opacity: f32,
-    /// Opacity of each material relative to `opacity` (the transfer function per material).
-    /// Default [1, 1].
+    /// Opacity of each material, 0 (clear) to 1 (opaque), the scene's `opacity`: the slices
+    /// absorb [`slice_absorption`] of it, the offline meshes blend by it. Default [1, 1].
     pub material_opacity: [f32; 2],
     /// Direction towards the light. Default (0.4, 1, 0.3).
     pub light_dir: Vec3,
@@ -75,9 +75,18 @@ impl RenderSettings {
         let color = |i: usize| Vec3::from(scene.material_color(i));
         Self {
             colors: [color(0), color(1)],
+            material_opacity: [scene.material_opacity(0), scene.material_opacity(1)],
             ..Default::default()
         }
     }
+}
+
+/// The slices' absorption scale of a material of `opacity` (0..1): 1 for an opaque one, as
+/// before opacities, and the cube below, so that a low opacity lets most of the light
+/// through the depth of a body (the slices absorb along the whole depth, where an offline
+/// mesh blends once per front face).
+pub fn slice_absorption(opacity: f32) -> f32 {
+    opacity.clamp(0.0, 1.0).powi(3)
 }
 
 /// What is in the picture besides the body.
@@ -711,7 +720,7 @@ impl VolumeRenderer {
             eye: eye.extend(if from_high { 1.0 } else { 0.0 }).to_array(),
             light: settings
                 .light_dir
-                .extend(settings.opacity * settings.material_opacity[0])
+                .extend(settings.opacity * slice_absorption(settings.material_opacity[0]))
                 .to_array(),
             color0: settings.colors[0].extend(1.0).to_array(),
             color1: settings.colors[1].extend(1.0).to_array(),
@@ -719,7 +728,7 @@ impl VolumeRenderer {
                 solid_level,
                 settings.specular,
                 24.0,
-                settings.opacity * settings.material_opacity[1],
+                settings.opacity * slice_absorption(settings.material_opacity[1]),
             ],
         };
         ctx.queue

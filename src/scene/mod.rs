@@ -105,8 +105,15 @@ pub struct MaterialDesc {
     /// Display colour, linear RGB in 0..1.
     #[serde(default = "default_color")]
     pub color: [f32; 3],
+    /// How much of the light a layer of this material stops in the pictures, 0 (clear) to
+    /// 1 (opaque, the default): the egg white's is low, so the yolk shows through it.
+    #[serde(default = "default_opacity")]
+    pub opacity: f32,
 }
 
+fn default_opacity() -> f32 {
+    1.0
+}
 fn default_strain() -> f32 {
     0.6
 }
@@ -253,6 +260,15 @@ impl Scene {
             .map_or([1.0; 3], |m| m.color)
     }
 
+    /// The opacity of material `i` (0 clear .. 1 opaque), by the same rule as
+    /// [`Scene::material_color`].
+    pub fn material_opacity(&self, i: usize) -> f32 {
+        self.materials
+            .get(i)
+            .or(self.materials.first())
+            .map_or(1.0, |m| m.opacity)
+    }
+
     /// Reads and checks a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();
@@ -310,6 +326,7 @@ impl Scene {
             for (c, value) in m.color.iter().enumerate() {
                 v.range(&f(&format!("color[{c}]")), *value, 0.0, 1.0)?;
             }
+            v.range(&f("opacity"), m.opacity, 0.0, 1.0)?;
             if self.materials[..i].iter().any(|o| o.name == m.name) {
                 return Err(v.err(&f("name"), format!("{:?}", m.name), "a unique name".into()));
             }

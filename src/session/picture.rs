@@ -179,11 +179,12 @@ impl Session {
                 );
                 let surface_ms = t.elapsed().as_secs_f64() * 1e3;
                 let t = Instant::now();
-                let meshes: Vec<(&SurfaceMesh, Vec3)> = surfaces
+                let meshes: Vec<(&SurfaceMesh, Vec3, f32)> = surfaces
                     .iter()
                     .map(|s| {
-                        let color = self.scene.material_color(s.material as usize);
-                        (&s.mesh, Vec3::from(color))
+                        let m = s.material as usize;
+                        let color = Vec3::from(self.scene.material_color(m));
+                        (&s.mesh, color, self.scene.material_opacity(m))
                     })
                     .collect();
                 renderer.update(ctx, &meshes, &self.camera, &solids, settings);
