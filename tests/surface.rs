@@ -70,6 +70,53 @@ fn the_surface_of_a_bead_sphere_is_closed_and_holds_the_sphere_volume() {
     assert!(outward as f64 > 0.99 * mesh.positions.len() as f64);
 }
 
+/// The mean and 90th percentile (degrees) of the angle between each face's normal and the
+/// radial direction from `centre` at the face's centroid.
+fn face_normal_angles(mesh: &SurfaceMesh, centre: glam::Vec3) -> (f64, f64) {
+    let mut angles: Vec<f64> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            let n = (b - a).cross(c - a).normalize_or_zero();
+            let radial = ((a + b + c) / 3.0 - centre).normalize_or_zero();
+            (n.dot(radial).clamp(-1.0, 1.0) as f64).acos().to_degrees()
+        })
+        .collect();
+    angles.sort_by(f64::total_cmp);
+    let mean = angles.iter().sum::<f64>() / angles.len().max(1) as f64;
+    (mean, angles[(angles.len() * 9 / 10).min(angles.len() - 1)])
+}
+
+#[test]
+fn a_ball_at_rest_exports_normals_near_radial_and_its_volume() {
+    let r = 0.3f32;
+    let b = body::build(&sphere_scene(r, 20_000)).expect("builds");
+    let centre = glam::Vec3::new(0.0, 0.5, 0.0);
+    let mesh = surface_of(&b, 0);
+    assert_closed(&mesh, "ball");
+    let (mean, p90) = face_normal_angles(&mesh, centre);
+    let own = surface::own_material_surface(
+        &b.positions,
+        &b.material,
+        0,
+        b.spacing_m,
+        &FieldSettings::default(),
+    )
+    .mesh;
+    let (own_mean, own_p90) = face_normal_angles(&own, centre);
+    let want = 4.0 / 3.0 * std::f64::consts::PI * (r as f64).powi(3);
+    let err = (mesh.volume_m3() - want) / want;
+    eprintln!(
+        "ball of 20k beads: face normals {mean:.2} deg from radial on average (p90 {p90:.2}), volume {:+.2} %; our own marching cubes: {own_mean:.2} (p90 {own_p90:.2})",
+        100.0 * err
+    );
+    // A sphere's own facets at this mesh size are under a degree off radial; the bead-scale
+    // bumps of an unsmoothed surface are about 16 degrees (our own marching cubes).
+    assert!(mean < 3.0, "face normals {mean:.2} degrees from radial");
+    assert!(err.abs() < 0.05, "volume error {:.2} %", 100.0 * err);
+}
+
 /// Volume of an OBJ file scaled like the builder does (largest extent `size_m`).
 fn obj_volume(bytes: &[u8], size_m: f32) -> f64 {
     let (models, _) = tobj::load_obj_buf(
@@ -317,5 +364,68 @@ fn snapshot_of_the_offline_egg_with_its_shadow() {
     assert!(
         err > OFFLINE_TOLERANCE,
         "moving the light changed the picture by only {err:.3}"
+    );
+}
+
+#[test]
+#[ignore = "a parameter sweep: SPRINGBEAD_SWEEP=radius,cell,iterations;..."]
+fn sweep_surface_settings() {
+    let b = body::build(&sphere_scene(0.3, 20_000)).expect("builds");
+    let centre = glam::Vec3::new(0.0, 0.5, 0.0);
+    let want = 4.0 / 3.0 * std::f64::consts::PI * 0.027;
+    let sweep = std::env::var("SPRINGBEAD_SWEEP").unwrap_or_default();
+    for item in sweep.split(';').filter(|s| !s.is_empty()) {
+        let v: Vec<f32> = item
+            .split(',')
+            .map(|x| x.parse().expect("number"))
+            .collect();
+        let settings = FieldSettings {
+            radius_spacings: v[0],
+            cell_spacings: v[1],
+            smoothing_iterations: v[2] as usize,
+            ..FieldSettings::default()
+        };
+        let t = std::time::Instant::now();
+        let s = surface::material_surface(&b.positions, &b.material, 0, b.spacing_m, &settings);
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let (mean, p90) = face_normal_angles(&s.mesh, centre);
+        let err = (s.mesh.volume_m3() - want) / want;
+        eprintln!(
+            "R {} cell {} it {}: normals {mean:.2} (p90 {p90:.2}) volume {:+.2} % open {} tris {} {ms:.0} ms",
+            v[0],
+            v[1],
+            v[2],
+            100.0 * err,
+            s.mesh.open_edges(),
+            s.mesh.triangles.len()
+        );
+    }
+    let small = body::build(&sphere_scene(0.2, 4000)).expect("builds");
+    let run = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .expect("pool")
+            .install(|| surface_of(&small, 0))
+    };
+    let (one, many) = (run(1), run(3));
+    let mut a: Vec<[u32; 3]> = one
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    let mut c: Vec<[u32; 3]> = many
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    a.sort();
+    c.sort();
+    eprintln!(
+        "threads: {} vs {} vertices, same sorted positions {}, same meshes {}",
+        one.positions.len(),
+        many.positions.len(),
+        a == c,
+        one == many
     );
 }

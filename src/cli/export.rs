@@ -37,7 +37,54 @@ pub(super) struct ExportArgs {
     #[arg(long, value_enum)]
     format: ExportFormat,
     #[command(flatten)]
+    surface: SurfaceArgs,
+    #[command(flatten)]
     out: OutArgs,
+}
+
+/// How the surfaces are reconstructed (splashsurf_lib), in bead spacings: shared by
+/// `export` and `render --offline`.
+#[derive(Args, Clone, Debug)]
+pub(super) struct SurfaceArgs {
+    /// Smoothing length of the density kernel, in bead spacings (the kernel reaches twice
+    /// as far).
+    #[arg(long, allow_negative_numbers = true, default_value_t = FieldSettings::default().radius_spacings / 2.0)]
+    pub smoothing_length: f32,
+    /// Marching-cubes cell, in bead spacings.
+    #[arg(long, allow_negative_numbers = true, default_value_t = FieldSettings::default().cell_spacings)]
+    pub cell_size: f32,
+    /// Rounds of volume-keeping (Taubin) smoothing of the mesh.
+    #[arg(long, allow_negative_numbers = true, default_value_t = FieldSettings::default().smoothing_iterations as i64)]
+    pub smoothing_iterations: i64,
+}
+
+impl SurfaceArgs {
+    /// The settings, or one line naming the flag out of range.
+    pub fn settings(&self) -> anyhow::Result<FieldSettings> {
+        let check = |flag: &str, v: f32, lo: f32, hi: f32| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(anyhow::anyhow!(
+                    "{flag} {v}: out of range (allowed: {lo} to {hi} bead spacings)"
+                ))
+            }
+        };
+        check("--smoothing-length", self.smoothing_length, 0.5, 8.0)?;
+        check("--cell-size", self.cell_size, 0.1, 4.0)?;
+        if !(0..=1000).contains(&self.smoothing_iterations) {
+            bail!(
+                "--smoothing-iterations {}: out of range (allowed: 0 to 1000)",
+                self.smoothing_iterations
+            );
+        }
+        Ok(FieldSettings {
+            radius_spacings: 2.0 * self.smoothing_length,
+            cell_spacings: self.cell_size,
+            smoothing_iterations: self.smoothing_iterations as usize,
+            ..FieldSettings::default()
+        })
+    }
 }
 
 /// Most frames one `export --frames` may write.
@@ -59,6 +106,7 @@ fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
 
 pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
     check_frame_time(args.frame_time)?;
+    let surface_settings = args.surface.settings()?;
     let frames = args.frames.as_deref().map(parse_frames).transpose()?;
     let format = match args.format {
         ExportFormat::Obj => MeshFormat::Obj,
@@ -110,7 +158,7 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         dir: &dir,
         format,
         files: 0,
-        settings: FieldSettings::default(),
+        settings: surface_settings,
     };
     let halted = match what {
         What::Steps(n) => match session.step_frame_of(n) {
@@ -190,6 +238,7 @@ impl MeshSink<'_> {
         self.files += write_surfaces(&made, &session.scene, self.dir.path(), stem, self.format)?;
         let field: f64 = made.iter().map(|s| s.field_ms).sum();
         let extract: f64 = made.iter().map(|s| s.extract_ms).sum();
+        let smooth: f64 = made.iter().map(|s| s.smooth_ms).sum();
         let triangles: Vec<String> = made
             .iter()
             .map(|s| {
@@ -198,7 +247,7 @@ impl MeshSink<'_> {
             })
             .collect();
         log::debug!(
-            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, write {:.1} ms ({} triangles)",
+            "{stem}: field {field:.1} ms, extraction {extract:.1} ms, smoothing {smooth:.1} ms, write {:.1} ms ({} triangles)",
             t.elapsed().as_secs_f64() * 1e3,
             triangles.join(", ")
         );

@@ -41,10 +41,12 @@ pub(super) struct RenderArgs {
     /// Drive the scene's sphere at this speed (m/s) towards the body's centre.
     #[arg(long, allow_negative_numbers = true)]
     sphere_push: Option<f32>,
-    /// Draw each material's iso-surface mesh (marching cubes) with diffuse and specular
+    /// Draw each material's surface mesh (splashsurf_lib, see --smoothing-length) with diffuse and specular
     /// light and shadows, instead of the volume slices (--slices and --opacity unused).
     #[arg(long)]
     offline: bool,
+    #[command(flatten)]
+    surface: super::export::SurfaceArgs,
     #[command(flatten)]
     out: OutArgs,
 }
@@ -61,6 +63,8 @@ pub(super) struct RenderJob {
     pub backend: Backend,
     pub sphere_push: Option<f32>,
     pub offline: bool,
+    /// How `offline` reconstructs the surfaces.
+    pub surface: crate::surface::FieldSettings,
 }
 
 impl Default for RenderJob {
@@ -75,6 +79,7 @@ impl Default for RenderJob {
             backend: Backend::Cpu,
             sphere_push: None,
             offline: false,
+            surface: Default::default(),
         }
     }
 }
@@ -90,6 +95,7 @@ pub(super) fn run(args: &RenderArgs) -> anyhow::Result<()> {
         backend: args.backend,
         sphere_push: args.sphere_push,
         offline: args.offline,
+        surface: args.surface.settings()?,
     };
     job.check()?;
     render(load_scene(&args.body)?, &job, &args.out.out, args.out.force)
@@ -146,12 +152,9 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
     } else {
         PictureKind::Slices
     };
-    session.set_picture(Some(Picture::new(
-        ctx.clone(),
-        kind,
-        job.width,
-        job.height,
-    )?));
+    let mut picture = Picture::new(ctx.clone(), kind, job.width, job.height)?;
+    picture.set_surface_settings(job.surface);
+    session.set_picture(Some(picture));
     let target = Offscreen::new(&ctx, job.width, job.height)?;
     let settings = RenderSettings {
         slices: job.slices,

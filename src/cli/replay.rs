@@ -38,6 +38,9 @@ pub(super) struct ReplayArgs {
     /// No pictures at all (stats, summary and state only; needs no GPU).
     #[arg(long)]
     no_frames: bool,
+    /// Draw each material's surface mesh with light and shadows instead of the slices.
+    #[arg(long)]
+    offline: bool,
     /// Instead of the replay's `backend` (see --help for the meanings).
     #[arg(long, value_enum, long_help = BACKEND_HELP)]
     backend: Option<Backend>,
@@ -96,7 +99,12 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     // The session draws each wanted frame into this target.
     let target = match &render_ctx {
         Some(ctx) => {
-            let picture = Picture::new(ctx.clone(), PictureKind::Slices, args.width, args.height)?;
+            let kind = if args.offline {
+                PictureKind::Meshes
+            } else {
+                PictureKind::Slices
+            };
+            let picture = Picture::new(ctx.clone(), kind, args.width, args.height)?;
             session.set_picture(Some(picture));
             Some(Offscreen::new(ctx, args.width, args.height)?)
         }

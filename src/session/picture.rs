@@ -99,6 +99,14 @@ impl Picture {
         }
     }
 
+    /// How the meshes are reconstructed (a slice picture has none to make).
+    pub fn set_surface_settings(&mut self, settings: FieldSettings) {
+        if let Draw::Meshes { field, .. } = &mut self.draw {
+            *field = settings;
+        }
+        self.stale = true;
+    }
+
     /// Makes the volume or the meshes again at the next frame (what the simulation shows
     /// changed some other way than by stepping).
     pub fn mark_stale(&mut self) {

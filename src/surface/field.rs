@@ -16,22 +16,27 @@ use rayon::prelude::*;
 /// How the field is sampled and smoothed, in bead spacings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FieldSettings {
-    /// Grid cell, in bead spacings. Default 0.5 (the histogram's cell is 2).
+    /// Grid cell, in bead spacings. Default 0.75 (the histogram's cell is 2).
     pub cell_spacings: f32,
-    /// Kernel radius R, in bead spacings. Default 2: about 30 beads under the kernel, so
-    /// the jittered lattice reads as a smooth solid.
+    /// Kernel radius R, in bead spacings. Default 3 (splashsurf's cubic spline, the
+    /// surface path: a smoothing length of 1.5 spacings); our own poly6 field reads the
+    /// jittered lattice as a smooth solid from 2 (about 30 beads under the kernel).
     pub radius_spacings: f32,
     /// Most grid points; the cell grows when a scattered body would need more.
     /// Default 16,000,000.
     pub max_points: usize,
+    /// Rounds of volume-keeping Laplacian smoothing of the reconstructed mesh
+    /// ([`super::splash`]). Default 30.
+    pub smoothing_iterations: usize,
 }
 
 impl Default for FieldSettings {
     fn default() -> Self {
         Self {
-            cell_spacings: 0.5,
-            radius_spacings: 2.0,
+            cell_spacings: 0.75,
+            radius_spacings: 3.0,
             max_points: 16_000_000,
+            smoothing_iterations: 30,
         }
     }
 }

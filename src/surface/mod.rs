@@ -2,14 +2,16 @@
 //! offline images fill a volume with a scalar field from the beads and extract its
 //! iso-surface with marching cubes.
 //!
-//! [`field`] splats each material's beads into a smooth field on a fine grid,
-//! [`marching_cubes`] extracts a welded, closed, indexed mesh with gradient normals, and
-//! [`export`] writes OBJ and PLY files. Knows nothing of wgpu: the mesh renderer
+//! [`splash`] makes each material's surface through splashsurf_lib (an SPH density,
+//! marching cubes on sparse subdomains, a volume-keeping smoothing), and [`export`] writes
+//! OBJ and PLY files. Our own poly6 [`field`] and [`marching_cubes`] (one face rule, so
+//! closed meshes) stay as the reference the tests compare the library's meshes with. Knows nothing of wgpu: the mesh renderer
 //! (`render::mesh`) and `springbead export` both take [`SurfaceMesh`] values.
 
 pub mod export;
 pub mod field;
 pub mod marching_cubes;
+pub mod splash;
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -76,12 +78,43 @@ impl SurfaceMesh {
 pub struct MaterialSurface {
     pub material: u8,
     pub mesh: SurfaceMesh,
+    /// The density field; splashsurf makes it with the marching cubes, counted there.
     pub field_ms: f64,
     pub extract_ms: f64,
+    pub smooth_ms: f64,
 }
 
 /// The surface of the beads of one material (empty when it has no beads).
 pub fn material_surface(
+    pos: &[Vec3A],
+    material: &[u8],
+    which: u8,
+    spacing_m: f32,
+    settings: &FieldSettings,
+) -> MaterialSurface {
+    let mine: Vec<Vec3A> = pos
+        .iter()
+        .zip(material)
+        .filter(|(_, m)| **m == which)
+        .map(|(p, _)| *p)
+        .collect();
+    let (mesh, extract_ms, smooth_ms) = splash::reconstruct(&mine, spacing_m, settings)
+        .unwrap_or_else(|e| {
+            log::error!("material {which}: {e}; its surface is left out");
+            (SurfaceMesh::default(), 0.0, 0.0)
+        });
+    MaterialSurface {
+        material: which,
+        mesh,
+        field_ms: 0.0,
+        extract_ms,
+        smooth_ms,
+    }
+}
+
+/// The surface of one material's beads by our own poly6 field and marching cubes (the
+/// reference for [`material_surface`]).
+pub fn own_material_surface(
     pos: &[Vec3A],
     material: &[u8],
     which: u8,
@@ -100,6 +133,7 @@ pub fn material_surface(
         mesh,
         field_ms,
         extract_ms: t.elapsed().as_secs_f64() * 1e3,
+        smooth_ms: 0.0,
     }
 }
 
