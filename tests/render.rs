@@ -367,7 +367,7 @@ fn a_ball_at_rest_shades_smoothly() {
 
 /// The figure at 640 × 360 (run with `--ignored`; slow on lavapipe).
 #[test]
-#[ignore = "measurement at 640x360, see doc/decisions.md"]
+#[ignore = "measurement at 640x360, recorded in doc/decisions.md"]
 fn measure_ball_noise_at_640x360() {
     let Some(ctx) = gpu() else { return };
     let (noise, pixels) = ball_noise(&ctx, 640, 360);
@@ -480,7 +480,7 @@ fn the_yolk_shows_through_the_white_after_the_drop() {
 
 /// The figure at 640 × 360 (run with `--ignored`).
 #[test]
-#[ignore = "measurement at 640x360, see doc/decisions.md"]
+#[ignore = "measurement at 640x360, recorded in doc/decisions.md"]
 fn measure_the_yolk_at_640x360() {
     let Some(ctx) = gpu() else { return };
     check_yolk_shows(&ctx, 20_000, 640, 360);
