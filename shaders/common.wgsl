@@ -9,6 +9,10 @@ const FLAG_CUTTING: u32 = 1u;
 const FLAG_SPHERE: u32 = 2u;
 const FLAG_FLOOR: u32 = 4u;
 const FLAG_PRESSURE: u32 = 8u;
+const FLAG_VISCOSITY: u32 = 16u;
+// Fixed-point scale of the momentum splat (MOMENTUM_SCALE in src/sim/cpu/histogram_splat.rs).
+const MOMENTUM_SCALE: f32 = 0.00390625;
+const MOMENTUM_MAX_M_S: f32 = 100.0;
 
 struct Pair {
     stiffness: f32,
@@ -35,10 +39,12 @@ struct SimParams {
     melt_threshold: u32,
     max_cells: u32,
     gradient_scale: f32,
-    _pad0: u32,
-    _pad1: u32,
+    rest_density: f32,
+    half_inv_cell: f32,
     mass: vec4<f32>,
     inv_mass: vec4<f32>,
+    viscosity: vec4<f32>,
+    viscosity_weight: vec4<u32>,
     pairs: array<Pair, 16>,
 }
 
@@ -67,7 +73,8 @@ struct Located {
     base: u32,
     // The 1/64 quantised fractions, for the splat.
     q: vec3<u32>,
-    // The float fractions, for sampling.
+    // The same fractions in cells, for sampling (a bead gathers with the weights it
+    // deposits with, so it feels no force from its own deposit).
     f: vec3<f32>,
 }
 
@@ -89,7 +96,7 @@ fn locate(p: vec3<f32>, grid: Grid, inv_cell: f32) -> Located {
     let cu = vec3<u32>(c);
     out.base = cu.x + grid.dims.x * (cu.y + grid.dims.y * cu.z);
     out.q = vec3<u32>(vi & vec3<i32>(63));
-    out.f = (u - vec3<f32>(0.5)) - vec3<f32>(c);
+    out.f = vec3<f32>(out.q) * (1.0 / f32(SPLAT_AXIS));
     return out;
 }
 

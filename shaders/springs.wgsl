@@ -54,15 +54,12 @@ fn cut(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-fn sample_gradient(p: vec3<f32>) -> vec3<f32> {
+// The trilinear sample of the vec4 field that starts at `offset` of `gradient`.
+fn sample(l: Located, offset: u32) -> vec3<f32> {
     let g = grid;
-    let l = locate(p, g, params.inv_cell);
-    if !l.inside {
-        return vec3<f32>(0.0);
-    }
     let sy = g.dims.x;
     let sz = g.dims.x * g.dims.y;
-    let b = l.base;
+    let b = l.base + offset;
     let x00 = mix(gradient[b].xyz, gradient[b + 1u].xyz, l.f.x);
     let x10 = mix(gradient[b + sy].xyz, gradient[b + sy + 1u].xyz, l.f.x);
     let x01 = mix(gradient[b + sz].xyz, gradient[b + sz + 1u].xyz, l.f.x);
@@ -70,6 +67,21 @@ fn sample_gradient(p: vec3<f32>) -> vec3<f32> {
     let y0 = mix(x00, x10, l.f.y);
     let y1 = mix(x01, x11, l.f.y);
     return mix(y0, y1, l.f.z);
+}
+
+// The pressure force, and the liquid viscosity's where it is on (zero outside the grid):
+// see acceleration_from_spring_force in src/sim/cpu/mod.rs.
+fn histogram_force(p: vec3<f32>, vi: vec3<f32>, mi: u32) -> vec3<f32> {
+    let l = locate(p, grid, params.inv_cell);
+    if !l.inside {
+        return vec3<f32>(0.0);
+    }
+    var f = sample(l, 0u) * -params.pressure;
+    let mu = params.viscosity[mi];
+    if (params.flags & FLAG_VISCOSITY) != 0u && mu != 0.0 {
+        f = f + (sample(l, params.capacity) - vi) * mu;
+    }
+    return f;
 }
 
 fn acceleration(i: u32, v_of: u32) -> vec3<f32> {
@@ -106,7 +118,7 @@ fn acceleration(i: u32, v_of: u32) -> vec3<f32> {
         f += d * (magnitude * inv);
     }
     if (params.flags & FLAG_PRESSURE) != 0u {
-        f += sample_gradient(xi) * -params.pressure;
+        f += histogram_force(xi, vi, mi);
     }
     f += params.gravity.xyz * params.mass[mi];
     f -= vi * params.drag;

@@ -130,6 +130,36 @@ fn gpu_matches_cpu_after_1000_steps(kind: IntegratorKind) {
     assert_eq!(g.steps, 1000);
 }
 
+/// The liquid terms (the state equation at the body's density and the viscosity) on the GPU
+/// and on the CPU: the same histogram, bit for bit, and after 1000 steps the same place, for
+/// the GPU's integrators (velocity Verlet splats its estimated velocities for its second
+/// force, as the CPU passes them).
+#[test]
+fn gpu_matches_cpu_with_the_liquid_terms() {
+    let liquid = |p: &mut Params, b: &Body| {
+        let sim = Simulation::new(b, *p, IntegratorKind::ExplicitEuler).expect("valid");
+        p.rest_density = sim.body_density();
+        p.materials[0].viscosity_n_s_per_m = 0.05;
+    };
+    for kind in [
+        IntegratorKind::ExplicitEuler,
+        IntegratorKind::SymplecticEuler,
+        IntegratorKind::VelocityVerlet,
+    ] {
+        let Some((rel, cpu, g)) = divergence(kind, 1000, liquid) else {
+            return;
+        };
+        assert!(cpu.params.rest_density > 1.0 && cpu.params.has_viscosity());
+        // As for the plain terms above: the same operations in the same order, a few ulp
+        // apart per step where WGSL's sqrt and division differ.
+        assert!(
+            rel <= 1e-5,
+            "{kind}: GPU and CPU differ by {rel:e} of the body size with the liquid terms"
+        );
+        assert!(g.finite() && cpu.finite());
+    }
+}
+
 #[test]
 fn gpu_matches_cpu_after_1000_steps_of_explicit_euler() {
     gpu_matches_cpu_after_1000_steps(IntegratorKind::ExplicitEuler);

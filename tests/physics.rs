@@ -128,6 +128,7 @@ fn a_single_damped_spring_follows_its_closed_form() {
             damping_n_s_per_m: c as f32,
             strain_threshold: 1e3,
             mass_kg: m as f32,
+            ..Default::default()
         };
         let mut sim = Simulation::new(&b, p, kind).expect("valid");
         // Stretch the spring symmetrically by u0.

@@ -172,6 +172,7 @@ pub mod oscillator {
             damping_n_s_per_m: C as f32,
             strain_threshold: 1e6,
             mass_kg: M as f32,
+            ..MaterialParams::default()
         };
         let (body, mut p) = chain_body(2, 0.05, material);
         p.dt_s = dt as f32;
@@ -222,6 +223,7 @@ pub mod harmonic_chain {
             damping_n_s_per_m: 0.0,
             strain_threshold: 1e6,
             mass_kg: M,
+            ..MaterialParams::default()
         };
         let (body, mut params) = chain_body(N, 0.05, material);
         params.dt_s = dt as f32;
@@ -276,6 +278,7 @@ pub mod rouse {
             damping_n_s_per_m: 0.0,
             strain_threshold: 1e6,
             mass_kg: M,
+            ..MaterialParams::default()
         };
         let (body, mut params) = chain_body(N, 0.05, material);
         params.dt_s = dt as f32;

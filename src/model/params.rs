@@ -16,6 +16,10 @@ pub struct MaterialParams {
     pub strain_threshold: f32,
     /// Mass of one bead, kg. Default 0.01.
     pub mass_kg: f32,
+    /// Liquid viscosity: each bead is pulled toward the mean velocity of the beads around
+    /// it (their histogram cells), with this coefficient, N·s/m. It damps the neighbours'
+    /// relative motion only, so a falling liquid still falls. Default 0 (off).
+    pub viscosity_n_s_per_m: f32,
 }
 
 impl Default for MaterialParams {
@@ -25,6 +29,7 @@ impl Default for MaterialParams {
             damping_n_s_per_m: 0.6,
             strain_threshold: 0.5,
             mass_kg: 0.01,
+            viscosity_n_s_per_m: 0.0,
         }
     }
 }
@@ -58,6 +63,11 @@ pub struct Params {
     pub gravity_m_s2: Vec3A,
     /// Pressure strength k_p, N·m: force = -k_p ∇ρ with ρ in beads per cell. Default 0.002.
     pub pressure_n_m: f32,
+    /// Rest density of the pressure's equation of state, beads per histogram cell. 0 (the
+    /// default) is the paper's pure repulsion, P = k_p ρ²/2; above 0 the state equation is
+    /// P = k_p ρ² (ρ - ρ₀) / (2 (ρ + ρ₀)): negative (cohesive) below ρ₀, repulsive above,
+    /// so a body whose springs are cut holds together as a liquid.
+    pub rest_density: f32,
     /// Histogram cell edge, m. Default 0.05; scenes set it from the bead spacing.
     pub cell_m: f32,
     /// Friction of each bead with its surroundings (Rouse's ζ), N·s/m. Default 0.
@@ -84,6 +94,7 @@ impl Default for Params {
             dt_s: 5e-4,
             gravity_m_s2: Vec3A::new(0.0, -9.81, 0.0),
             pressure_n_m: 0.002,
+            rest_density: 0.0,
             cell_m: 0.05,
             drag_n_s_per_m: 0.0,
             melt_rate_per_s: 0.0,
@@ -119,6 +130,12 @@ fn check(field: &str, v: f32, lo: f32, hi: f32) -> Result<(), ParamError> {
 }
 
 impl Params {
+    /// Whether any material has the liquid viscosity (which needs the beads' velocities on
+    /// the histogram grid).
+    pub fn has_viscosity(&self) -> bool {
+        self.pressure_n_m > 0.0 && self.materials.iter().any(|m| m.viscosity_n_s_per_m > 0.0)
+    }
+
     /// Checks every field against the range the solver is made for.
     pub fn validate(&self) -> Result<(), ParamError> {
         check("dt_s", self.dt_s, 1e-7, 0.1)?;
@@ -126,6 +143,7 @@ impl Params {
             check(&format!("gravity_m_s2[{c}]"), *g, -1e3, 1e3)?;
         }
         check("pressure_n_m", self.pressure_n_m, 0.0, 1e6)?;
+        check("rest_density", self.rest_density, 0.0, 1e4)?;
         check("cell_m", self.cell_m, 1e-6, 1e3)?;
         check("drag_n_s_per_m", self.drag_n_s_per_m, 0.0, 1e6)?;
         check("melt_rate_per_s", self.melt_rate_per_s, 0.0, 1e3)?;
@@ -149,6 +167,12 @@ impl Params {
                 1e9,
             )?;
             check(&format!("materials[{i}].mass_kg"), m.mass_kg, 1e-9, 1e6)?;
+            check(
+                &format!("materials[{i}].viscosity_n_s_per_m"),
+                m.viscosity_n_s_per_m,
+                0.0,
+                1e6,
+            )?;
         }
         if let Some(s) = &self.sphere {
             check("sphere.radius_m", s.radius_m, 1e-4, 1e4)?;

@@ -102,6 +102,10 @@ pub struct MaterialDesc {
     pub strain_threshold: f32,
     /// Mass of one bead, kg.
     pub mass_kg: f32,
+    /// Liquid viscosity, N·s/m: pulls each bead toward its neighbours' mean velocity
+    /// (0: none). Acts where the scene has pressure.
+    #[serde(default)]
+    pub viscosity_n_s_per_m: f32,
     /// Display colour, linear RGB in 0..1.
     #[serde(default = "default_color")]
     pub color: [f32; 3],
@@ -191,6 +195,10 @@ pub struct SolverDesc {
     pub gravity_m_s2: [f32; 3],
     /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell.
     pub pressure_n_m: f32,
+    /// Rest density of the pressure's state equation, beads per histogram cell, or "body":
+    /// the built body's own density. 0 (the default): the paper's pure repulsion. Above 0,
+    /// beads below it pull together, so a body whose springs are cut stays a liquid.
+    pub rest_density: RestDensity,
     /// Histogram cell size in bead spacings.
     pub cell_spacings: f32,
     /// Friction of each bead with its surroundings (Rouse's zeta), N·s/m.
@@ -212,10 +220,37 @@ impl Default for SolverDesc {
             integrator: crate::model::IntegratorKind::ExplicitEuler,
             gravity_m_s2: p.gravity_m_s2.to_array(),
             pressure_n_m: p.pressure_n_m,
+            rest_density: RestDensity::Value(p.rest_density),
             cell_spacings: 2.0,
             drag_n_s_per_m: p.drag_n_s_per_m,
             melt_rate_per_s: p.melt_rate_per_s,
             cutting: p.cutting,
+        }
+    }
+}
+
+/// A rest density: beads per histogram cell, or "body", the density of the body as built
+/// (or as it is when a replay's event sets it).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum RestDensity {
+    Value(f32),
+    Named(RestDensityName),
+}
+
+/// The one named rest density.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RestDensityName {
+    Body,
+}
+
+impl RestDensity {
+    /// The density in beads per cell, with `body` the body's own.
+    pub fn resolve(self, body: impl FnOnce() -> f32) -> f32 {
+        match self {
+            Self::Value(v) => v,
+            Self::Named(RestDensityName::Body) => body(),
         }
     }
 }
@@ -307,6 +342,7 @@ impl Scene {
             v.range(&f("damping_n_s_per_m"), m.damping_n_s_per_m, 0.0, 1e9)?;
             v.range(&f("strain_threshold"), m.strain_threshold, 1e-4, 1e9)?;
             v.range(&f("mass_kg"), m.mass_kg, 1e-9, 1e6)?;
+            v.range(&f("viscosity_n_s_per_m"), m.viscosity_n_s_per_m, 0.0, 1e6)?;
             for (c, value) in m.color.iter().enumerate() {
                 v.range(&f(&format!("color[{c}]")), *value, 0.0, 1.0)?;
             }
@@ -389,6 +425,9 @@ impl Scene {
             )?;
         }
         v.range("solver.pressure_n_m", s.pressure_n_m, 0.0, 1e6)?;
+        if let RestDensity::Value(r) = s.rest_density {
+            v.range("solver.rest_density", r, 0.0, 1e4)?;
+        }
         v.range("solver.cell_spacings", s.cell_spacings, 0.5, 16.0)?;
         v.range("solver.drag_n_s_per_m", s.drag_n_s_per_m, 0.0, 1e6)?;
         v.range("solver.melt_rate_per_s", s.melt_rate_per_s, 0.0, 1e3)?;

@@ -189,7 +189,7 @@ impl Session {
             let mut p = sim.params;
             setup
                 .params
-                .apply(&mut p, &material_names(&scene))
+                .apply(&mut p, &material_names(&scene), sim.body_density())
                 .map_err(|m| anyhow::anyhow!("[params]: {m}"))?;
             if let Some(k) = setup.params.integrator {
                 sim.set_integrator(k);
@@ -558,7 +558,7 @@ impl Session {
         }
         if let Some(set) = &e.set {
             let mut p = self.sim.params;
-            set.apply(&mut p, &names)
+            set.apply(&mut p, &names, self.sim.body_density())
                 .map_err(|m| anyhow::anyhow!("frame {}: set: {m}", self.frame))?;
             if let Some(k) = set.integrator {
                 if self.gpu.is_some() && !GpuSolver::supports(k) {
@@ -764,6 +764,7 @@ impl Session {
                         damping_n_s_per_m: Some(mp.damping_n_s_per_m),
                         strain_threshold: Some(mp.strain_threshold),
                         mass_kg: Some(mp.mass_kg),
+                        viscosity_n_s_per_m: Some(mp.viscosity_n_s_per_m),
                         ..Default::default()
                     }),
                     ..Default::default()
@@ -773,6 +774,7 @@ impl Session {
         events.push(Event {
             set: Some(ParamSet {
                 pressure_n_m: Some(p.pressure_n_m),
+                rest_density: Some(crate::scene::RestDensity::Value(p.rest_density)),
                 drag_n_s_per_m: Some(p.drag_n_s_per_m),
                 melt_rate_per_s: Some(p.melt_rate_per_s),
                 gravity_m_s2: Some(p.gravity_m_s2.into()),

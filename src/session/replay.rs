@@ -42,7 +42,12 @@ pub struct ParamSet {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mass_kg: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_n_s_per_m: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pressure_n_m: Option<f32>,
+    /// The state equation's rest density, beads per cell, or "body" (the built body's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest_density: Option<crate::scene::RestDensity>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drag_n_s_per_m: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -62,8 +67,14 @@ pub struct ParamSet {
 }
 
 impl ParamSet {
-    /// Writes the set fields into `p`; `materials` are the scene's material names.
-    pub fn apply(&self, p: &mut Params, materials: &[String]) -> Result<(), String> {
+    /// Writes the set fields into `p`; `materials` are the scene's material names and
+    /// `body_density` the rest density "body" stands for.
+    pub fn apply(
+        &self,
+        p: &mut Params,
+        materials: &[String],
+        body_density: f32,
+    ) -> Result<(), String> {
         let targets: Vec<usize> = match &self.material {
             Some(name) => match materials.iter().position(|m| m == name) {
                 Some(i) => vec![i],
@@ -82,6 +93,10 @@ impl ParamSet {
             set(&mut m.damping_n_s_per_m, self.damping_n_s_per_m);
             set(&mut m.strain_threshold, self.strain_threshold);
             set(&mut m.mass_kg, self.mass_kg);
+            set(&mut m.viscosity_n_s_per_m, self.viscosity_n_s_per_m);
+        }
+        if let Some(r) = self.rest_density {
+            p.rest_density = r.resolve(|| body_density);
         }
         set(&mut p.pressure_n_m, self.pressure_n_m);
         set(&mut p.drag_n_s_per_m, self.drag_n_s_per_m);
@@ -416,7 +431,7 @@ impl Replay {
         };
         if let Some(p) = &raw.params {
             p.get_ref()
-                .apply(&mut probe, &materials)
+                .apply(&mut probe, &materials, 1.0)
                 .map_err(|m| err(line_of(text, p.span().start), format!("[params]: {m}")))?;
         }
         let mut events = Vec::with_capacity(raw.events.len());
@@ -467,7 +482,7 @@ impl Replay {
                 ));
             }
             if let Some(s) = &ev.set {
-                s.apply(&mut probe, &materials)
+                s.apply(&mut probe, &materials, 1.0)
                     .map_err(|m| err(line, format!("field `set`: {m}")))?;
             }
             if let Some(m) = ev.melt {

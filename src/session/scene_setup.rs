@@ -19,6 +19,7 @@ impl Params {
                 damping_n_s_per_m: d.damping_n_s_per_m,
                 strain_threshold: d.strain_threshold,
                 mass_kg: d.mass_kg,
+                viscosity_n_s_per_m: d.viscosity_n_s_per_m,
             };
         }
         Self {
@@ -54,6 +55,7 @@ impl Simulation {
         integrator: IntegratorKind,
     ) -> Result<Self, SimError> {
         let mut sim = Self::new(body, Params::from_scene(scene, body), integrator)?;
+        sim.params.rest_density = scene.solver.rest_density.resolve(|| sim.body_density());
         sim.choose_dt(scene.solver.dt_s, scene.solver.dt_safety, &scene.origin)?;
         Ok(sim)
     }

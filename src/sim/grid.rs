@@ -94,7 +94,7 @@ impl GridSpec {
     }
 
     /// The index of the lower of the 8 cells a bead at `p` touches, its offsets in 1/64 of
-    /// a cell (for the splat) and in cells (for sampling), or None when the bead is not in the
+    /// a cell (for the splat) and the same offsets in cells (for sampling), or None when the bead is not in the
     /// grid's interior (the 8 cells and their central-difference neighbours must all exist).
     /// Cell centres are the sample points. The cell and the 1/64 offsets come from integers
     /// (u × 64 is exact), so no rounding, fused or not, can move a bead across a boundary
@@ -119,7 +119,10 @@ impl GridSpec {
         let [_, sy, sz] = self.strides();
         let index = c.x as usize + c.y as usize * sy + c.z as usize * sz;
         let q = (vi & 63).as_uvec3();
-        Some((index, q, (u - Vec3A::splat(0.5)) - c.as_vec3a()))
+        // The sampling offsets are the splat's own (q / 64, exact in f32), not the exact
+        // position: a bead then gathers with the weights it deposits with, so its own
+        // deposit exerts no force on it and the pressure's forces sum to zero.
+        Some((index, q, q.as_vec3a() * (1.0 / SPLAT_AXIS as f32)))
     }
 }
 

@@ -76,6 +76,8 @@ struct BoundKey {
     alive: usize,
     materials: [MaterialParams; crate::model::MAX_MATERIALS],
     drag_n_s_per_m: f32,
+    /// The pressure's strength and rest density (its stiffness enters the bound).
+    pressure: (f32, f32),
 }
 
 impl BoundKey {
@@ -83,6 +85,7 @@ impl BoundKey {
     fn still_holds(&self, now: &BoundKey) -> bool {
         self.materials == now.materials
             && self.drag_n_s_per_m == now.drag_n_s_per_m
+            && self.pressure == now.pressure
             && now.alive.abs_diff(self.alive) * 50 <= self.alive
     }
 }
@@ -305,7 +308,9 @@ impl Simulation {
         let p = self.params;
         let coef = Coefficients::new(&p);
         let mut measured = None;
-        if self.fused && cpu::fused_step::supports(self.integrator.kind()) {
+        // The fused step has no liquid viscosity (it needs the beads' velocities on the
+        // grid before the bead pass): scenes with it take the plain path.
+        if self.fused && cpu::fused_step::supports(self.integrator.kind()) && !p.has_viscosity() {
             let (cut_slots, m) = cpu::fused_step::fused_euler_step(
                 self.integrator.kind(),
                 &mut self.state,
@@ -586,6 +591,21 @@ impl Simulation {
         self.times.obstacles_ms += t2.elapsed().as_secs_f64() * 1e3;
     }
 
+    /// The density of the body as built, in beads per histogram cell, as a bead sees it:
+    /// the histogram's cells weighted by their own beads (Σρ² / Σρ), so the body's surface
+    /// counts as little as its share of beads. The rest density "body" of a liquid.
+    pub fn body_density(&self) -> f32 {
+        let mut h = cpu::Histogram::default();
+        h.update(&self.initial.0.pos, self.params.cell_m);
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for &c in &h.counts {
+            let rho = c as f64 / grid::SPLAT_ONE as f64;
+            s1 += rho;
+            s2 += rho * rho;
+        }
+        if s1 > 0.0 { (s2 / s1) as f32 } else { 0.0 }
+    }
+
     /// The histogram grid the solver would use for beads at `pos`.
     pub fn histogram_grid_for(&self, pos: &[Vec3A]) -> grid::GridSpec {
         let (lo, hi) = grid::cell_bounds(pos, 1.0 / self.params.cell_m);
@@ -601,6 +621,7 @@ impl Simulation {
             alive: self.table.alive(),
             materials: self.params.materials,
             drag_n_s_per_m: self.params.drag_n_s_per_m,
+            pressure: (self.params.pressure_n_m, self.params.rest_density),
         };
         match &self.bound_cache {
             Some((b, at)) if at.still_holds(&key) => *b,
@@ -625,12 +646,27 @@ impl Simulation {
             material: &self.material,
             coef: &coef,
         };
-        stability::StabilityBound::estimate(
+        let springs = stability::StabilityBound::estimate(
             net,
             &self.state.pos,
             &mass,
             self.params.drag_n_s_per_m,
             iterations,
+        );
+        if self.params.pressure_n_m <= 0.0 {
+            return springs;
+        }
+        let mut h = cpu::Histogram::default();
+        h.update(&self.state.pos, self.params.cell_m);
+        let densest = h.counts.iter().copied().max().unwrap_or(0) as f32 / grid::SPLAT_ONE as f32;
+        let lightest = mass.iter().copied().fold(f32::INFINITY, f32::min);
+        let most_viscous = coef.viscosity.iter().copied().fold(0.0, f32::max);
+        springs.with_pressure(
+            self.params.pressure_n_m,
+            densest,
+            self.params.cell_m,
+            lightest,
+            most_viscous,
         )
     }
 

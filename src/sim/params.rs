@@ -17,7 +17,16 @@ pub struct Coefficients {
     pub pair: [[PairCoef; MAX_MATERIALS]; MAX_MATERIALS],
     pub mass: [f32; MAX_MATERIALS],
     pub inv_mass: [f32; MAX_MATERIALS],
+    /// Each material's liquid viscosity as the solver applies it, N·s/m: `viscosity_weight`
+    /// times the largest viscosity / [`VISCOSITY_WEIGHT_ONE`], so the momentum splat's
+    /// integer weights and the force agree and the viscous forces sum to zero.
+    pub viscosity: [f32; MAX_MATERIALS],
+    /// Each material's weight in the momentum splat, 0 to [`VISCOSITY_WEIGHT_ONE`].
+    pub viscosity_weight: [u32; MAX_MATERIALS],
 }
+
+/// The momentum splat's weight of the most viscous material.
+pub const VISCOSITY_WEIGHT_ONE: u32 = 256;
 
 impl Coefficients {
     pub fn new(p: &Params) -> Self {
@@ -33,10 +42,24 @@ impl Coefficients {
             }
         }
         let mass = p.materials.map(|m| m.mass_kg);
+        let most = p
+            .materials
+            .iter()
+            .map(|m| m.viscosity_n_s_per_m)
+            .fold(0.0f32, f32::max);
+        let viscosity_weight = p.materials.map(|m| {
+            if most > 0.0 {
+                (m.viscosity_n_s_per_m / most * VISCOSITY_WEIGHT_ONE as f32).round() as u32
+            } else {
+                0
+            }
+        });
         Self {
             pair,
             mass,
             inv_mass: mass.map(|m| 1.0 / m),
+            viscosity: viscosity_weight.map(|w| w as f32 * (most / VISCOSITY_WEIGHT_ONE as f32)),
+            viscosity_weight,
         }
     }
 }

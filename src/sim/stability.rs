@@ -27,6 +27,9 @@ pub struct StabilityBound {
     pub gamma_per_s: f64,
     /// Power iterations used.
     pub iterations: u32,
+    /// ω of the pressure's stiffest density wave, rad/s, already within `omega_max_rad_s`
+    /// (0 without pressure; see [`StabilityBound::with_pressure`]).
+    pub pressure_omega_rad_s: f64,
 }
 
 impl StabilityBound {
@@ -93,6 +96,31 @@ impl StabilityBound {
             omega_max_rad_s: lambda.max(0.0).sqrt(),
             gamma_per_s: gamma_springs.max(0.0) + drag as f64 * mean_inv_mass,
             iterations,
+            pressure_omega_rad_s: 0.0,
+        }
+    }
+
+    /// The bound with the pressure's density waves and the liquid viscosity added: the
+    /// waves' stiffest mode has κ_p = 2 k_p ρ_max / (m h²) (c² = (dP/dρ)/m, dP/dρ at most
+    /// k_p ρ for the paper's state equation and the liquid's alike, and the grid's stiffest
+    /// wave about 1.3/h², rounded up to 2), added to the springs' κ; the viscosity damps the
+    /// neighbours' relative motion at up to μ/m, added to γ. `densest` is the densest cell
+    /// (beads per cell), `cell_m` h, `mass_kg` the lightest bead, `viscosity` the largest μ.
+    pub fn with_pressure(
+        self,
+        pressure_n_m: f32,
+        densest: f32,
+        cell_m: f32,
+        mass_kg: f32,
+        viscosity: f32,
+    ) -> Self {
+        let (k, m, h) = (pressure_n_m as f64, mass_kg as f64, cell_m as f64);
+        let kappa_p = 2.0 * k * densest as f64 / (m * h * h);
+        Self {
+            omega_max_rad_s: (self.omega_max_rad_s.powi(2) + kappa_p).sqrt(),
+            gamma_per_s: self.gamma_per_s + viscosity as f64 / m,
+            pressure_omega_rad_s: kappa_p.sqrt(),
+            ..self
         }
     }
 
@@ -349,6 +377,7 @@ mod auto_dt_tests {
             omega_max_rad_s: omega,
             gamma_per_s: gamma,
             iterations: 100,
+            pressure_omega_rad_s: 0.0,
         }
     }
 

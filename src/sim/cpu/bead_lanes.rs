@@ -29,16 +29,18 @@ pub(super) fn locate<const N: usize, S: Simd<N>>(
     let inv = s.splat(grid.inv_cell_m);
     let (far, near) = (s.splat(1e6), s.splat(-1e6));
     let (sixty_four, thirty_two) = (s.splat(64.0), s.splat(32.0));
-    let (one, half) = (s.splat(1.0), s.splat(0.5));
+    let one = s.splat(1.0);
     let mut inside = all_lanes(N);
     let mut u = [s.splat(0.0); 3];
     let mut c = [s.splat(0.0); 3];
+    let mut v = [s.splat(0.0); 3];
     for a in 0..3 {
         u[a] = s.mul(s.sub(p[a], s.splat(origin[a])), inv);
         // Within ±1e6 cells (NaN is not), then the cell floor((floor(u * 64) - 32) / 64).
         inside &= s.bits(s.lt(u[a], far)) & s.bits(s.gt(u[a], near));
         let vi = s.sub(s.floor(s.mul(u[a], sixty_four)), thirty_two);
         c[a] = s.floor(s.mul(vi, s.splat(1.0 / 64.0)));
+        v[a] = vi;
         // In the grid's interior: 1 <= c < dims - 2.
         let end = s.splat((grid.dims[a] as i32 - 2) as f32);
         inside &= s.bits(s.le(one, c[a])) & s.bits(s.lt(c[a], end));
@@ -51,11 +53,9 @@ pub(super) fn locate<const N: usize, S: Simd<N>>(
             s.mul(c[2], s.splat(sz as f32)),
         ),
     );
-    let frac = [
-        s.sub(s.sub(u[0], half), c[0]),
-        s.sub(s.sub(u[1], half), c[1]),
-        s.sub(s.sub(u[2], half), c[2]),
-    ];
+    // The splat's quantised offsets, (vi - 64 c) / 64, exact in f32 as the grid's.
+    let sixty_fourth = s.splat(1.0 / 64.0);
+    let frac = [0, 1, 2].map(|a| s.mul(s.sub(v[a], s.mul(c[a], sixty_four)), sixty_fourth));
     (s.to_idx(index), inside, frac)
 }
 

@@ -273,6 +273,7 @@ pub fn fused_euler_step(
         let ((), cuts) = rayon::join(
             || {
                 let t = std::time::Instant::now();
+                histogram.rest_density = params.rest_density;
                 histogram.update_serial(pos, params.cell_m, guess.take());
                 histogram_ms = t.elapsed().as_secs_f64() * 1e3;
             },

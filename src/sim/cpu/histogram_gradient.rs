@@ -71,6 +71,96 @@ fn gradient_into(grid: &GridSpec, counts: &[u32], gradient: &mut Vec<Vec3A>, par
     }
 }
 
+/// The liquid state equation's terms at a cell of `count`: α = ½ (ρ - ρ₀) / (ρ + ρ₀) and
+/// β = α ρ, with ρ in beads per cell and ρ₀ = `rest` > 0. Keep in sync with
+/// `state_terms` in `shaders/histogram_gradient.wgsl`.
+#[inline(always)]
+pub fn state_terms(count: u32, rest: f32) -> (f32, f32) {
+    let rho = count as f32 * (1.0 / SPLAT_ONE as f32);
+    let alpha = 0.5 * (rho - rest) / (rho + rest);
+    (alpha, alpha * rho)
+}
+
+/// [`histogram_gradient`] for the liquid's state equation (rest density `rest` > 0): at
+/// every interior cell, α ∇ρ + ∇β by central differences ([`state_terms`]). A bead samples
+/// it with its splat weights and takes -k_p times it, as it takes the plain gradient; the
+/// force density is then -∇P with P = k_p α ρ² = k_p ρ² (ρ - ρ₀) / (2 (ρ + ρ₀)), negative
+/// (cohesive) below ρ₀. With α at every cell and the same weights for splat and sample,
+/// the forces sum to zero for any α (Σ ρα Dρ + Σ ρ D(αρ) = 0 for an antisymmetric D), and a
+/// lone bead feels none of its own deposit. (α = ½ everywhere gives the plain ∇ρ back.)
+pub fn histogram_gradient_liquid(
+    grid: &GridSpec,
+    counts: &[u32],
+    rest: f32,
+    gradient: &mut Vec<Vec3A>,
+    parallel: bool,
+) {
+    gradient.resize(grid.cells(), Vec3A::ZERO);
+    let [nx, ny, nz] = grid.dims.map(|d| d as usize);
+    let [_, sy, sz] = grid.strides();
+    gradient.fill(Vec3A::ZERO);
+    if nx < 3 || ny < 3 || nz < 3 {
+        return;
+    }
+    let scale = 1.0 / (SPLAT_ONE as f32 * 2.0 * grid.cell_m);
+    let half_inv_cell = 1.0 / (2.0 * grid.cell_m);
+    let cell = |i: usize| {
+        let d = |a: usize, b: usize| counts[a] as i64 - counts[b] as i64;
+        let beta = |a: usize| state_terms(counts[a], rest).1;
+        let dn = Vec3A::new(
+            d(i + 1, i - 1) as f32,
+            d(i + sy, i - sy) as f32,
+            d(i + sz, i - sz) as f32,
+        ) * scale;
+        let db = Vec3A::new(
+            beta(i + 1) - beta(i - 1),
+            beta(i + sy) - beta(i - sy),
+            beta(i + sz) - beta(i - sz),
+        ) * half_inv_cell;
+        dn * state_terms(counts[i], rest).0 + db
+    };
+    let slab = |z: usize, out: &mut [Vec3A]| {
+        if z == 0 || z == nz - 1 {
+            return;
+        }
+        for y in 1..ny - 1 {
+            for x in 1..nx - 1 {
+                out[y * sy + x] = cell(z * sz + y * sy + x);
+            }
+        }
+    };
+    if parallel {
+        gradient
+            .par_chunks_mut(sz)
+            .enumerate()
+            .for_each(|(z, out)| slab(z, out));
+    } else {
+        for (z, out) in gradient.chunks_mut(sz).enumerate() {
+            slab(z, out);
+        }
+    }
+}
+
+/// Stage `cell_flow` (the liquid viscosity's): each cell's mean velocity, the
+/// viscosity-weighted momentum over the weight that [`super::histogram_splat::momentum_splat`]
+/// added there (zero where nothing was added). Keep in sync with `cell_flow` in
+/// `shaders/histogram_gradient.wgsl`.
+pub fn cell_flow(momentum: &[[u32; 4]], flow: &mut Vec<Vec3A>) {
+    use super::histogram_splat::MOMENTUM_SCALE;
+    flow.clear();
+    flow.extend(momentum.iter().map(|m| {
+        if m[3] == 0 {
+            return Vec3A::ZERO;
+        }
+        let w = m[3] as f32;
+        Vec3A::new(
+            m[0] as i32 as f32 / w,
+            m[1] as i32 as f32 / w,
+            m[2] as i32 as f32 / w,
+        ) * (1.0 / MOMENTUM_SCALE)
+    }));
+}
+
 /// The counts with their strides and the scale of their differences.
 struct Counts<'a> {
     counts: &'a [u32],

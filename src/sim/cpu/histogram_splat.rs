@@ -62,6 +62,60 @@ fn splat_one(grid: &GridSpec, offsets: &[usize; 8], p: Vec3A, counts: &mut [u32]
     }
 }
 
+/// Fixed-point scale of the momentum splat: counts per (m/s × weight count), a power of two
+/// so scaling is exact. Keep in sync with `shaders/histogram_splat.wgsl`.
+pub const MOMENTUM_SCALE: f32 = 1.0 / 256.0;
+/// Velocities are clamped to ±this per axis (m/s) before the momentum splat, so a cell's sum
+/// cannot overflow its 32 bits (a faster bead has blown up; the blow-up guard stops it).
+pub const MOMENTUM_MAX_M_S: f32 = 100.0;
+
+/// One bead's fixed-point momentum for a corner of weight `w` (its cloud-in-cell weight
+/// times its material's viscosity weight): round(v w / 256), NaN as zero.
+#[inline(always)]
+pub fn momentum_count(v: f32, w: u32) -> u32 {
+    let v = if v.is_nan() {
+        0.0
+    } else {
+        v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
+    };
+    ((v * w as f32 * MOMENTUM_SCALE + 0.5).floor() as i32) as u32
+}
+
+/// Stage `momentum_splat` (the liquid viscosity's): adds every bead's viscosity-weighted
+/// momentum and weight to `momentum` ([x, y, z] as wrapping i32 sums, then the weight), by the
+/// splat's own cloud-in-cell weights, as integers so the sums do not depend on the order.
+/// `weight` is each material's viscosity weight ([`super::super::params::Coefficients`]).
+pub fn momentum_splat(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    weight: &[u32; crate::model::MAX_MATERIALS],
+    momentum: &mut Vec<[u32; 4]>,
+) {
+    momentum.clear();
+    momentum.resize(grid.cells(), [0; 4]);
+    let offsets = grid.corner_offsets();
+    for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
+        let wm = weight[m as usize];
+        if wm == 0 {
+            continue;
+        }
+        let Some((base, q, _)) = grid.locate(*p) else {
+            continue;
+        };
+        let w = corner_weights(q);
+        for c in 0..8 {
+            let w = w[c] * wm;
+            let cell = &mut momentum[base + offsets[c]];
+            cell[0] = cell[0].wrapping_add(momentum_count(v.x, w));
+            cell[1] = cell[1].wrapping_add(momentum_count(v.y, w));
+            cell[2] = cell[2].wrapping_add(momentum_count(v.z, w));
+            cell[3] = cell[3].wrapping_add(w);
+        }
+    }
+}
+
 /// [`histogram_splat`] for the fast path: eight beads at a time where the CPU has AVX2 (the
 /// same counts, tested in this file).
 pub fn histogram_splat_fast(grid: &GridSpec, pos: &[Vec3A], counts: &mut [u32]) {

@@ -21,9 +21,11 @@ pub(crate) mod springs;
 
 /// What tests and benchmarks may pick of the fused step ([`fused_step`]): its kernel (see
 /// [`crate::sim::Simulation::fused_kernel`]), and whether the default kernel reads the
-/// packed table on this CPU. The kernels themselves are the crate's own.
+/// packed table on this CPU; and the pressure's sample at a point. The kernels themselves
+/// are the crate's own.
 pub mod test_knobs {
     pub use super::fused_step::{FusedKernel, packed_kernel_runs};
+    pub use super::histogram_pressure::pressure_force;
 }
 
 use glam::Vec3A;
@@ -47,7 +49,17 @@ pub const CHUNK: usize = 1024;
 pub struct Histogram {
     pub grid: GridSpec,
     pub counts: Vec<u32>,
+    /// What the beads sample for their pressure: ∇ρ, or the liquid's α ∇ρ + ∇(α ρ) where
+    /// `rest_density` > 0 (see [`histogram_gradient::histogram_gradient_liquid`]).
     pub gradient: Vec<Vec3A>,
+    /// The state equation's rest density (beads per cell); 0: the paper's ∇ρ. Set by the
+    /// caller before an update.
+    pub rest_density: f32,
+    /// The cells' viscosity-weighted momentum and weight (see
+    /// [`histogram_splat::momentum_splat`]), where the liquid viscosity is on.
+    pub momentum: Vec<[u32; 4]>,
+    /// The cells' mean velocity, m/s, where the liquid viscosity is on (else empty).
+    pub flow: Vec<Vec3A>,
 }
 
 impl Default for Histogram {
@@ -56,6 +68,9 @@ impl Default for Histogram {
             grid: GridSpec::covering(Vec3A::ZERO, Vec3A::ZERO, 1.0),
             counts: Vec::new(),
             gradient: Vec::new(),
+            rest_density: 0.0,
+            momentum: Vec::new(),
+            flow: Vec::new(),
         }
     }
 }
@@ -67,7 +82,44 @@ impl Histogram {
         self.grid = GridSpec::covering_cells(lo, hi, cell_m, grid::MAX_CELLS);
         histogram_clear(&self.grid, &mut self.counts);
         histogram_splat(&self.grid, pos, &mut self.counts);
-        histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
+        self.gradient_stage(self.grid.cells() >= 1 << 13);
+        self.flow.clear();
+    }
+
+    /// [`Histogram::update`], then stages momentum_splat and cell_flow: the cells' mean
+    /// velocity for the liquid viscosity, with each material's `weight`.
+    pub fn update_with_flow(
+        &mut self,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; super::params::MAX_MATERIALS],
+        cell_m: f32,
+    ) {
+        self.update(pos, cell_m);
+        histogram_splat::momentum_splat(&self.grid, pos, vel, material, weight, &mut self.momentum);
+        histogram_gradient::cell_flow(&self.momentum, &mut self.flow);
+    }
+
+    /// Stage histogram_gradient, plain or the liquid's.
+    fn gradient_stage(&mut self, parallel: bool) {
+        if self.rest_density > 0.0 {
+            histogram_gradient::histogram_gradient_liquid(
+                &self.grid,
+                &self.counts,
+                self.rest_density,
+                &mut self.gradient,
+                parallel,
+            );
+        } else if parallel {
+            histogram_gradient(&self.grid, &self.counts, &mut self.gradient);
+        } else {
+            histogram_gradient::histogram_gradient_serial(
+                &self.grid,
+                &self.counts,
+                &mut self.gradient,
+            );
+        }
     }
 
     /// The same histogram as [`Histogram::update`], made on the calling thread alone (so it
@@ -96,7 +148,7 @@ impl Histogram {
             self.cover(cell_m, cells);
             histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
         }
-        histogram_gradient::histogram_gradient_serial(&self.grid, &self.counts, &mut self.gradient);
+        self.gradient_stage(false);
     }
 
     /// Sets the grid that covers the cells `(lo, hi)` and clears its counts, for a splat.
@@ -149,8 +201,17 @@ pub fn acceleration_from_spring_force(
     coef: &Coefficients,
     histogram: Option<&Histogram>,
 ) -> Vec3A {
-    let pressure = histogram
-        .map(|h| histogram_pressure::pressure_force(&h.grid, &h.gradient, params.pressure_n_m, x));
+    let pressure = histogram.map(|h| {
+        let Some((base, _, f)) = h.grid.locate(x) else {
+            return Vec3A::ZERO;
+        };
+        let p = histogram_pressure::pressure_at(&h.grid, &h.gradient, params.pressure_n_m, base, f);
+        let mu = coef.viscosity[material as usize];
+        if h.flow.is_empty() || mu == 0.0 {
+            return p;
+        }
+        p + histogram_pressure::viscous_at(&h.grid, &h.flow, mu, base, f, v)
+    });
     acceleration_with_pressure(spring_force, pressure, v, material, params, coef)
 }
 
@@ -211,14 +272,33 @@ pub struct CpuForces<'a> {
     pub coef: &'a Coefficients,
 }
 
+impl CpuForces<'_> {
+    /// The histogram of the beads at `pos` (with their velocities `vel` where the liquid
+    /// viscosity is on), as the parameters ask for it.
+    fn update_histogram(&mut self, pos: &[Vec3A], vel: &[Vec3A]) {
+        let t = std::time::Instant::now();
+        self.histogram.rest_density = self.params.rest_density;
+        if self.params.has_viscosity() {
+            self.histogram.update_with_flow(
+                pos,
+                vel,
+                self.material,
+                &self.coef.viscosity_weight,
+                self.params.cell_m,
+            );
+        } else {
+            self.histogram.update(pos, self.params.cell_m);
+        }
+        self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+    }
+}
+
 impl ForceField for CpuForces<'_> {
     fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
         // A scene without pressure pays nothing for the histogram.
         let pressure = self.params.pressure_n_m > 0.0;
         if pressure {
-            let t = std::time::Instant::now();
-            self.histogram.update(pos, self.params.cell_m);
-            self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+            self.update_histogram(pos, vel);
         }
         let t = std::time::Instant::now();
         let histogram = pressure.then_some(&*self.histogram);
@@ -245,9 +325,7 @@ impl ForceField for CpuForces<'_> {
     fn external_accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
         let pressure = self.params.pressure_n_m > 0.0;
         if pressure {
-            let t = std::time::Instant::now();
-            self.histogram.update(pos, self.params.cell_m);
-            self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+            self.update_histogram(pos, vel);
         }
         let histogram = pressure.then_some(&*self.histogram);
         let (material, params, coef) = (self.material, self.params, self.coef);

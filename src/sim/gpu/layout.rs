@@ -33,10 +33,15 @@ pub struct SimParams {
     pub melt_threshold: u32,
     pub max_cells: u32,
     pub gradient_scale: f32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// The state equation's rest density, beads per cell (0: the paper's ∇ρ).
+    pub rest_density: f32,
+    /// 1 / (2 cell), for the state equation's differences.
+    pub half_inv_cell: f32,
     pub mass: [f32; 4],
     pub inv_mass: [f32; 4],
+    /// Each material's liquid viscosity and its momentum splat weight (`Coefficients`).
+    pub viscosity: [f32; 4],
+    pub viscosity_weight: [u32; 4],
     pub pairs: [Pair; 16],
 }
 
@@ -64,6 +69,9 @@ pub const FLAG_CUTTING: u32 = 1;
 pub const FLAG_SPHERE: u32 = 2;
 pub const FLAG_FLOOR: u32 = 4;
 pub const FLAG_PRESSURE: u32 = 8;
+/// The liquid viscosity is on: the momentum splat and the cells' flow run, and the springs
+/// stage adds the viscous force.
+pub const FLAG_VISCOSITY: u32 = 16;
 
 /// Threads per workgroup of the per-bead and per-cell stages (WORKGROUP in common.wgsl).
 pub const WORKGROUP: u32 = 64;

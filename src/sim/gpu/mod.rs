@@ -20,7 +20,8 @@ use super::integrators::{IntegratorKind, State};
 use super::{Coefficients, Params, Simulation};
 use crate::model::MAX_MATERIALS;
 use layout::{
-    Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, Grid, Pair, SimParams, WORKGROUP,
+    Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, FLAG_VISCOSITY, Grid, Pair,
+    SimParams, WORKGROUP,
 };
 
 pub use stages::{COMMON, STAGES, Stage};
@@ -579,6 +580,9 @@ struct Pipelines {
     histogram_clear: Kernel,
     histogram_splat: Kernel,
     histogram_gradient: Kernel,
+    momentum_splat: Kernel,
+    momentum_splat_estimated: Kernel,
+    cell_flow: Kernel,
     cut: Kernel,
     forces: Kernel,
     forces_estimated: Kernel,
@@ -639,6 +643,9 @@ fn sim_params(p: &Params, beads: u32, width: u32, capacity: u32) -> SimParams {
     if p.pressure_n_m > 0.0 {
         flags |= FLAG_PRESSURE;
     }
+    if p.has_viscosity() {
+        flags |= FLAG_VISCOSITY;
+    }
     let sphere = p.sphere.unwrap_or(super::SphereObstacle {
         center_m: Vec3A::ZERO,
         radius_m: 0.0,
@@ -665,10 +672,12 @@ fn sim_params(p: &Params, beads: u32, width: u32, capacity: u32) -> SimParams {
         melt_threshold: super::cpu::springs::melt_cut_threshold(p),
         max_cells: capacity,
         gradient_scale: 1.0 / (SPLAT_ONE as f32 * 2.0 * p.cell_m),
-        _pad0: 0,
-        _pad1: 0,
+        rest_density: p.rest_density,
+        half_inv_cell: 1.0 / (2.0 * p.cell_m),
         mass: coef.mass,
         inv_mass: coef.inv_mass,
+        viscosity: coef.viscosity,
+        viscosity_weight: coef.viscosity_weight,
         pairs,
     }
 }
@@ -723,7 +732,10 @@ impl GpuSolver {
         for (what, bytes) in [
             ("neighbour table", sim.table().partner.len() as u64 * 4),
             ("positions", beads as u64 * 16),
-            ("gradient grid", capacity as u64 * 16),
+            // The gradient, then the cells' flow (the liquid viscosity's).
+            ("gradient grid", capacity as u64 * 32),
+            // The counts, then four words of momentum per cell.
+            ("histogram", capacity as u64 * 20),
         ] {
             if bytes > limit {
                 return Err(GpuError::TooLarge {
@@ -799,8 +811,8 @@ impl GpuSolver {
                     storage,
                 ),
                 material: init("materials", bytemuck::cast_slice(&material), storage),
-                counts: zeroed("histogram", capacity as u64 * 4),
-                gradient: zeroed("gradient", capacity as u64 * 16),
+                counts: zeroed("histogram", capacity as u64 * 20),
+                gradient: zeroed("gradient", capacity as u64 * 32),
             };
             // Every stage shares one layout and one bind group.
             let table = Stage::find(STAGES, "springs")?;
@@ -845,6 +857,9 @@ impl GpuSolver {
                 histogram_clear: pipe("histogram_clear", "histogram_clear")?,
                 histogram_splat: pipe("histogram_splat", "histogram_splat")?,
                 histogram_gradient: pipe("histogram_gradient", "histogram_gradient")?,
+                momentum_splat: pipe("histogram_splat", "momentum_splat")?,
+                momentum_splat_estimated: pipe("histogram_splat", "momentum_splat_estimated")?,
+                cell_flow: pipe("histogram_gradient", "cell_flow")?,
                 cut: pipe("springs", "cut")?,
                 forces: pipe("springs", "forces")?,
                 forces_estimated: pipe("springs", "forces_estimated")?,
@@ -957,23 +972,38 @@ impl GpuSolver {
         n.div_ceil(WORKGROUP).max(1)
     }
 
-    /// The dispatches of the histogram: the grid, then the counts and their gradient.
-    fn histogram_dispatches(&self) -> [(&Kernel, u32); 6] {
+    /// The dispatches of the histogram: the grid, then the counts and their gradient, and
+    /// where the liquid viscosity is on the momentum (of the estimated velocities with
+    /// `estimated`) and the cells' flow.
+    fn histogram_dispatches(&self, estimated: bool) -> Vec<(&Kernel, u32)> {
         let p = &self.pipelines;
         let beads = self.groups(self.beads);
         let cells = self.groups(self.capacity);
-        [
+        let mut d = vec![
             (&p.bounds_reset, 1),
             (&p.bounds_beads, beads),
             (&p.grid_finish, 1),
             (&p.histogram_clear, cells),
             (&p.histogram_splat, beads),
-            (&p.histogram_gradient, cells),
-        ]
+        ];
+        let viscous = self.params.has_viscosity();
+        if viscous {
+            let splat = if estimated {
+                &p.momentum_splat_estimated
+            } else {
+                &p.momentum_splat
+            };
+            d.push((splat, beads));
+        }
+        d.push((&p.histogram_gradient, cells));
+        if viscous {
+            d.push((&p.cell_flow, cells));
+        }
+        d
     }
 
-    fn histogram(&self, pass: &mut wgpu::ComputePass<'_>) {
-        for (kernel, groups) in self.histogram_dispatches() {
+    fn histogram(&self, pass: &mut wgpu::ComputePass<'_>, estimated: bool) {
+        for (kernel, groups) in self.histogram_dispatches(estimated) {
             self.dispatch(pass, kernel, groups);
         }
     }
@@ -992,9 +1022,11 @@ impl GpuSolver {
         match stage {
             // Verlet evaluates the forces (and so the histogram) twice a step.
             "histogram" if pressure => {
-                let once = self.histogram_dispatches();
-                let times = if verlet { 2 } else { 1 };
-                (0..times).flat_map(|_| once).collect()
+                let mut d = self.histogram_dispatches(false);
+                if verlet {
+                    d.extend(self.histogram_dispatches(true));
+                }
+                d
             }
             "cut" if cuts => vec![(&p.cut, n)],
             "springs" if verlet => vec![(&p.forces_if_cut, n), (&p.forces_estimated, n)],
@@ -1026,7 +1058,7 @@ impl GpuSolver {
         match self.kind {
             IntegratorKind::VelocityVerlet => {
                 if pressure {
-                    self.histogram(pass);
+                    self.histogram(pass, false);
                 }
                 // The start-of-step acceleration: on the first step, and again in a step
                 // whose cut pass cut something (the CPU twin invalidates its cache then).
@@ -1038,7 +1070,7 @@ impl GpuSolver {
                 self.dispatch(pass, start, n);
                 self.dispatch(pass, &p.kick_drift, n);
                 if pressure {
-                    self.histogram(pass);
+                    self.histogram(pass, true);
                 }
                 self.dispatch(pass, &p.forces_estimated, n);
                 self.dispatch(pass, &p.kick, n);
@@ -1046,7 +1078,7 @@ impl GpuSolver {
             }
             kind => {
                 if pressure {
-                    self.histogram(pass);
+                    self.histogram(pass, false);
                 }
                 self.dispatch(pass, &p.forces, n);
                 let update = if kind == IntegratorKind::SymplecticEuler {
@@ -1144,7 +1176,7 @@ impl GpuSolver {
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_bind_group(0, &self.bind_group, &[]);
-                self.histogram(&mut pass);
+                self.histogram(&mut pass, false);
             }
             ctx.queue.submit([encoder.finish()]);
         })?;

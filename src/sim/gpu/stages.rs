@@ -414,10 +414,12 @@ pub const SIM_PARAMS: Mirror = mirror!(
         melt_threshold,
         max_cells,
         gradient_scale,
-        _pad0,
-        _pad1,
+        rest_density,
+        half_inv_cell,
         mass,
         inv_mass,
+        viscosity,
+        viscosity_weight,
         pairs,
     ]
 );
@@ -479,8 +481,15 @@ macro_rules! solver {
 pub const STAGES: &[Stage] = &[
     solver!("grid", ["bounds_reset", "bounds_beads", "grid_finish"]),
     solver!("histogram_clear", ["histogram_clear"]),
-    solver!("histogram_splat", ["histogram_splat"]),
-    solver!("histogram_gradient", ["histogram_gradient"]),
+    solver!(
+        "histogram_splat",
+        [
+            "histogram_splat",
+            "momentum_splat",
+            "momentum_splat_estimated"
+        ]
+    ),
+    solver!("histogram_gradient", ["histogram_gradient", "cell_flow"]),
     solver!(
         "springs",
         ["cut", "forces", "forces_estimated", "forces_if_cut"]

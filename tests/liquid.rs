@@ -1,0 +1,437 @@
+//! The pressure and the liquid terms against Newton's third law and the nature of a liquid:
+//! internal forces that sum to zero, no force from a bead's own deposit, a liquid that keeps
+//! its volume and holds together.
+
+use glam::{DVec3, Vec3A};
+use rand::{Rng as _, SeedableRng as _};
+use springbead::body::{self, Body};
+use springbead::scene::Scene;
+use springbead::sim::cpu::Histogram;
+use springbead::sim::{IntegratorKind, Params, Simulation};
+
+/// A ball of `beads` beads (radius 0.2 m) of one material, with pressure, in zero gravity.
+fn ball(beads: u32, connections: u32) -> (Scene, Body) {
+    let text = format!(
+        r#"
+name = "ball"
+beads = {beads}
+seed = 11
+
+[[materials]]
+name = "ball"
+connections = {connections}
+stiffness_n_per_m = 400.0
+damping_n_s_per_m = 0.6
+strain_threshold = 1000.0
+mass_kg = 0.01
+
+[[bodies]]
+material = "ball"
+center_m = [0.0, 2.0, 0.0]
+shape = {{ kind = "sphere", radius_m = 0.2 }}
+
+[solver]
+integrator = "explicit-euler"
+gravity_m_s2 = [0.0, 0.0, 0.0]
+pressure_n_m = 0.02
+cutting = false
+"#
+    );
+    let scene = Scene::from_toml(&text, "ball").expect("valid scene");
+    let body = body::build(&scene).expect("builds");
+    (scene, body)
+}
+
+fn momentum(sim: &Simulation) -> DVec3 {
+    let m = sim.params.materials[0].mass_kg as f64;
+    sim.state
+        .vel
+        .iter()
+        .fold(DVec3::ZERO, |a, v| a + v.as_dvec3() * m)
+}
+
+/// Pressure alone, the liquid's state equation, and the state equation with its viscosity:
+/// a free body in zero gravity keeps its total momentum to f32 rounding over 1000 steps,
+/// whichever integrator moves it. (Before the gather used the splat's own weights, the
+/// paper's pressure alone pushed such a ball along (1, 1, 1) at 0.46 m/s² at k_p = 0.02.)
+#[test]
+fn a_free_body_with_pressure_and_the_liquid_terms_keeps_its_momentum() {
+    let (scene, b) = ball(1500, 20);
+    let base = Params::from_scene(&scene, &b);
+    let rest = Simulation::new(&b, base, IntegratorKind::ExplicitEuler)
+        .expect("valid")
+        .body_density();
+    assert!(rest > 1.0, "the ball's density {rest} beads per cell");
+    let mut terms = vec![("pressure", base)];
+    let mut eos = base;
+    eos.rest_density = rest;
+    terms.push(("state equation", eos));
+    let mut viscous = eos;
+    viscous.materials[0].viscosity_n_s_per_m = 0.05;
+    terms.push(("state equation and viscosity", viscous));
+    for (what, p) in terms {
+        for kind in IntegratorKind::ALL
+            .iter()
+            .filter(|k| **k != IntegratorKind::Xpbd)
+        {
+            let mut params = p;
+            params.dt_s = 2e-4;
+            let mut sim = Simulation::new(&b, params, *kind).expect("valid");
+            // Random velocities about a zero mean: the springs and the pressure work hard,
+            // and any force that is not equal and opposite shows as a drift.
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            for v in &mut sim.state.vel {
+                *v = Vec3A::new(
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                );
+            }
+            let m = params.materials[0].mass_kg as f64;
+            let scale: f64 = sim.state.vel.iter().map(|v| v.length() as f64 * m).sum();
+            let p0 = momentum(&sim);
+            let steps = 1000;
+            sim.run(steps);
+            assert!(sim.finite(), "{what}, {kind}: not finite");
+            let drift = (momentum(&sim) - p0).length();
+            // Rounding bound, as for the springs alone (tests/physics.rs): each velocity
+            // update rounds to f32 (relative 2^-24) per step, summed linearly over the
+            // steps. The broken gather drifted by about 0.46 m/s² × 0.2 s × 15 kg = 1.4
+            // kg m/s here, five orders above it.
+            let bound = f32::EPSILON as f64 * scale * steps as f64;
+            assert!(
+                drift < bound,
+                "{what}, {kind}: momentum drifted by {drift:e} kg m/s, rounding bound {bound:e}"
+            );
+        }
+    }
+}
+
+/// A bead alone in the grid, anywhere within a cell, feels no force from its own deposit,
+/// plain or with the state equation.
+#[test]
+fn a_lone_bead_feels_no_pressure_force() {
+    let cell = 0.05;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for rest in [0.0, 0.5, 3.0] {
+        for _ in 0..200 {
+            let p = Vec3A::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let mut h = Histogram {
+                rest_density: rest,
+                ..Default::default()
+            };
+            h.update(&[p], cell);
+            let f = springbead::sim::cpu::test_knobs::pressure_force(&h.grid, &h.gradient, 1.0, p);
+            // Exactly zero: the gather's weights are the splat's, and the differences of one
+            // bead's deposit cancel in pairs. (An exact sample point gave up to k_p × 64
+            // counts' worth of force before.)
+            assert!(
+                f.length() <= 1e-6 * h.gradient.iter().map(|g| g.length()).fold(0.0, f32::max),
+                "rest {rest}: a lone bead at {p} feels {f}"
+            );
+        }
+    }
+}
+
+/// How a body's beads sit: the share in near-empty neighbourhoods (fewer than 15 % of the
+/// built body's typical neighbour count within `radius`), the 90th-percentile speed, and the
+/// highest bead above the floor. Counted by brute force on a hash grid here, not with the
+/// solver's histogram.
+struct Spread {
+    gas_share: f64,
+    p90_speed: f32,
+    top_above_floor: f32,
+}
+
+fn neighbour_counts(pos: &[Vec3A], radius: f32) -> Vec<usize> {
+    use std::collections::HashMap;
+    let key = |p: Vec3A| (p / radius).floor().as_ivec3().to_array();
+    let mut cells: HashMap<[i32; 3], Vec<usize>> = HashMap::new();
+    for (i, p) in pos.iter().enumerate() {
+        cells.entry(key(*p)).or_default().push(i);
+    }
+    pos.iter()
+        .map(|p| {
+            let k = key(*p);
+            let mut n = 0;
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        if let Some(c) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                            n += c
+                                .iter()
+                                .filter(|&&j| pos[j].distance_squared(*p) <= radius * radius)
+                                .count();
+                        }
+                    }
+                }
+            }
+            n
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<usize>) -> usize {
+    v.sort_unstable();
+    v[v.len() / 2]
+}
+
+fn spread(
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    radius: f32,
+    built_neighbours: usize,
+    floor: f32,
+) -> Spread {
+    let counts = neighbour_counts(pos, radius);
+    let thin = counts
+        .iter()
+        .filter(|&&c| (c as f64) < 0.15 * built_neighbours as f64)
+        .count();
+    let mut speeds: Vec<f32> = vel.iter().map(|v| v.length()).collect();
+    speeds.sort_by(f32::total_cmp);
+    Spread {
+        gas_share: thin as f64 / pos.len() as f64,
+        p90_speed: speeds[speeds.len() * 9 / 10],
+        top_above_floor: pos.iter().map(|p| p.y - floor).fold(f32::MIN, f32::max),
+    }
+}
+
+fn demo(name: &str, beads: u32) -> (springbead::session::Session, springbead::session::Replay) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/demos")
+        .join(format!("{name}.toml"));
+    let mut r = springbead::session::Replay::from_file(&path).expect("the demo parses");
+    r.setup.beads = Some(beads);
+    (
+        springbead::session::Session::for_replay(&r, None).expect("session"),
+        r,
+    )
+}
+
+/// Beads of the demo tests: `LIQUID_BEADS` (the note measures 20k), else a size CI affords.
+fn demo_beads() -> u32 {
+    std::env::var("LIQUID_BEADS").map_or(4000, |v| v.parse().expect("a bead count"))
+}
+
+/// The bunny melts into a puddle, not a gas: under 5 % of the beads in near-empty
+/// neighbourhoods, the 90th-percentile speed under 0.2 m/s, no bead more than 0.3 m above
+/// the floor at the end of the demo. (With the paper's pure repulsion: 20 % of the beads
+/// near-empty, 1 % above 2 m, 0.5 m/s at 20k beads.)
+#[test]
+fn the_melted_bunny_ends_as_a_puddle() {
+    let (mut s, r) = demo("bunny_melt", demo_beads());
+    assert!(s.sim.params.rest_density > 0.0 && s.sim.params.has_viscosity());
+    let radius = 2.0 * s.sim.params.cell_m / s.scene.solver.cell_spacings;
+    let built = median(neighbour_counts(&s.sim.state.pos, radius));
+    let alive = s.sim.table().alive();
+    for _ in 0..r.frames {
+        s.step_frame().expect("frame");
+    }
+    assert!(s.sim.finite());
+    assert_eq!(s.sim.halted(), None, "the blow-up guard stopped the melt");
+    assert!(
+        s.sim.table().alive() * 10 < alive,
+        "the bunny should have melted: {} of {alive} springs alive",
+        s.sim.table().alive()
+    );
+    let floor = s.sim.params.floor.expect("floor").height_m;
+    let m = spread(&s.sim.state.pos, &s.sim.state.vel, radius, built, floor);
+    eprintln!(
+        "bunny_melt at {} beads: {:.2} % near-empty, p90 speed {:.4} m/s, top {:.3} m above the floor, {:.1} s",
+        s.sim.beads(),
+        m.gas_share * 100.0,
+        m.p90_speed,
+        m.top_above_floor,
+        s.sim.time_s
+    );
+    assert!(
+        m.gas_share < 0.05,
+        "{:.1} % of the beads are a gas",
+        m.gas_share * 100.0
+    );
+    assert!(m.p90_speed < 0.2, "p90 speed {} m/s", m.p90_speed);
+    assert!(
+        m.top_above_floor < 0.3,
+        "a bead {} m above the floor",
+        m.top_above_floor
+    );
+}
+
+/// Per material: the beads' positions and velocities.
+fn of_material(s: &springbead::session::Session, m: u8) -> (Vec<Vec3A>, Vec<Vec3A>) {
+    (0..s.sim.beads())
+        .filter(|&i| s.sim.material[i] == m)
+        .map(|i| (s.sim.state.pos[i], s.sim.state.vel[i]))
+        .unzip()
+}
+
+/// RMS horizontal distance from the beads' centre.
+fn rms_radius(pos: &[Vec3A]) -> f32 {
+    let c = pos.iter().fold(Vec3A::ZERO, |a, p| a + *p) / pos.len() as f32;
+    (pos.iter()
+        .map(|p| (p.x - c.x).powi(2) + (p.z - c.z).powi(2))
+        .sum::<f32>()
+        / pos.len() as f32)
+        .sqrt()
+}
+
+/// The egg dropped with strain cutting on: the white spreads (RMS radius at least 1.3x) and
+/// stays one liquid (under 5 % of its beads near-empty), the yolk holds together on top.
+#[test]
+fn the_dropped_egg_white_spreads_as_one_liquid_under_its_yolk() {
+    let (mut s, r) = demo("egg_drop", demo_beads());
+    assert!(s.sim.params.cutting, "the demo cuts springs");
+    let white = s.scene.material_index("white").expect("white") as u8;
+    let yolk = s.scene.material_index("yolk").expect("yolk") as u8;
+    let radius = 2.0 * s.sim.params.cell_m / s.scene.solver.cell_spacings;
+    let (white0, _) = of_material(&s, white);
+    let (yolk0, _) = of_material(&s, yolk);
+    let built = median(neighbour_counts(&s.sim.state.pos, radius));
+    let yolk_built = median(neighbour_counts(&yolk0, radius));
+    for _ in 0..r.frames {
+        s.step_frame().expect("frame");
+    }
+    assert!(s.sim.finite());
+    assert_eq!(s.sim.halted(), None, "the blow-up guard stopped the drop");
+    let floor = s.sim.params.floor.expect("floor").height_m;
+    let (white1, white_vel) = of_material(&s, white);
+    let (yolk1, yolk_vel) = of_material(&s, yolk);
+    // The white's gas measure counts its neighbours of either material.
+    let all = spread(&s.sim.state.pos, &s.sim.state.vel, radius, built, floor);
+    let counts = neighbour_counts(&s.sim.state.pos, radius);
+    let white_thin = (0..s.sim.beads())
+        .filter(|&i| s.sim.material[i] == white && (counts[i] as f64) < 0.15 * built as f64)
+        .count() as f64
+        / white1.len() as f64;
+    let ratio = rms_radius(&white1) / rms_radius(&white0);
+    let yolk_now = spread(&yolk1, &yolk_vel, radius, yolk_built, floor);
+    let white_top = white1.iter().map(|p| p.y).fold(f32::MIN, f32::max);
+    let yolk_mean_y = yolk1.iter().map(|p| p.y).sum::<f32>() / yolk1.len() as f32;
+    let white_mean_y = white1.iter().map(|p| p.y).sum::<f32>() / white1.len() as f32;
+    eprintln!(
+        "egg_drop at {} beads: white RMS radius x{ratio:.2}, white near-empty {:.2} %, all near-empty {:.2} %, yolk near-empty {:.2} % of its own density, yolk mean height {yolk_mean_y:.3} m over the white's {white_mean_y:.3} m (white top {white_top:.3} m), p90 speed white {:.4} / all {:.4} m/s, springs cut {}",
+        s.sim.beads(),
+        white_thin * 100.0,
+        all.gas_share * 100.0,
+        yolk_now.gas_share * 100.0,
+        spread(&white1, &white_vel, radius, built, floor).p90_speed,
+        all.p90_speed,
+        s.sim.springs_cut
+    );
+    assert!(
+        s.sim.springs_cut > 0,
+        "the drop should cut some of the white's springs"
+    );
+    assert!(ratio >= 1.3, "the white should spread: RMS radius x{ratio}");
+    assert!(
+        white_thin < 0.05,
+        "{:.1} % of the white is a gas",
+        white_thin * 100.0
+    );
+    assert!(
+        yolk_now.gas_share < 0.05,
+        "the yolk should hold together: {:.1} % of it near-empty",
+        yolk_now.gas_share * 100.0
+    );
+    assert!(
+        yolk_mean_y > white_mean_y,
+        "the yolk should lie on the white: mean heights {yolk_mean_y} m and {white_mean_y} m"
+    );
+}
+
+/// A block of liquid (every spring cut) at its rest density, released on the floor under
+/// gravity: it keeps its volume within 5 % (its beads' typical neighbour count, which is
+/// the bulk density, stays within 5 %) and does not fly apart (no bead near-empty, none
+/// flung above the block's height). The liquid is weakly compressible, as a particle liquid
+/// is: hydrostatic balance, (1/ρ) dP/dy = -m g with dP/dρ = k_p ρ₀ / 4 at rest, compresses
+/// a column of height H by about 4 m g H / (k_p ρ₀), so a 5 % bound on a 0.3 m block of 8
+/// beads per cell asks for k_p ≈ 0.3 N·m (at k_p = 0.01 it squeezes by a third).
+#[test]
+#[ignore = "fails: the block does not keep its volume (issue #21 stays open). Under gravity it \
+            collapses to a sheet on the floor (bulk density +27 %, top bead at 0 m after 1.5 s); \
+            without gravity it heats up (p90 speed 3.4 m/s): the state equation's cohesive \
+            branch (dP/dρ < 0 below 0.62 ρ₀) lets beads clump and release energy"]
+fn a_liquid_block_on_the_floor_keeps_its_volume() {
+    let text = r#"
+name = "block"
+beads = 3000
+seed = 5
+
+[[materials]]
+name = "liquid"
+connections = 2
+stiffness_n_per_m = 400.0
+damping_n_s_per_m = 0.6
+mass_kg = 0.01
+viscosity_n_s_per_m = 0.1
+
+[[bodies]]
+material = "liquid"
+center_m = [0.0, 0.151, 0.0]
+shape = { kind = "box", half_extents_m = [0.15, 0.15, 0.15] }
+
+[floor]
+height_m = 0.0
+friction = 0.3
+
+[solver]
+integrator = "symplectic-euler"
+pressure_n_m = 0.3
+rest_density = "body"
+cutting = false
+"#;
+    let scene = Scene::from_toml(text, "block").expect("valid scene");
+    let b = body::build(&scene).expect("builds");
+    let mut sim =
+        Simulation::for_scene(&scene, &b, scene.solver.integrator).expect("valid simulation");
+    assert!(sim.params.rest_density > 1.0);
+    sim.cut_all_springs();
+    if std::env::var_os("NO_GRAVITY").is_some() {
+        sim.params.gravity_m_s2 = Vec3A::ZERO;
+    }
+    let radius = 2.0 * sim.params.cell_m / scene.solver.cell_spacings;
+    let before = median(neighbour_counts(&sim.state.pos, radius));
+    let height = sim.state.pos.iter().map(|p| p.y).fold(f32::MIN, f32::max);
+    let steps = (1.5 / sim.params.dt_s) as u64;
+    for k in 0..10 {
+        sim.run(steps / 10);
+        let top = sim.state.pos.iter().map(|p| p.y).fold(f32::MIN, f32::max);
+        let low = sim.state.pos.iter().map(|p| p.y).fold(f32::MAX, f32::min);
+        eprintln!(
+            "{k}: y {low}..{top}, rest {}, dt {}",
+            sim.params.rest_density, sim.params.dt_s
+        );
+    }
+    assert!(sim.finite());
+    assert_eq!(sim.halted(), None);
+    let after = median(neighbour_counts(&sim.state.pos, radius));
+    let m = spread(&sim.state.pos, &sim.state.vel, radius, before, 0.0);
+    let change = after as f64 / before as f64 - 1.0;
+    eprintln!(
+        "liquid block: neighbours {before} -> {after} ({:+.1} % density), near-empty {:.2} %, top {:.3} m (was {height:.3}), p90 speed {:.4} m/s after {steps} steps",
+        change * 100.0,
+        m.gas_share * 100.0,
+        m.top_above_floor,
+        m.p90_speed
+    );
+    assert!(
+        change.abs() <= 0.05,
+        "the bulk density changed by {:+.1} %",
+        change * 100.0
+    );
+    assert!(
+        m.gas_share < 0.01,
+        "{:.1} % of the beads flew off",
+        m.gas_share * 100.0
+    );
+    assert!(
+        m.top_above_floor <= height,
+        "a bead rose to {} m",
+        m.top_above_floor
+    );
+}
