@@ -653,7 +653,9 @@ impl Simulation {
             self.params.drag_n_s_per_m,
             iterations,
         );
-        if self.params.pressure_n_m <= 0.0 {
+        // A body without a spring mode keeps asking for its time step (see
+        // `stability::auto_dt`): the pressure's waves are added to the springs' mode.
+        if self.params.pressure_n_m <= 0.0 || springs.omega_max_rad_s == 0.0 {
             return springs;
         }
         let mut h = cpu::Histogram::default();
