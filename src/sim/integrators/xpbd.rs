@@ -9,6 +9,14 @@
 //! bead the sum S of its constraints' shares, and a constraint's correction is divided by
 //! max(1, S_i, S_j), the same on both ends, so momentum is kept. Soft constraints then act as
 //! springs would, stiff ones cannot overshoot, and the method is stable at any step.
+//!
+//! The velocity is state, not derived as (x' - x)/h: each substep adds the external
+//! acceleration times h and the constraint correction divided by h, which is the same in
+//! exact arithmetic. The positions are the step's start plus a displacement kept on its
+//! own, and the constraints measure a separation as the start's plus the displacements'.
+//! A substep's change of position (g h² under gravity alone) is then never lost to the
+//! rounding of |x| in f32, which at small steps is larger than the change itself, so the
+//! method falls under gravity and drag as the others do at every step size.
 
 use glam::Vec3A;
 use rayon::prelude::*;
@@ -22,8 +30,12 @@ pub struct Xpbd {
     substeps: u32,
     mass: Vec<f32>,
     acc: Vec<Vec3A>,
-    prev: Vec<Vec3A>,
-    next: Vec<Vec3A>,
+    /// Positions at the start of the step, m.
+    start: Vec<Vec3A>,
+    /// Displacement since the start of the step, m.
+    disp: Vec<Vec3A>,
+    /// This substep's constraint correction of every bead, m.
+    corr: Vec<Vec3A>,
     rigid: Vec<f32>,
 }
 
@@ -34,8 +46,9 @@ impl Xpbd {
             substeps: Params::default().xpbd_substeps,
             mass: vec![0.0; beads],
             acc: z.clone(),
-            prev: z.clone(),
-            next: z,
+            start: z.clone(),
+            disp: z.clone(),
+            corr: z,
             rigid: vec![0.0; beads],
         }
     }
@@ -52,9 +65,12 @@ impl Integrator for Xpbd {
 
     fn step(&mut self, state: &mut State, forces: &mut dyn ForceField, h: f32) {
         let n = state.pos.len();
-        for b in [&mut self.acc, &mut self.prev, &mut self.next] {
+        for b in [&mut self.acc, &mut self.disp, &mut self.corr] {
             b.resize(n, Vec3A::ZERO);
         }
+        self.start.clear();
+        self.start.extend_from_slice(&state.pos);
+        self.disp.fill(Vec3A::ZERO);
         self.mass.resize(n, 0.0);
         forces.masses(&mut self.mass);
         let hs = h / self.substeps as f32;
@@ -76,21 +92,25 @@ impl Integrator for Xpbd {
                     .max(1.0);
             });
         }
+        let constrained = forces.network().is_some();
         for _ in 0..self.substeps {
+            // `state.pos` is `start + disp` here, as the external forces need it.
             forces.external_accelerations(&state.pos, &state.vel, &mut self.acc);
-            (&mut state.pos, &mut state.vel, &mut self.prev, &self.acc)
+            (&mut state.pos, &mut state.vel, &mut self.disp, &self.start, &self.acc)
                 .into_par_iter()
-                .for_each(|(x, v, prev, a)| {
-                    *prev = *x;
+                .for_each(|(x, v, d, x0, a)| {
                     *v += *a * hs;
-                    *x += *v * hs;
+                    *d += *v * hs;
+                    if !constrained {
+                        *x = *x0 + *d;
+                    }
                 });
             let Some(net) = forces.network() else {
                 continue;
             };
-            let (pred, prev, mass, rigid) = (&state.pos, &self.prev, &self.mass, &self.rigid);
-            let t = net.table;
-            self.next
+            let (start, disp, vel) = (&self.start, &self.disp, &state.vel);
+            let (mass, rigid, t) = (&self.mass, &self.rigid, net.table);
+            self.corr
                 .par_chunks_mut(CHUNK)
                 .enumerate()
                 .for_each(|(c, chunk)| {
@@ -105,7 +125,9 @@ impl Integrator for Xpbd {
                                 continue;
                             }
                             let ju = j as usize;
-                            let d = pred[ju] - pred[i];
+                            // The predicted separation, from the start's separation and the
+                            // small displacements: exact where |x| would round them away.
+                            let d = (start[ju] - start[i]) + (disp[ju] - disp[i]);
                             let l = d.length();
                             if l <= 1e-9 {
                                 continue;
@@ -116,19 +138,21 @@ impl Integrator for Xpbd {
                             let (_, gamma, denominator) =
                                 constraint_share(pc.stiffness, pc.damping, wi, wj, hs);
                             let c_val = l - t.rest_m[slot];
-                            let grad_dx = nrm.dot((pred[ju] - prev[ju]) - (pred[i] - prev[i]));
+                            // The predicted relative displacement of this substep, v h.
+                            let grad_dx = nrm.dot(vel[ju] - vel[i]) * hs;
                             let dlambda = -(c_val + gamma * grad_dx) / denominator;
                             let relax = 1.0 / rigid[i].max(rigid[ju]);
                             sum -= nrm * (wi * dlambda * relax);
                         }
-                        *out = pred[i] + sum;
+                        *out = sum;
                     }
                 });
-            (&mut state.pos, &mut state.vel, &self.prev, &self.next)
+            (&mut state.pos, &mut state.vel, &mut self.disp, &self.start, &self.corr)
                 .into_par_iter()
-                .for_each(|(x, v, prev, next)| {
-                    *v = (*next - *prev) / hs;
-                    *x = *next;
+                .for_each(|(x, v, d, x0, dx)| {
+                    *d += *dx;
+                    *v += *dx / hs;
+                    *x = *x0 + *d;
                 });
         }
     }
