@@ -46,13 +46,8 @@ fn histogram_sums_to_the_bead_count_in_any_order() {
 fn springs_alone_conserve_momentum_to_f32_rounding() {
     let (scene, b) = bunny(5000);
     let p = springs_only(Params::from_scene(&scene, &b));
-    // XPBD is left out: it derives velocities from positions, v = (x' - x) / h, so its
-    // velocities carry the rounding of |x| / h (about 1e-3 m/s here), not of the forces; its
-    // corrections are equal and opposite by construction (see xpbd.rs).
-    for kind in IntegratorKind::ALL
-        .iter()
-        .filter(|k| **k != IntegratorKind::Xpbd)
-    {
+    // XPBD is in: its velocity is state, changed by equal and opposite corrections / h.
+    for kind in IntegratorKind::ALL {
         let mut sim = Simulation::new(&b, p, *kind).expect("valid");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for v in &mut sim.state.vel {
