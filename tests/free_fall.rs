@@ -94,8 +94,8 @@ fn centre_y(pos: &[glam::Vec3A]) -> f64 {
     pos.iter().map(|p| p.y as f64).sum::<f64>() / pos.len() as f64
 }
 
-fn steps_for(dt: f32) -> u64 {
-    (FALL_S / dt as f64).round() as u64
+fn steps_for(dt: f32, fall_s: f64) -> u64 {
+    (fall_s / dt as f64).round() as u64
 }
 
 /// Compares the fall after `steps` steps of `dt` from `y_start` with the closed form: the
@@ -135,17 +135,23 @@ fn assert_no_failures(failures: &[String]) {
     );
 }
 
-fn cpu_fall(kind: IntegratorKind, drag: f64, failures: &mut Vec<String>) {
-    for dt in DTS_S {
+fn cpu_fall(kind: IntegratorKind, drag: f64, dts: &[f32], fall_s: f64, failures: &mut Vec<String>) {
+    for &dt in dts {
         let (b, p) = ball(drag, dt);
         let mut sim = Simulation::new(&b, p, kind).expect("valid");
         let y_start = centre_y(&sim.state.pos);
-        assert!((y_start - Y0_M).abs() < 0.01, "the ball starts at {y_start}");
-        let steps = steps_for(dt);
+        assert!(
+            (y_start - Y0_M).abs() < 0.01,
+            "the ball starts at {y_start}"
+        );
+        let steps = steps_for(dt, fall_s);
         sim.run(steps);
         assert!(sim.finite(), "{kind}: not finite");
         assert_eq!(sim.halted(), None);
-        assert_eq!(sim.guard.restores, 0, "{kind}: the blow-up guard stepped in");
+        assert_eq!(
+            sim.guard.restores, 0,
+            "{kind}: the blow-up guard stepped in"
+        );
         failures.extend(check_fall(
             &kind.to_string(),
             drag,
@@ -161,7 +167,7 @@ fn cpu_fall(kind: IntegratorKind, drag: f64, failures: &mut Vec<String>) {
 fn every_cpu_integrator_falls_freely_as_the_closed_form() {
     let mut failures = Vec::new();
     for kind in IntegratorKind::ALL {
-        cpu_fall(*kind, 0.0, &mut failures);
+        cpu_fall(*kind, 0.0, &DTS_S, FALL_S, &mut failures);
     }
     assert_no_failures(&failures);
 }
@@ -170,7 +176,23 @@ fn every_cpu_integrator_falls_freely_as_the_closed_form() {
 fn every_cpu_integrator_falls_with_bead_drag_as_the_closed_form() {
     let mut failures = Vec::new();
     for kind in IntegratorKind::ALL {
-        cpu_fall(*kind, DRAG_N_S_PER_M, &mut failures);
+        cpu_fall(*kind, DRAG_N_S_PER_M, &DTS_S, FALL_S, &mut failures);
+    }
+    assert_no_failures(&failures);
+}
+
+/// The viewer's steps go down to 1e-5 s and below, where a substep of XPBD (dt/4) moves a
+/// bead at rest by g (dt/4)² = 6e-11 m, 2000 times less than the rounding of its position.
+/// Over 0.05 s (5000 steps, a fall of 12 mm) a first-order method is off by dt/t = 0.02 %;
+/// the rounding of each step's x + v dt is up to 1.2e-7 m but sweeps through both signs as
+/// v dt grows (measured: every method within 0.04 %), so 0.5 % still holds and still fails
+/// a method that loses gravity. (At 1e-6 s every method is off by about 6 %: the f32
+/// positions' rounding, not the method.)
+#[test]
+fn every_cpu_integrator_falls_freely_at_a_step_of_ten_microseconds() {
+    let mut failures = Vec::new();
+    for kind in IntegratorKind::ALL {
+        cpu_fall(*kind, 0.0, &[1e-5], 0.05, &mut failures);
     }
     assert_no_failures(&failures);
 }
@@ -213,7 +235,7 @@ fn gpu_fall(drag: f64) {
             let mut sim = Simulation::new(&b, p, kind).expect("valid");
             let y_start = centre_y(&sim.state.pos);
             let mut solver = GpuSolver::new(ctx.clone(), &sim).expect("GPU solver");
-            let steps = steps_for(dt);
+            let steps = steps_for(dt, FALL_S);
             solver.run(steps).expect("GPU steps");
             solver.download_into(&mut sim).expect("readback");
             assert!(sim.finite(), "{kind} on the GPU: not finite");

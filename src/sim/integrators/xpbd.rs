@@ -96,7 +96,13 @@ impl Integrator for Xpbd {
         for _ in 0..self.substeps {
             // `state.pos` is `start + disp` here, as the external forces need it.
             forces.external_accelerations(&state.pos, &state.vel, &mut self.acc);
-            (&mut state.pos, &mut state.vel, &mut self.disp, &self.start, &self.acc)
+            (
+                &mut state.pos,
+                &mut state.vel,
+                &mut self.disp,
+                &self.start,
+                &self.acc,
+            )
                 .into_par_iter()
                 .for_each(|(x, v, d, x0, a)| {
                     *v += *a * hs;
@@ -147,7 +153,13 @@ impl Integrator for Xpbd {
                         *out = sum;
                     }
                 });
-            (&mut state.pos, &mut state.vel, &mut self.disp, &self.start, &self.corr)
+            (
+                &mut state.pos,
+                &mut state.vel,
+                &mut self.disp,
+                &self.start,
+                &self.corr,
+            )
                 .into_par_iter()
                 .for_each(|(x, v, d, x0, dx)| {
                     *d += *dx;
