@@ -13,10 +13,11 @@
 //! The velocity is state, not derived as (x' - x)/h: each substep adds the external
 //! acceleration times h and the constraint correction divided by h, which is the same in
 //! exact arithmetic. The positions are the step's start plus a displacement kept on its
-//! own, and the constraints measure a separation as the start's plus the displacements'.
-//! A substep's change of position (g h² under gravity alone) is then never lost to the
-//! rounding of |x| in f32, which at small steps is larger than the change itself, so the
-//! method falls under gravity and drag as the others do at every step size.
+//! own, which the substeps add to. A substep's change of position (g h² under gravity
+//! alone) is then never lost to the rounding of |x| in f32, which at small steps is larger
+//! than the change itself, so the method falls under gravity and drag as the others do at
+//! every step size. The constraints read the positions as rounded; that rounding enters the
+//! velocities through the corrections, equal and opposite as the springs' forces are.
 
 use glam::Vec3A;
 use rayon::prelude::*;
@@ -92,9 +93,7 @@ impl Integrator for Xpbd {
                     .max(1.0);
             });
         }
-        let constrained = forces.network().is_some();
         for _ in 0..self.substeps {
-            // `state.pos` is `start + disp` here, as the external forces need it.
             forces.external_accelerations(&state.pos, &state.vel, &mut self.acc);
             (
                 &mut state.pos,
@@ -107,14 +106,12 @@ impl Integrator for Xpbd {
                 .for_each(|(x, v, d, x0, a)| {
                     *v += *a * hs;
                     *d += *v * hs;
-                    if !constrained {
-                        *x = *x0 + *d;
-                    }
+                    *x = *x0 + *d;
                 });
             let Some(net) = forces.network() else {
                 continue;
             };
-            let (start, disp, vel) = (&self.start, &self.disp, &state.vel);
+            let (pred, vel) = (&state.pos, &state.vel);
             let (mass, rigid, t) = (&self.mass, &self.rigid, net.table);
             self.corr
                 .par_chunks_mut(CHUNK)
@@ -131,9 +128,7 @@ impl Integrator for Xpbd {
                                 continue;
                             }
                             let ju = j as usize;
-                            // The predicted separation, from the start's separation and the
-                            // small displacements: exact where |x| would round them away.
-                            let d = (start[ju] - start[i]) + (disp[ju] - disp[i]);
+                            let d = pred[ju] - pred[i];
                             let l = d.length();
                             if l <= 1e-9 {
                                 continue;
