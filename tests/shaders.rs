@@ -293,8 +293,8 @@ fn every_binding_matches_its_table() {
         declared_solver, solver,
         "every solver binding is declared by some stage"
     );
-    // 42 declarations in the solver's files (of 13 shared bindings), 22 in the renderer's.
-    assert_eq!(checked, 64, "bindings checked");
+    // 45 declarations in the solver's files, 22 in the renderer's.
+    assert_eq!(checked, 67, "bindings checked");
 }
 
 #[test]
