@@ -53,7 +53,7 @@ pub(super) struct SurfaceArgs {
     /// Marching-cubes cell, in bead spacings.
     #[arg(long, allow_negative_numbers = true, default_value_t = FieldSettings::default().cell_spacings)]
     pub cell_size: f32,
-    /// Rounds of volume-keeping (Taubin) smoothing of the mesh.
+    /// Rounds of Laplacian smoothing of the mesh (the volume restored after).
     #[arg(long, allow_negative_numbers = true, default_value_t = FieldSettings::default().smoothing_iterations as i64)]
     pub smoothing_iterations: i64,
 }
