@@ -3,5 +3,6 @@
 pub mod accuracy;
 pub mod charts;
 pub mod raw_body;
+pub mod rheology;
 pub mod speed;
 pub mod stability;

@@ -5,7 +5,7 @@ use clap::Subcommand;
 
 use super::OutArgs;
 
-use crate::bench::{accuracy, speed, stability};
+use crate::bench::{accuracy, rheology, speed, stability};
 use crate::sim::IntegratorKind;
 
 #[derive(Subcommand)]
@@ -25,6 +25,15 @@ pub(super) enum BenchCommand {
         #[command(flatten)]
         out: OutArgs,
         /// Fewer stiffnesses and connection counts, smaller bodies (for CI).
+        #[arg(long)]
+        quick: bool,
+    },
+    /// A virtual rheometer: stress relaxation, creep and a frequency sweep of a sample at
+    /// 4 to 20 connections per bead and melted, each fitted (rheology.csv, rheology.png).
+    Rheology {
+        #[command(flatten)]
+        out: OutArgs,
+        /// Smaller samples, shorter tests, three frequencies (for CI).
         #[arg(long)]
         quick: bool,
     },
@@ -70,6 +79,18 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             log::info!(
                 "wrote {}/stability.csv and stability.png",
                 out.out.display()
+            );
+        }
+        BenchCommand::Rheology { out, quick } => {
+            let dir = out.create()?;
+            let start = std::time::Instant::now();
+            let results = rheology::run(quick, |l| log::info!("{l}"))?;
+            rheology::write_outputs(&results, dir.path())?;
+            dir.finish()?;
+            log::info!(
+                "wrote {}/rheology.csv and rheology.png ({:.0} s)",
+                out.out.display(),
+                start.elapsed().as_secs_f64()
             );
         }
         BenchCommand::Speed {

@@ -1,0 +1,537 @@
+//! `springbead bench rheology`: a virtual rheometer (`rheometer.rs`) runs stress
+//! relaxation, creep and a frequency sweep on a box of beads for several connection counts
+//! and a melted sample, fits each curve (`fit.rs`) and writes `rheology.csv` and
+//! `rheology.png`. `inverse.rs` turns the measured curves round: a material from a target
+//! relaxation time and modulus.
+
+pub mod fit;
+pub mod inverse;
+pub mod rheometer;
+
+use anyhow::Context as _;
+use glam::Vec3A;
+
+use crate::body;
+use crate::scene::{ShapeDesc, registry};
+use crate::sim::{IntegratorKind, Params, Simulation};
+use fit::Fit;
+use rheometer::{Curve, Oscillation, Sample};
+
+/// The connection counts the bench measures.
+pub const CONNECTIONS: [u32; 6] = [4, 6, 8, 12, 16, 20];
+
+/// Strain of the relaxation step and amplitude of the oscillation: small, so the springs
+/// stay linear.
+pub const STRAIN: f64 = 0.02;
+
+/// What a sample is made of: the egg scene's yolk with its connections (and, melted, all
+/// its springs cut) changed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialSpec {
+    pub name: String,
+    pub connections: u32,
+    pub stiffness_n_per_m: f32,
+    pub damping_n_s_per_m: f32,
+    pub melted: bool,
+}
+
+impl MaterialSpec {
+    /// The egg's yolk (stiffness, damping, mass) with `connections` per bead.
+    pub fn yolk_with(connections: u32) -> anyhow::Result<Self> {
+        let egg = registry::scene("egg")?;
+        let yolk = egg.materials.get(1).context("the egg scene has a yolk")?;
+        Ok(Self {
+            name: format!("c{connections}"),
+            connections,
+            stiffness_n_per_m: yolk.stiffness_n_per_m,
+            damping_n_s_per_m: yolk.damping_n_s_per_m,
+            melted: false,
+        })
+    }
+}
+
+/// How big and how long.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RheologyConfig {
+    /// Beads of a sample.
+    pub beads: u32,
+    /// Seconds the plates are held still before the tests.
+    pub settle_s: f64,
+    /// Seconds the relaxation step is held, and the creep stress applied.
+    pub hold_s: f64,
+    /// Frequencies of the sweep (log spaced over two decades around the relaxation time).
+    pub frequencies: usize,
+    /// Measured periods of the oscillation at the highest frequency (fewer, down to one,
+    /// at the lower ones).
+    pub periods: u32,
+}
+
+impl RheologyConfig {
+    pub fn new(quick: bool) -> Self {
+        if quick {
+            Self {
+                beads: 800,
+                settle_s: 0.5,
+                hold_s: 1.0,
+                frequencies: 3,
+                periods: 8,
+            }
+        } else {
+            Self {
+                beads: 2500,
+                settle_s: 1.0,
+                hold_s: 2.0,
+                frequencies: 7,
+                periods: 16,
+            }
+        }
+    }
+}
+
+/// Builds the sample: a box twice as wide as high, filled by the usual builder with the
+/// material (the egg scene's solver: its pressure and cell size, no gravity, no floor,
+/// cutting off: the rheometer measures the linear response); bottom and top plates the
+/// beads within one bead spacing of the box's bottom and top; shear along x.
+pub fn build_sample(spec: &MaterialSpec, beads: u32, seed: u64) -> anyhow::Result<Sample> {
+    let mut scene = registry::scene("egg")?;
+    let mut material = scene
+        .materials
+        .get(1)
+        .context("the egg scene has a yolk")?
+        .clone();
+    material.name = spec.name.clone();
+    material.connections = spec.connections;
+    material.stiffness_n_per_m = spec.stiffness_n_per_m;
+    material.damping_n_s_per_m = spec.damping_n_s_per_m;
+    let half = 0.1f32;
+    scene.materials = vec![material];
+    let mut body_desc = scene.bodies[0].clone();
+    body_desc.material = spec.name.clone();
+    body_desc.center_m = [0.0, 0.0, 0.0];
+    body_desc.shape = ShapeDesc::Box {
+        half_extents_m: [half, 0.5 * half, half],
+    };
+    scene.bodies = vec![body_desc];
+    scene.beads = beads;
+    scene.seed = seed;
+    scene.floor = None;
+    scene.sphere = None;
+    scene.solver.gravity_m_s2 = [0.0; 3];
+    scene.origin = format!("rheology sample {}", spec.name);
+    scene.validate()?;
+    let body = body::build(&scene)?;
+    let mut params = Params::from_scene(&scene, &body);
+    params.cutting = false;
+    let mut sim = Simulation::new(&body, params, IntegratorKind::ExplicitEuler)?;
+    sim.choose_dt(None, scene.solver.dt_safety, &scene.origin)?;
+    sim.guard.enabled = false;
+    if spec.melted {
+        sim.cut_all_springs();
+    }
+    let s = body.spacing_m;
+    let ys: Vec<f32> = body.positions.iter().map(|p| p.y).collect();
+    let lo = ys.iter().copied().fold(f32::MAX, f32::min);
+    let hi = ys.iter().copied().fold(f32::MIN, f32::max);
+    let bottom: Vec<usize> = (0..ys.len()).filter(|&i| ys[i] < lo + s).collect();
+    let top: Vec<usize> = (0..ys.len()).filter(|&i| ys[i] > hi - s).collect();
+    let mean = |v: &[usize]| v.iter().map(|&i| ys[i] as f64).sum::<f64>() / v.len().max(1) as f64;
+    let gap = mean(&top) - mean(&bottom);
+    let area = (2.0 * half as f64).powi(2);
+    Ok(Sample::new(sim, bottom, top, Vec3A::X, gap, area))
+}
+
+/// Everything measured on one sample.
+#[derive(Clone, Debug)]
+pub struct SampleResult {
+    pub spec: MaterialSpec,
+    pub beads: usize,
+    pub dt_s: f64,
+    pub relaxation: Curve,
+    /// Plateau and one exponential on the envelope: [G_e, G_1, tau_1].
+    pub relaxation_fit: Option<Fit>,
+    /// Plateau and two exponentials: [G_e, G_1, tau_1, G_2, tau_2].
+    pub relaxation_fit2: Option<Fit>,
+    pub creep_stress_pa: f64,
+    pub creep: Curve,
+    /// Burgers: [J_0, J_1, tau_r, 1 / eta].
+    pub creep_fit: Option<Fit>,
+    pub sweep: Vec<Oscillation>,
+    /// The relaxation time the sweep is centred on, s (the samples' common one once swept;
+    /// before, this sample's own, NaN where its fit gave none).
+    pub sweep_tau_s: f64,
+}
+
+impl SampleResult {
+    /// Equilibrium modulus G_e (the plateau), Pa.
+    pub fn equilibrium_pa(&self) -> Option<f64> {
+        self.relaxation_fit.as_ref().map(|f| f.params[0])
+    }
+
+    /// Instantaneous modulus G_e + G_1, Pa.
+    pub fn instantaneous_pa(&self) -> Option<f64> {
+        self.relaxation_fit
+            .as_ref()
+            .map(|f| f.params[0] + f.params[1])
+    }
+
+    /// Relaxation time of the one-exponential fit, s.
+    pub fn relaxation_time_s(&self) -> Option<f64> {
+        self.relaxation_fit.as_ref().map(|f| f.params[2])
+    }
+}
+
+/// The relaxation time a sweep is centred on: the fit's, within what the test can see
+/// (ten steps to the hold), else `None`.
+fn usable_tau(fit: Option<&Fit>, dt: f64, hold_s: f64) -> Option<f64> {
+    fit.map(|f| f.params[2])
+        .filter(|t| t.is_finite() && *t > 10.0 * dt && *t < hold_s)
+}
+
+/// The relaxation test alone, with its fits (what [`inverse`] measures): the curve, the
+/// plateau with one exponential on its envelope, and the plateau with two exponentials.
+pub fn measure_relaxation(
+    sample: &mut Sample,
+    cfg: &RheologyConfig,
+) -> (Curve, Option<Fit>, Option<Fit>) {
+    let dt = sample.dt();
+    let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
+    let curve = sample.relaxation(STRAIN, 10.0 * dt, cfg.hold_s, every);
+    let fit1 = fit::fit_relaxation_envelope(&curve.t, &curve.v);
+    let fit2 = fit::fit_relaxation(&curve.t, &curve.v, true);
+    (curve, fit1, fit2)
+}
+
+/// A settled sample of `spec`.
+pub fn settled_sample(
+    spec: &MaterialSpec,
+    cfg: &RheologyConfig,
+    seed: u64,
+) -> anyhow::Result<Sample> {
+    let mut sample = build_sample(spec, cfg.beads, seed)?;
+    sample.settle(cfg.settle_s);
+    Ok(sample)
+}
+
+/// Relaxation and creep of a settled sample (the creep stress: the instantaneous modulus
+/// times the relaxation strain); the sweep is left empty.
+pub fn measure_transients(
+    spec: &MaterialSpec,
+    sample: &mut Sample,
+    cfg: &RheologyConfig,
+) -> SampleResult {
+    let dt = sample.dt();
+    let (relaxation, relaxation_fit, relaxation_fit2) = measure_relaxation(sample, cfg);
+    let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
+    let g0 = relaxation_fit
+        .as_ref()
+        .map(|f| f.params[0] + f.params[1])
+        .filter(|g| g.is_finite() && *g > 0.0)
+        .unwrap_or(1.0);
+    let creep_stress_pa = STRAIN * g0;
+    let creep = sample.creep(creep_stress_pa, cfg.hold_s, every);
+    let creep_fit = fit::fit_creep(&creep.t, &creep.v);
+    SampleResult {
+        spec: spec.clone(),
+        beads: sample.sim.beads(),
+        dt_s: dt,
+        sweep_tau_s: usable_tau(relaxation_fit.as_ref(), dt, cfg.hold_s).unwrap_or(f64::NAN),
+        relaxation,
+        relaxation_fit,
+        relaxation_fit2,
+        creep_stress_pa,
+        creep,
+        creep_fit,
+        sweep: Vec::new(),
+    }
+}
+
+/// The sweep's angular frequencies: `n` log spaced over one decade either side of
+/// 1 / `tau`.
+pub fn frequencies(tau: f64, n: usize) -> Vec<f64> {
+    (0..n.max(1))
+        .map(|k| {
+            let e = if n <= 1 {
+                0.0
+            } else {
+                -1.0 + 2.0 * k as f64 / (n - 1) as f64
+            };
+            10f64.powf(e) / tau
+        })
+        .collect()
+}
+
+/// The oscillation test at each frequency: settled over `cfg.settle_s` and at least three
+/// relaxation times, then measured over `cfg.periods` periods at the top frequency, fewer
+/// (at least two) below it, whole periods each.
+pub fn sweep(
+    sample: &mut Sample,
+    omegas: &[f64],
+    tau: f64,
+    cfg: &RheologyConfig,
+) -> Vec<Oscillation> {
+    let top = omegas.iter().copied().fold(f64::MIN, f64::max);
+    omegas
+        .iter()
+        .map(|&omega| {
+            let period = std::f64::consts::TAU / omega;
+            let measure = ((cfg.periods as f64 * omega / top).round() as u32).max(2);
+            let settle = ((cfg.settle_s.max(3.0 * tau) / period).ceil() as u32).max(1);
+            sample.oscillation(STRAIN, omega, settle, measure)
+        })
+        .collect()
+}
+
+/// The bench's samples: the yolk at every connection count of [`CONNECTIONS`], and the
+/// 20-connection yolk melted (every spring cut).
+pub fn samples() -> anyhow::Result<Vec<MaterialSpec>> {
+    let mut v = CONNECTIONS
+        .iter()
+        .map(|&c| MaterialSpec::yolk_with(c))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut melted = MaterialSpec::yolk_with(20)?;
+    melted.name = "melted".into();
+    melted.melted = true;
+    v.push(melted);
+    Ok(v)
+}
+
+/// Runs every sample: relaxation and creep first, then every sample's sweep over one
+/// frequency grid (so tan delta compares at the same frequency), centred on the geometric
+/// mean of the solid samples' relaxation times.
+pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<SampleResult>> {
+    let cfg = RheologyConfig::new(quick);
+    let mut mounted = Vec::new();
+    for spec in samples()? {
+        let t = std::time::Instant::now();
+        let mut sample = settled_sample(&spec, &cfg, 1)?;
+        let r = measure_transients(&spec, &mut sample, &cfg);
+        progress(&format!(
+            "{}: relaxation and creep ({:.1} s)",
+            spec.name,
+            t.elapsed().as_secs_f64()
+        ));
+        mounted.push((sample, r));
+    }
+    let taus: Vec<f64> = mounted
+        .iter()
+        .filter(|(_, r)| !r.spec.melted && r.sweep_tau_s.is_finite())
+        .map(|(_, r)| r.sweep_tau_s.ln())
+        .collect();
+    let tau = if taus.is_empty() {
+        0.1 * cfg.hold_s
+    } else {
+        (taus.iter().sum::<f64>() / taus.len() as f64).exp()
+    };
+    let omegas = frequencies(tau, cfg.frequencies);
+    let mut out = Vec::new();
+    for (mut sample, mut r) in mounted {
+        let t = std::time::Instant::now();
+        // Without springs or cohesion the melted beads drift apart under their pressure
+        // over a sweep's seconds (and the histogram grows with them): it is measured by
+        // relaxation and creep alone.
+        if !r.spec.melted {
+            r.sweep = sweep(&mut sample, &omegas, tau, &cfg);
+        }
+        r.sweep_tau_s = tau;
+        progress(&summary_line(&r, t.elapsed().as_secs_f64()));
+        out.push(r);
+    }
+    Ok(out)
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.4e}"))
+}
+
+/// One line per sample for the log.
+pub fn summary_line(r: &SampleResult, seconds: f64) -> String {
+    let mid = r.sweep.get(r.sweep.len() / 2);
+    format!(
+        "{} ({} connections, {} beads, dt {:.2e} s): G_e {} Pa, G_0 {} Pa, tau {} s, 1/eta {} 1/(Pa s), tan delta at the grid centre {} (sweep {seconds:.1} s)",
+        r.spec.name,
+        r.spec.connections,
+        r.beads,
+        r.dt_s,
+        fmt_opt(r.equilibrium_pa()),
+        fmt_opt(r.instantaneous_pa()),
+        fmt_opt(r.relaxation_time_s()),
+        fmt_opt(r.creep_fit.as_ref().map(|f| f.params[3])),
+        fmt_opt(mid.map(|o| o.tan_delta())),
+    )
+}
+
+/// `name=value±error` for each fitted parameter, `;` separated.
+fn fit_field(names: &[&str], fit: Option<&Fit>) -> String {
+    match fit {
+        None => "fit failed".into(),
+        Some(f) => names
+            .iter()
+            .zip(f.params.iter().zip(&f.errors))
+            .map(|(n, (v, e))| format!("{n}={v:.5e}±{e:.2e}"))
+            .chain(std::iter::once(format!("rms={:.3e}", f.rms)))
+            .collect::<Vec<_>>()
+            .join(";"),
+    }
+}
+
+const RELAX1: [&str; 3] = ["G_e_pa", "G_1_pa", "tau_1_s"];
+const RELAX2: [&str; 5] = ["G_e_pa", "G_1_pa", "tau_1_s", "G_2_pa", "tau_2_s"];
+const BURGERS: [&str; 4] = ["J_0_per_pa", "J_1_per_pa", "tau_r_s", "inv_eta_per_pa_s"];
+
+/// The CSV lines: a header, then per sample its relaxation and creep points (x = time,
+/// s), its sweep (x = angular frequency, rad/s: G', G'' and tan delta), and one `fit`
+/// line per fit (x empty), every line with the sample's fitted parameters in the last
+/// column.
+pub fn csv_lines(results: &[SampleResult]) -> Vec<String> {
+    let mut lines = vec!["material,connections,test,quantity,x,value,fit".to_string()];
+    for r in results {
+        let (m, c) = (&r.spec.name, r.spec.connections);
+        let f1 = fit_field(&RELAX1, r.relaxation_fit.as_ref());
+        let f2 = fit_field(&RELAX2, r.relaxation_fit2.as_ref());
+        let fc = fit_field(&BURGERS, r.creep_fit.as_ref());
+        for (t, g) in r.relaxation.t.iter().zip(&r.relaxation.v) {
+            lines.push(format!("{m},{c},relaxation,G_pa,{t:e},{g:e},{f1}"));
+        }
+        lines.push(format!(
+            "{m},{c},relaxation,fit_envelope_one_exponential,,,{f1}"
+        ));
+        lines.push(format!("{m},{c},relaxation,fit_two_exponentials,,,{f2}"));
+        for (t, j) in r.creep.t.iter().zip(&r.creep.v) {
+            lines.push(format!("{m},{c},creep,J_per_pa,{t:e},{j:e},{fc}"));
+        }
+        lines.push(format!(
+            "{m},{c},creep,fit_burgers,,{:e},{fc}",
+            r.creep_stress_pa
+        ));
+        for o in &r.sweep {
+            let w = o.omega_rad_s;
+            lines.push(format!(
+                "{m},{c},oscillation,G_storage_pa,{w:e},{:e},{f1}",
+                o.storage_pa
+            ));
+            lines.push(format!(
+                "{m},{c},oscillation,G_loss_pa,{w:e},{:e},{f1}",
+                o.loss_pa
+            ));
+            lines.push(format!(
+                "{m},{c},oscillation,tan_delta,{w:e},{:e},{f1}",
+                o.tan_delta()
+            ));
+        }
+    }
+    lines
+}
+
+/// Writes `rheology.csv` and `rheology.png` into `dir`.
+pub fn write_outputs(results: &[SampleResult], dir: &std::path::Path) -> anyhow::Result<()> {
+    crate::output::write_lines(dir, "rheology.csv", &csv_lines(results))?;
+    chart(results, &dir.join("rheology.png"))
+}
+
+/// The chart: G' and G'' against frequency per sample, the relaxation curves, and the
+/// moduli, relaxation time and tan delta against connections (log-log panels, as every
+/// bench chart; values at or below zero are left out).
+fn chart(results: &[SampleResult], path: &std::path::Path) -> anyhow::Result<()> {
+    use super::charts::{Panel, Series, draw, palette};
+    let per_sample = |f: &dyn Fn(&SampleResult) -> Vec<(f64, f64)>| -> Vec<Series> {
+        results
+            .iter()
+            .enumerate()
+            .map(|(i, r)| Series {
+                name: if r.spec.melted {
+                    "melted".into()
+                } else {
+                    format!("{} connections", r.spec.connections)
+                },
+                points: f(r),
+                color: palette(i),
+                joined: true,
+                emphasis: false,
+            })
+            .collect()
+    };
+    let solid: Vec<&SampleResult> = results.iter().filter(|r| !r.spec.melted).collect();
+    let against_c = |name: &str, i: usize, f: &dyn Fn(&SampleResult) -> Option<f64>| Series {
+        name: name.into(),
+        points: solid
+            .iter()
+            .filter_map(|r| f(r).map(|v| (r.spec.connections as f64, v)))
+            .collect(),
+        color: palette(i),
+        joined: true,
+        emphasis: false,
+    };
+    let panels = vec![
+        Panel {
+            title: "storage modulus G'".into(),
+            x_label: "angular frequency, rad/s".into(),
+            y_label: "G', Pa".into(),
+            series: per_sample(&|r| {
+                r.sweep
+                    .iter()
+                    .map(|o| (o.omega_rad_s, o.storage_pa))
+                    .collect()
+            }),
+        },
+        Panel {
+            title: "loss modulus G''".into(),
+            x_label: "angular frequency, rad/s".into(),
+            y_label: "G'', Pa".into(),
+            series: per_sample(&|r| r.sweep.iter().map(|o| (o.omega_rad_s, o.loss_pa)).collect()),
+        },
+        Panel {
+            title: "stress relaxation G(t) after a 2 % step".into(),
+            x_label: "time since the step, s".into(),
+            y_label: "G(t), Pa".into(),
+            series: per_sample(&|r| {
+                r.relaxation
+                    .t
+                    .iter()
+                    .zip(&r.relaxation.v)
+                    .skip(1)
+                    .map(|(&t, &g)| (t, g))
+                    .collect()
+            }),
+        },
+        Panel {
+            title: "moduli against connections".into(),
+            x_label: "connections per bead".into(),
+            y_label: "modulus, Pa".into(),
+            series: vec![
+                against_c("equilibrium G_e", 0, &|r| r.equilibrium_pa()),
+                against_c("instantaneous G_0", 1, &|r| r.instantaneous_pa()),
+                against_c("G' at 1/tau", 2, &|r| {
+                    r.sweep.get(r.sweep.len() / 2).map(|o| o.storage_pa)
+                }),
+            ],
+        },
+        Panel {
+            title: "relaxation time against connections".into(),
+            x_label: "connections per bead".into(),
+            y_label: "time, s".into(),
+            series: vec![
+                against_c("tau (envelope)", 0, &|r| r.relaxation_time_s()),
+                against_c("retardation tau_r (creep)", 1, &|r| {
+                    r.creep_fit.as_ref().map(|f| f.params[2])
+                }),
+            ],
+        },
+        Panel {
+            title: "tan delta against connections".into(),
+            x_label: "connections per bead".into(),
+            y_label: "tan delta".into(),
+            series: vec![
+                against_c("at the grid centre", 0, &|r| {
+                    r.sweep.get(r.sweep.len() / 2).map(|o| o.tan_delta())
+                }),
+                against_c("lowest frequency", 1, &|r| {
+                    r.sweep.first().map(|o| o.tan_delta())
+                }),
+                against_c("highest frequency", 2, &|r| {
+                    r.sweep.last().map(|o| o.tan_delta())
+                }),
+            ],
+        },
+    ];
+    draw(path, (1400, 1500), 2, &panels)
+}

@@ -1,0 +1,1 @@
+//! A material from targets (filled in below).

@@ -1,0 +1,161 @@
+//! The virtual rheometer against closed forms: a straight bundle of springs between the
+//! plates, a Maxwell pair (a spring and a dashpot in series), and the fitter on synthetic
+//! curves of known parameters.
+
+use glam::Vec3A;
+use springbead::bench::rheology::fit::{burgers, fit_creep, fit_relaxation, prony};
+use springbead::bench::rheology::rheometer::{Sample, body_from_springs};
+use springbead::sim::{IntegratorKind, MaterialParams, Params, Simulation};
+
+/// Plain springs: no gravity, pressure, drag or cutting.
+fn plain_params(materials: &[(f32, f32, f32)]) -> Params {
+    let mut p = Params {
+        gravity_m_s2: Vec3A::ZERO,
+        pressure_n_m: 0.0,
+        cutting: false,
+        ..Params::default()
+    };
+    for (m, &(k, c, mass)) in p.materials.iter_mut().zip(materials) {
+        *m = MaterialParams {
+            stiffness_n_per_m: k,
+            damping_n_s_per_m: c,
+            mass_kg: mass,
+            ..MaterialParams::default()
+        };
+    }
+    p
+}
+
+#[test]
+fn a_straight_bundle_gives_its_spring_stiffness_and_dashpot() {
+    // A 4 x 4 bundle of springs of length h along y, bottom beads in the plane y = 0,
+    // the top plate's beads above them, pulled and pushed along y.
+    let (k, c, h, pitch) = (250.0f32, 0.8f32, 0.05f32, 0.02f32);
+    let n = 16;
+    let mut pos = Vec::new();
+    for layer in [0.0, h] {
+        for i in 0..n {
+            pos.push(Vec3A::new(
+                (i % 4) as f32 * pitch,
+                layer,
+                (i / 4) as f32 * pitch,
+            ));
+        }
+    }
+    let springs: Vec<(usize, usize)> = (0..n).map(|i| (i, i + n)).collect();
+    let body = body_from_springs(pos, vec![0; 2 * n], &springs);
+    let mut p = plain_params(&[(k, c, 0.01)]);
+    p.dt_s = 1e-4;
+    let mut sim = Simulation::new(&body, p, IntegratorKind::ExplicitEuler).expect("valid");
+    sim.guard.enabled = false;
+    let area = 0.1f64 * 0.1;
+    let mut sample = Sample::new(
+        sim,
+        (0..n).collect(),
+        (n..2 * n).collect(),
+        Vec3A::Y,
+        h as f64,
+        area,
+    );
+    // Closed form: n springs, each k u + c u', u = strain h sin(w t), over the area, per
+    // strain: G' = n k h / A, G'' = w n c h / A.
+    let g_storage = n as f64 * k as f64 * h as f64 / area;
+    for omega in [20.0, 200.0, 1000.0] {
+        let o = sample.oscillation(0.01, omega, 1, 3);
+        let g_loss = o.omega_rad_s * n as f64 * c as f64 * h as f64 / area;
+        // 1 %: the projection over whole periods is exact; what is left is f32 rounding
+        // of positions (1e-7 of h against a 1e-2 strain, 1e-5 relative) and the second
+        // order of the spring's length in its strain (the bundle stays straight: none).
+        assert!(
+            (o.storage_pa / g_storage - 1.0).abs() < 0.01,
+            "w {omega}: G' {} against {g_storage}",
+            o.storage_pa
+        );
+        assert!(
+            (o.loss_pa / g_loss - 1.0).abs() < 0.01,
+            "w {omega}: G'' {} against {g_loss}",
+            o.loss_pa
+        );
+    }
+}
+
+#[test]
+fn a_maxwell_pair_relaxes_with_its_closed_form_time() {
+    // Bottom bead (material 0) -- spring k, no dashpot -- middle bead (material 1) --
+    // dashpot c, no spring -- top bead (material 2), all along y. A spring between two
+    // materials takes the mean of both, so material 0 has 2k, 1 and 2 no stiffness, and
+    // only material 2 a dashpot, of 2c.
+    let (k, c, m) = (100.0f32, 1.0f32, 1e-3f32);
+    let pos = vec![
+        Vec3A::ZERO,
+        Vec3A::new(0.0, 0.05, 0.0),
+        Vec3A::new(0.0, 0.1, 0.0),
+    ];
+    let body = body_from_springs(pos, vec![0, 1, 2], &[(0, 1), (1, 2)]);
+    let mut p = plain_params(&[(2.0 * k, 0.0, m), (0.0, 0.0, m), (0.0, 2.0 * c, m)]);
+    p.dt_s = 1e-5;
+    let mut sim = Simulation::new(&body, p, IntegratorKind::ExplicitEuler).expect("valid");
+    sim.guard.enabled = false;
+    let mut sample = Sample::new(sim, vec![0], vec![2], Vec3A::Y, 0.1, 1.0);
+    // After the step the middle bead obeys m x'' + c x' + k x = 0, and the stress on the
+    // plate is c x': two exponentials, the slow one at rate
+    // (c - sqrt(c² - 4 k m)) / (2 m), the Maxwell time c / k as the mass goes to zero.
+    let (kf, cf, mf) = (k as f64, c as f64, m as f64);
+    let slow = (cf - (cf * cf - 4.0 * kf * mf).sqrt()) / (2.0 * mf);
+    let fast = (cf + (cf * cf - 4.0 * kf * mf).sqrt()) / (2.0 * mf);
+    let tau = 1.0 / slow;
+    let curve = sample.relaxation(0.02, 2e-4, 6.0 * tau, 10);
+    // Fit the tail, after ten fast times, with no plateau expected (the dashpot carries
+    // no stress at rest).
+    let (t, g): (Vec<f64>, Vec<f64>) = curve
+        .t
+        .iter()
+        .zip(&curve.v)
+        .filter(|(t, _)| **t > 10.0 / fast)
+        .map(|(t, g)| (*t, *g))
+        .unzip();
+    let fit = fit_relaxation(&t, &g, false).expect("a fit");
+    let measured = fit.params[2];
+    // 2 %: explicit Euler's rate differs from the continuous one by a relative
+    // O(slow dt) = 1e-3, and the fast mode is e^-10 of its start where the fit begins.
+    assert!(
+        (measured / tau - 1.0).abs() < 0.02,
+        "tau {measured} s against {tau} s (Maxwell c/k = {} s)",
+        cf / kf
+    );
+    assert!(
+        fit.params[0].abs() < 0.01 * fit.params[1].abs(),
+        "plateau {:?}",
+        fit.params
+    );
+}
+
+#[test]
+fn the_fits_recover_known_parameters_from_synthetic_curves() {
+    let t: Vec<f64> = (0..400).map(|i| i as f64 * 0.005).collect();
+    // A plateau and two exponentials, a decade apart.
+    let truth = [1500.0, 3000.0, 0.3, 2000.0, 0.03];
+    let g: Vec<f64> = t.iter().map(|&x| prony(x, &truth)).collect();
+    let fit = fit_relaxation(&t, &g, true).expect("a fit");
+    let mut got = fit.params.clone();
+    // The two exponentials may come out in either order.
+    if got[2] < got[4] {
+        got.swap(1, 3);
+        got.swap(2, 4);
+    }
+    for (g, w) in got.iter().zip(&truth) {
+        // 1 %: the data are exact; the fit stops where the sum of squares stops falling.
+        assert!((g / w - 1.0).abs() < 0.01, "{got:?} against {truth:?}");
+    }
+    // Burgers: instant, delayed and viscous compliance.
+    let truth = [2e-4, 5e-4, 0.2, 1e-4];
+    let j: Vec<f64> = t.iter().map(|&x| burgers(x, &truth)).collect();
+    let fit = fit_creep(&t, &j).expect("a fit");
+    for (g, w) in fit.params.iter().zip(&truth) {
+        assert!(
+            (g / w - 1.0).abs() < 0.01,
+            "{:?} against {truth:?}",
+            fit.params
+        );
+    }
+}
