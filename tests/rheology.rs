@@ -159,3 +159,31 @@ fn the_fits_recover_known_parameters_from_synthetic_curves() {
         );
     }
 }
+
+#[test]
+fn material_from_a_target_relaxation_time_measures_within_ten_percent() {
+    use springbead::bench::rheology::{CONNECTIONS, RheologyConfig, inverse};
+    for target in [0.05, 0.2] {
+        let cfg = inverse::config_for(&RheologyConfig::new(true), target);
+        let curves = inverse::measure_curves(&CONNECTIONS, &cfg).expect("the curves");
+        let s = curves
+            .suggest(target, None)
+            .expect("a target within the range");
+        let rounds = inverse::measure_suggestion(&s, &curves, &cfg).expect("measured");
+        let (spec, m) = rounds.last().expect("one round at least");
+        // 10 %: the bar; the envelope fit's own scatter between samples of the
+        // same material is a few per cent (doc/benchmarks.md).
+        assert!(
+            (m.relaxation_time_s / target - 1.0).abs() < 0.1,
+            "target {target} s: {spec:?} measured {m:?} (rounds {rounds:?})"
+        );
+    }
+    // Out of the range: one clear error naming it.
+    let cfg = RheologyConfig::new(true);
+    let curves = inverse::measure_curves(&[12, 20], &cfg).expect("the curves");
+    let err = curves.suggest(1e3, None).expect_err("far out of range");
+    assert!(
+        err.to_string().contains("outside the measured range"),
+        "{err}"
+    );
+}

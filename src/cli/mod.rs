@@ -11,6 +11,7 @@ mod bench;
 mod build;
 mod demo;
 mod export;
+mod material;
 mod render;
 mod replay;
 mod scenes;
@@ -57,6 +58,9 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// Write each frame's iso-surface, one mesh file per material (OBJ or PLY).
     Export(export::ExportArgs),
+    /// Connections, stiffness and damping for a target relaxation time (and modulus), from
+    /// the virtual rheometer's curves, then measured.
+    Material(material::MaterialArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -75,6 +79,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::View(args)) => view::run(&args),
         Some(Command::Replay(args)) => replay::run(&args),
         Some(Command::Export(args)) => export::run(&args),
+        Some(Command::Material(args)) => material::run(&args),
         Some(Command::Bench { which }) => bench::run(which),
     }
 }

@@ -221,53 +221,55 @@ fn start_levels(v: &[f64]) -> Option<(f64, f64)> {
     Some((v[0], tail.iter().sum::<f64>() / tail.len() as f64))
 }
 
+/// Windows the envelope fit splits a relaxation curve into.
+pub const ENVELOPE_WINDOWS: usize = 24;
+
 /// The plateau-plus-one-exponential fit of a relaxation curve that may ring (a sample
-/// with inertia overshoots and oscillates about its plateau): the plateau is the mean of
-/// the curve's last quarter, and `A exp(-t / tau)` is fitted to the envelope, the peaks of
-/// |G(t) - plateau| (every point where it is a local maximum; a curve that decays without
-/// ringing is its own envelope). Returns [G_e, A, tau] with their errors (the plateau's
-/// is the standard error of the quarter's mean).
+/// with inertia overshoots and oscillates about its plateau, several modes at once): the
+/// plateau is the mean of the curve's last quarter, and `A exp(-t / tau)` is fitted to
+/// its envelope, the root mean square of G(t) - plateau over each of
+/// [`ENVELOPE_WINDOWS`] equal windows of time (blind to the modes' phases), from the
+/// second window (the first holds the dashpots' spike of the step) to the last before the
+/// plateau's quarter. A curve that decays without ringing gives the same tau (its root
+/// mean square decays as it does). Returns [G_e, A, tau] with their errors (the
+/// plateau's: the standard error of the quarter's mean).
 pub fn fit_relaxation_envelope(t: &[f64], g: &[f64]) -> Option<Fit> {
     let n = g.len();
-    if n < 8 {
+    if n < 4 * ENVELOPE_WINDOWS {
         return None;
     }
     let tail = &g[n - n / 4..];
     let plateau = tail.iter().sum::<f64>() / tail.len() as f64;
     let spread =
         (tail.iter().map(|v| (v - plateau).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
-    let d: Vec<f64> = g.iter().map(|v| (v - plateau).abs()).collect();
-    let (mut pt, mut pd) = (vec![t[0]], vec![d[0]]);
-    for i in 1..n - 1 {
-        if d[i] >= d[i - 1] && d[i] > d[i + 1] && t[i] < t[n - 1 - n / 4] {
-            pt.push(t[i]);
-            pd.push(d[i]);
-        }
-    }
-    // Peaks within the noise of the plateau say nothing of the decay.
-    let keep: Vec<usize> = (0..pt.len()).filter(|&i| pd[i] > 2.0 * spread).collect();
-    let (kt, kd): (Vec<f64>, Vec<f64>) = if keep.len() >= 3 {
-        keep.iter().map(|&i| (pt[i], pd[i])).unzip()
-    } else {
-        // No ringing: the curve before its last quarter is the envelope.
-        (0..n - n / 4)
-            .filter(|&i| d[i] > 2.0 * spread)
-            .map(|i| (t[i], d[i]))
-            .unzip()
-    };
-    if kt.len() < 3 {
-        return None;
+    let per = n / ENVELOPE_WINDOWS;
+    let (mut wt, mut wr) = (Vec::new(), Vec::new());
+    for w in 1..ENVELOPE_WINDOWS * 3 / 4 {
+        let r = w * per..(w + 1) * per;
+        let ms = g[r.clone()]
+            .iter()
+            .map(|v| (v - plateau).powi(2))
+            .sum::<f64>()
+            / per as f64;
+        wt.push(t[r].iter().sum::<f64>() / per as f64);
+        wr.push(ms.sqrt());
     }
     let exp1 = |x: f64, p: &[f64]| p[0] * (-x / p[1]).exp();
-    let tau0 =
-        (kt[kt.len() - 1] - kt[0]).max(t[1] - t[0]) / (kd[0] / kd[kd.len() - 1]).ln().max(0.1);
-    let f = levenberg_marquardt(exp1, &kt, &kd, &[kd[0], tau0])?;
+    let last = wr.len() - 1;
+    let tau0 = (wt[last] - wt[0]) / (wr[0] / wr[last].max(1e-300)).ln().max(0.1);
+    let f = levenberg_marquardt(exp1, &wt, &wr, &[wr[0] * (wt[0] / tau0).exp(), tau0])?;
     let sign = if g[0] >= plateau { 1.0 } else { -1.0 };
     Some(Fit {
-        params: vec![plateau, sign * f.params[0], f.params[1]],
+        // The envelope's amplitude at t = 0 is a root mean square: sqrt 2 of a ringing
+        // mode's peak.
+        params: vec![
+            plateau,
+            sign * std::f64::consts::SQRT_2 * f.params[0],
+            f.params[1],
+        ],
         errors: vec![
             spread / (tail.len() as f64).sqrt(),
-            f.errors[0],
+            std::f64::consts::SQRT_2 * f.errors[0],
             f.errors[1],
         ],
         rms: f.rms,
