@@ -24,6 +24,9 @@ pub const CONNECTIONS: [u32; 6] = [4, 6, 8, 12, 16, 20];
 /// stay linear.
 pub const STRAIN: f64 = 0.02;
 
+/// The melted sample's tests last at most this, s.
+pub const MELTED_HOLD_S: f64 = 0.25;
+
 /// What a sample is made of: the egg scene's yolk with its connections (and, melted, all
 /// its springs cut) changed.
 #[derive(Clone, Debug, PartialEq)]
@@ -125,9 +128,6 @@ pub fn build_sample(spec: &MaterialSpec, beads: u32, seed: u64) -> anyhow::Resul
     let mut sim = Simulation::new(&body, params, IntegratorKind::ExplicitEuler)?;
     sim.choose_dt(None, scene.solver.dt_safety, &scene.origin)?;
     sim.guard.enabled = false;
-    if spec.melted {
-        sim.cut_all_springs();
-    }
     let s = body.spacing_m;
     let ys: Vec<f32> = body.positions.iter().map(|p| p.y).collect();
     let lo = ys.iter().copied().fold(f32::MAX, f32::min);
@@ -201,7 +201,7 @@ pub fn measure_relaxation(
     (curve, fit1, fit2)
 }
 
-/// A settled sample of `spec`.
+/// A settled sample of `spec` (a melted one settled whole, then its springs cut).
 pub fn settled_sample(
     spec: &MaterialSpec,
     cfg: &RheologyConfig,
@@ -209,6 +209,9 @@ pub fn settled_sample(
 ) -> anyhow::Result<Sample> {
     let mut sample = build_sample(spec, cfg.beads, seed)?;
     sample.settle(cfg.settle_s);
+    if spec.melted {
+        sample.melt();
+    }
     Ok(sample)
 }
 
@@ -220,6 +223,16 @@ pub fn measure_transients(
     cfg: &RheologyConfig,
 ) -> SampleResult {
     let dt = sample.dt();
+    // Without springs or cohesion the melted beads drift apart under their pressure (and
+    // the histogram grows with them): its tests are short.
+    let cfg = &RheologyConfig {
+        hold_s: if spec.melted {
+            cfg.hold_s.min(MELTED_HOLD_S)
+        } else {
+            cfg.hold_s
+        },
+        ..*cfg
+    };
     let (relaxation, relaxation_fit, relaxation_fit2) = measure_relaxation(sample, cfg);
     let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
     let g0 = relaxation_fit
@@ -282,7 +295,7 @@ pub fn sweep(
 }
 
 /// The bench's samples: the yolk at every connection count of [`CONNECTIONS`], and the
-/// 20-connection yolk melted (every spring cut).
+/// 20-connection yolk melted (settled, then every spring cut).
 pub fn samples() -> anyhow::Result<Vec<MaterialSpec>> {
     let mut v = CONNECTIONS
         .iter()
@@ -326,9 +339,8 @@ pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<Sa
     let mut out = Vec::new();
     for (mut sample, mut r) in mounted {
         let t = std::time::Instant::now();
-        // Without springs or cohesion the melted beads drift apart under their pressure
-        // over a sweep's seconds (and the histogram grows with them): it is measured by
-        // relaxation and creep alone.
+        // The melted sample is measured by short relaxation and creep tests alone (see
+        // `measure_transients`).
         if !r.spec.melted {
             r.sweep = sweep(&mut sample, &omegas, tau, &cfg);
         }
@@ -500,7 +512,7 @@ fn chart(results: &[SampleResult], path: &std::path::Path) -> anyhow::Result<()>
             series: vec![
                 against_c("equilibrium G_e", 0, &|r| r.equilibrium_pa()),
                 against_c("instantaneous G_0", 1, &|r| r.instantaneous_pa()),
-                against_c("G' at 1/tau", 2, &|r| {
+                against_c("G' at the grid centre", 2, &|r| {
                     r.sweep.get(r.sweep.len() / 2).map(|o| o.storage_pa)
                 }),
             ],

@@ -110,6 +110,12 @@ impl Sample {
         self.rest_force_n = self.plate_force_n();
     }
 
+    /// Cuts every spring (a melted sample) and takes the rest force again.
+    pub fn melt(&mut self) {
+        self.sim.cut_all_springs();
+        self.rest_force_n = self.plate_force_n();
+    }
+
     /// The time step, s.
     pub fn dt(&self) -> f64 {
         self.sim.params.dt_s as f64
