@@ -28,7 +28,11 @@ pub(super) fn run(args: &MaterialArgs) -> anyhow::Result<()> {
         anyhow::bail!("--modulus {g}: out of range (allowed: above 0 Pa)");
     }
     // The curves are measured on the bench's quick samples, and so is the suggestion.
-    let cfg = inverse::config_for(&RheologyConfig::new(true), args.relaxation_time);
+    // The target is checked against the curves of the quick hold first, so a target out of
+    // range costs no long hold.
+    let quick = RheologyConfig::new(true);
+    inverse::measure_curves(&CONNECTIONS, &quick)?.suggest(args.relaxation_time, args.modulus)?;
+    let cfg = inverse::config_for(&quick, args.relaxation_time);
     eprintln!(
         "measuring the curves: the egg's yolk at {CONNECTIONS:?} connections, {} beads, the step held {} s",
         cfg.beads, cfg.hold_s

@@ -20,6 +20,9 @@ pub const RANGE: f64 = 5.0;
 /// A measurement that misses its target by more than this share gets one correction.
 pub const REFINE_ABOVE: f64 = 0.05;
 
+/// The longest hold the inverse measures with, s.
+pub const MAX_HOLD_S: f64 = 20.0;
+
 /// Corrections at most.
 pub const REFINEMENTS: usize = 2;
 
@@ -157,11 +160,11 @@ impl Curves {
 }
 
 /// The configuration the inverse measures with: `cfg` with its step held over at least
-/// eight target times (so the plateau is reached), for the curves and the suggestion alike
+/// eight target times (so the plateau is reached; at most [`MAX_HOLD_S`]), for the curves and the suggestion alike
 /// (the envelope's fit depends on the hold).
 pub fn config_for(cfg: &RheologyConfig, time_s: f64) -> RheologyConfig {
     RheologyConfig {
-        hold_s: cfg.hold_s.max(8.0 * time_s),
+        hold_s: cfg.hold_s.max(8.0 * time_s).min(MAX_HOLD_S.max(cfg.hold_s)),
         ..*cfg
     }
 }
