@@ -396,13 +396,25 @@ fn demo_egg_drop_lands_and_the_white_spreads() {
     let floor = s.sim.params.floor.expect("floor").height_m;
     let (white_low, white1) = spread(&s, white);
     let (yolk_low, _) = spread(&s, yolk);
+    let mean_y = |m: u8| {
+        let ys: Vec<f32> = (0..s.sim.beads())
+            .filter(|&i| s.sim.material[i] == m)
+            .map(|i| s.sim.state.pos[i].y)
+            .collect();
+        ys.iter().sum::<f32>() / ys.len() as f32
+    };
     assert!(
         white_low < floor + 0.05,
         "the white should lie on the floor"
     );
+    // Since #21 the white tears and flows out as a liquid from under the yolk, which may
+    // touch the floor where the white has run thin: the yolk lies on the white, not above
+    // the floor everywhere (tests/liquid.rs checks the white and yolk as liquid and solid).
     assert!(
-        yolk_low > floor + 0.005,
-        "the yolk should stay above the floor: lowest yolk bead at {yolk_low} m"
+        mean_y(yolk) > mean_y(white),
+        "the yolk should lie on the white: mean heights {} and {} m (lowest yolk bead {yolk_low} m)",
+        mean_y(yolk),
+        mean_y(white)
     );
     assert!(
         white1 > white0 * 1.2,

@@ -407,13 +407,25 @@ fn export_says_what_it_wrote_when_beads_fly_onto_a_huge_sphere() {
         .map(|e| e.expect("entry").file_name())
         .filter(|n| n != ".springbead-output")
         .collect();
-    assert!(
-        files.is_empty(),
-        "beads flung apart make no surface: {files:?}"
-    );
-    assert!(
-        r.stderr.contains("no surface; no file written"),
-        "{}",
-        r.stderr
-    );
+    // The beads end on the sphere's surface, along rays from its centre. Beads on one ray
+    // land on one point, and splashsurf (since #22) makes small closed blobs of such piles
+    // where our own marching cubes found no surface; either way the export must finish and
+    // be truthful: no file and that line, or the frame's files and no such line.
+    if files.is_empty() {
+        assert!(
+            r.stderr.contains("no surface; no file written"),
+            "{}",
+            r.stderr
+        );
+    } else {
+        // The files are the material's meshes of the frame asked for, and nothing warns
+        // of a missing surface (the run logs at warn).
+        assert!(
+            files
+                .iter()
+                .all(|f| f.to_string_lossy().starts_with("step_0000040_")),
+            "{files:?}"
+        );
+        assert!(!r.stderr.contains("no surface"), "{files:?}: {}", r.stderr);
+    }
 }
