@@ -3,7 +3,9 @@
 //! curves of known parameters.
 
 use glam::Vec3A;
-use springbead::bench::rheology::fit::{burgers, fit_creep, fit_relaxation, prony};
+use springbead::bench::rheology::fit::{
+    burgers, fit_creep, fit_relaxation, physical, physical_relaxation_envelope, prony,
+};
 use springbead::bench::rheology::rheometer::{Sample, body_from_springs};
 use springbead::sim::{IntegratorKind, MaterialParams, Params, Simulation};
 
@@ -158,6 +160,88 @@ fn the_fits_recover_known_parameters_from_synthetic_curves() {
             fit.params
         );
     }
+}
+
+#[test]
+fn a_curve_that_does_not_decay_within_its_hold_has_no_fit() {
+    // A plateau with a ringing mode: decaying (tau 0.2 s over a 2 s hold) it has a fit;
+    // growing, or ringing at a constant amplitude, it has none.
+    let t: Vec<f64> = (0..2000).map(|i| i as f64 * 1e-3).collect();
+    let ringing = |rate: f64| -> Vec<f64> {
+        t.iter()
+            .map(|&x| 1000.0 + 400.0 * (rate * x).exp() * (std::f64::consts::TAU * 25.0 * x).cos())
+            .collect()
+    };
+    let decaying = physical_relaxation_envelope(&t, &ringing(-5.0)).expect("a decaying fit");
+    // 5 %: 25 Hz ringing over windows of 83 ms averages its root mean square to a few
+    // parts in a thousand of the exponential's.
+    assert!(
+        (decaying.params[2] / 0.2 - 1.0).abs() < 0.05,
+        "{:?}",
+        decaying.params
+    );
+    for rate in [1.0, 0.0] {
+        let g = ringing(rate);
+        assert_eq!(
+            physical_relaxation_envelope(&t, &g),
+            None,
+            "rate {rate}: the envelope does not decay"
+        );
+    }
+    // A fit with a negative or infinite time, or a non-finite parameter, is no fit.
+    let fit = |params: Vec<f64>| {
+        Some(springbead::bench::rheology::fit::Fit {
+            errors: vec![0.0; params.len()],
+            params,
+            rms: 0.0,
+        })
+    };
+    assert!(physical(fit(vec![1.0, 2.0, 0.3]), &[2]).is_some());
+    assert!(physical(fit(vec![1.0, 2.0, -0.3]), &[2]).is_none());
+    assert!(physical(fit(vec![1.0, f64::NAN, 0.3]), &[2]).is_none());
+    assert!(physical(fit(vec![1.0, 2.0, f64::INFINITY]), &[2]).is_none());
+}
+
+#[test]
+fn a_sample_with_no_relaxation_fit_writes_no_fit_in_the_csv() {
+    use springbead::bench::rheology::rheometer::Curve;
+    use springbead::bench::rheology::{MaterialSpec, NO_FIT, SampleResult, csv_lines};
+    let curve = Curve {
+        t: vec![0.0, 1.0],
+        v: vec![5.0, 6.0],
+    };
+    let r = SampleResult {
+        spec: MaterialSpec {
+            name: "c4".into(),
+            connections: 4,
+            stiffness_n_per_m: 400.0,
+            damping_n_s_per_m: 0.6,
+            melted: false,
+        },
+        beads: 10,
+        dt_s: 1e-4,
+        relaxation: curve.clone(),
+        relaxation_fit: None,
+        relaxation_fit2: None,
+        creep_stress_pa: 1.0,
+        creep: curve,
+        creep_fit: None,
+        sweep: Vec::new(),
+        sweep_tau_s: f64::NAN,
+    };
+    let lines = csv_lines(&[r]);
+    let fit_line = lines
+        .iter()
+        .find(|l| l.contains("fit_envelope_one_exponential"))
+        .expect("the fit line");
+    assert_eq!(
+        fit_line,
+        &format!("c4,4,relaxation,fit_envelope_one_exponential,,,{NO_FIT}")
+    );
+    assert!(
+        lines.iter().skip(1).all(|l| l.ends_with(NO_FIT)),
+        "{lines:?}"
+    );
 }
 
 #[test]

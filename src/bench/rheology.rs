@@ -24,8 +24,25 @@ pub const CONNECTIONS: [u32; 6] = [4, 6, 8, 12, 16, 20];
 /// stay linear.
 pub const STRAIN: f64 = 0.02;
 
-/// The melted sample's tests last at most this, s.
-pub const MELTED_HOLD_S: f64 = 0.25;
+/// The liquid viscosity of the melted sample's material, N·s/m: with the liquid state
+/// equation (its rest density the sample's own before the cut) it holds the melted beads
+/// together and gives them a viscous response.
+pub const MELTED_VISCOSITY_N_S_PER_M: f32 = 0.1;
+
+/// Seconds the melted sample settles as a liquid after the cut (at most the config's
+/// settle).
+pub const MELTED_SETTLE_S: f64 = 0.2;
+
+/// The melted sample's sweep, rad/s: its own grid, log spaced over this range (a liquid
+/// has no relaxation time of its springs to centre on; below the range a period lasts
+/// seconds, and over the tests' many periods a few beads boil off the liquid's surface and
+/// the histogram grows with them, see doc/decisions.md "Physics of #21").
+pub const MELTED_OMEGAS_RAD_S: (f64, f64) = (4.0, 64.0);
+
+/// The relaxation time the melted sample's sweep settles over (at least three of these
+/// before each frequency's measured periods), s: its viscous time, bead mass over
+/// viscosity, is 0.1 s for the yolk's bead.
+pub const MELTED_SWEEP_TAU_S: f64 = 0.1;
 
 /// What a sample is made of: the egg scene's yolk with its connections (and, melted, all
 /// its springs cut) changed.
@@ -156,7 +173,8 @@ pub struct SampleResult {
     /// Burgers: [J_0, J_1, tau_r, 1 / eta].
     pub creep_fit: Option<Fit>,
     pub sweep: Vec<Oscillation>,
-    /// The relaxation time the sweep is centred on, s (the samples' common one once swept;
+    /// The relaxation time the sweep is centred on, s (the solid samples' common one once
+    /// swept, the melted sample's [`MELTED_SWEEP_TAU_S`];
     /// before, this sample's own, NaN where its fit gave none).
     pub sweep_tau_s: f64,
 }
@@ -196,12 +214,15 @@ pub fn measure_relaxation(
     let dt = sample.dt();
     let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
     let curve = sample.relaxation(STRAIN, 10.0 * dt, cfg.hold_s, every);
-    let fit1 = fit::fit_relaxation_envelope(&curve.t, &curve.v);
-    let fit2 = fit::fit_relaxation(&curve.t, &curve.v, true);
+    let fit1 = fit::physical_relaxation_envelope(&curve.t, &curve.v);
+    let fit2 = fit::physical(fit::fit_relaxation(&curve.t, &curve.v, true), &[2, 4]);
     (curve, fit1, fit2)
 }
 
-/// A settled sample of `spec` (a melted one settled whole, then its springs cut).
+/// A settled sample of `spec`. A melted one is settled whole, then turned liquid (the
+/// state equation's rest density the body's own density as built, and
+/// [`MELTED_VISCOSITY_N_S_PER_M`] on its material), its springs cut, and settled again for
+/// [`MELTED_SETTLE_S`].
 pub fn settled_sample(
     spec: &MaterialSpec,
     cfg: &RheologyConfig,
@@ -210,7 +231,17 @@ pub fn settled_sample(
     let mut sample = build_sample(spec, cfg.beads, seed)?;
     sample.settle(cfg.settle_s);
     if spec.melted {
+        let mut p = sample.sim.params;
+        p.rest_density = sample.sim.body_density();
+        for m in &mut p.materials {
+            m.viscosity_n_s_per_m = MELTED_VISCOSITY_N_S_PER_M;
+        }
+        sample
+            .sim
+            .set_params(p)
+            .context("the melted sample's liquid parameters")?;
         sample.melt();
+        sample.settle(cfg.settle_s.min(MELTED_SETTLE_S));
     }
     Ok(sample)
 }
@@ -223,26 +254,19 @@ pub fn measure_transients(
     cfg: &RheologyConfig,
 ) -> SampleResult {
     let dt = sample.dt();
-    // Without springs or cohesion the melted beads drift apart under their pressure (and
-    // the histogram grows with them): its tests are short.
-    let cfg = &RheologyConfig {
-        hold_s: if spec.melted {
-            cfg.hold_s.min(MELTED_HOLD_S)
-        } else {
-            cfg.hold_s
-        },
-        ..*cfg
-    };
     let (relaxation, relaxation_fit, relaxation_fit2) = measure_relaxation(sample, cfg);
     let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
+    // Without a fit (a liquid's), the size of the curve's first reading: the stress the
+    // step's ramp met (a liquid's viscous stress, of either sign as the plate stops).
     let g0 = relaxation_fit
         .as_ref()
         .map(|f| f.params[0] + f.params[1])
+        .or(relaxation.v.first().map(|g| g.abs()))
         .filter(|g| g.is_finite() && *g > 0.0)
         .unwrap_or(1.0);
     let creep_stress_pa = STRAIN * g0;
     let creep = sample.creep(creep_stress_pa, cfg.hold_s, every);
-    let creep_fit = fit::fit_creep(&creep.t, &creep.v);
+    let creep_fit = fit::physical(fit::fit_creep(&creep.t, &creep.v), &[2]);
     SampleResult {
         spec: spec.clone(),
         beads: sample.sim.beads(),
@@ -270,6 +294,14 @@ pub fn frequencies(tau: f64, n: usize) -> Vec<f64> {
             };
             10f64.powf(e) / tau
         })
+        .collect()
+}
+
+/// `n` values log spaced from `lo` to `hi` (`lo` alone for `n` = 1).
+pub fn log_spaced(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let n = n.max(1);
+    (0..n)
+        .map(|k| lo * (hi / lo).powf(k as f64 / (n - 1).max(1) as f64))
         .collect()
 }
 
@@ -308,9 +340,9 @@ pub fn samples() -> anyhow::Result<Vec<MaterialSpec>> {
     Ok(v)
 }
 
-/// Runs every sample: relaxation and creep first, then every sample's sweep over one
+/// Runs every sample: relaxation and creep first, then every solid sample's sweep over one
 /// frequency grid (so tan delta compares at the same frequency), centred on the geometric
-/// mean of the solid samples' relaxation times.
+/// mean of their relaxation times, and the melted sample's over [`MELTED_OMEGAS_RAD_S`].
 pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<SampleResult>> {
     let cfg = RheologyConfig::new(quick);
     let mut mounted = Vec::new();
@@ -339,12 +371,15 @@ pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<Sa
     let mut out = Vec::new();
     for (mut sample, mut r) in mounted {
         let t = std::time::Instant::now();
-        // The melted sample is measured by short relaxation and creep tests alone (see
-        // `measure_transients`).
-        if !r.spec.melted {
+        if r.spec.melted {
+            let (lo, hi) = MELTED_OMEGAS_RAD_S;
+            let melted = log_spaced(lo, hi, cfg.frequencies);
+            r.sweep = sweep(&mut sample, &melted, MELTED_SWEEP_TAU_S, &cfg);
+            r.sweep_tau_s = MELTED_SWEEP_TAU_S;
+        } else {
             r.sweep = sweep(&mut sample, &omegas, tau, &cfg);
+            r.sweep_tau_s = tau;
         }
-        r.sweep_tau_s = tau;
         progress(&summary_line(&r, t.elapsed().as_secs_f64()));
         out.push(r);
     }
@@ -375,7 +410,9 @@ pub fn summary_line(r: &SampleResult, seconds: f64) -> String {
 /// `name=value±error` for each fitted parameter, `;` separated.
 fn fit_field(names: &[&str], fit: Option<&Fit>) -> String {
     match fit {
-        None => "fit failed".into(),
+        // Empty parameters and the marker: the fit failed, or gave a negative, infinite or
+        // unmeasurably long time or modulus (see `fit::physical`).
+        None => NO_FIT.into(),
         Some(f) => names
             .iter()
             .zip(f.params.iter().zip(&f.errors))
@@ -385,6 +422,9 @@ fn fit_field(names: &[&str], fit: Option<&Fit>) -> String {
             .join(";"),
     }
 }
+
+/// The fit column of a curve that has no fit.
+pub const NO_FIT: &str = "no fit";
 
 const RELAX1: [&str; 3] = ["G_e_pa", "G_1_pa", "tau_1_s"];
 const RELAX2: [&str; 5] = ["G_e_pa", "G_1_pa", "tau_1_s", "G_2_pa", "tau_2_s"];

@@ -275,3 +275,34 @@ pub fn fit_relaxation_envelope(t: &[f64], g: &[f64]) -> Option<Fit> {
         rms: f.rms,
     })
 }
+
+/// A fit kept only where it means something: every parameter and error finite (an error may
+/// be infinite where the covariance is singular) and the parameters at `positive` (its
+/// relaxation or retardation times, its moduli) above zero. A curve that does not decay
+/// within its hold gives an envelope fit with a negative or infinite time: that is no fit.
+pub fn physical(fit: Option<Fit>, positive: &[usize]) -> Option<Fit> {
+    fit.filter(|f| {
+        f.params.iter().all(|v| v.is_finite())
+            && f.rms.is_finite()
+            && positive
+                .iter()
+                .all(|&k| f.params.get(k).is_some_and(|v| *v > 0.0))
+    })
+}
+
+/// A relaxation time past this many holds is no fit: the curve does not decay within the
+/// hold, and the fit only extrapolates.
+pub const MAX_TAU_HOLDS: f64 = 10.0;
+
+/// [`fit_relaxation_envelope`], kept where it means something ([`physical`]): its time
+/// positive and at most [`MAX_TAU_HOLDS`] holds, its instantaneous modulus G_e + G_1
+/// positive, and its plateau G_e not below zero by more than two standard errors (a liquid's
+/// plateau is zero within its scatter).
+pub fn physical_relaxation_envelope(t: &[f64], g: &[f64]) -> Option<Fit> {
+    let hold = t.last().copied().unwrap_or(0.0);
+    physical(fit_relaxation_envelope(t, g), &[2]).filter(|f| {
+        f.params[2] <= MAX_TAU_HOLDS * hold
+            && f.params[0] + f.params[1] > 0.0
+            && f.params[0] > -2.0 * f.errors[0]
+    })
+}

@@ -59,25 +59,38 @@ pub struct Measured {
 
 /// Relaxation time and equilibrium modulus of a sample of `spec`.
 pub fn measure(spec: &MaterialSpec, cfg: &RheologyConfig) -> anyhow::Result<Measured> {
-    let mut sample = settled_sample(spec, cfg, 1)?;
-    let (_, fit, _) = measure_relaxation(&mut sample, cfg);
-    let fit = fit.ok_or_else(|| {
-        anyhow::anyhow!("{}: the relaxation curve has no decay to fit", spec.name)
-    })?;
-    Ok(Measured {
-        relaxation_time_s: fit.params[2],
-        equilibrium_pa: fit.params[0],
+    measure_if_fitted(spec, cfg)?.ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: the relaxation curve has no decay to fit within its hold",
+            spec.name
+        )
     })
 }
 
-/// Measures the curves: the yolk at each of `connections`.
+/// [`measure`], `None` where the relaxation curve has no fit (see `fit::physical`).
+fn measure_if_fitted(
+    spec: &MaterialSpec,
+    cfg: &RheologyConfig,
+) -> anyhow::Result<Option<Measured>> {
+    let mut sample = settled_sample(spec, cfg, 1)?;
+    let (_, fit, _) = measure_relaxation(&mut sample, cfg);
+    Ok(fit.map(|fit| Measured {
+        relaxation_time_s: fit.params[2],
+        equilibrium_pa: fit.params[0],
+    }))
+}
+
+/// Measures the curves: the yolk at each of `connections` (those whose relaxation has no
+/// fit left out).
 pub fn measure_curves(connections: &[u32], cfg: &RheologyConfig) -> anyhow::Result<Curves> {
     let mut points = Vec::new();
     let mut base = None;
     for &z in connections {
         let spec = MaterialSpec::yolk_with(z)?;
-        let m = measure(&spec, cfg)?;
         base.get_or_insert((spec.stiffness_n_per_m, spec.damping_n_s_per_m));
+        let Some(m) = measure_if_fitted(&spec, cfg)? else {
+            continue;
+        };
         points.push(Point {
             connections: z,
             equilibrium_pa: m.equilibrium_pa,
