@@ -295,14 +295,12 @@ pub fn physical(fit: Option<Fit>, positive: &[usize]) -> Option<Fit> {
 pub const MAX_TAU_HOLDS: f64 = 10.0;
 
 /// [`fit_relaxation_envelope`], kept where it means something ([`physical`]): its time
-/// positive and at most [`MAX_TAU_HOLDS`] holds, its instantaneous modulus G_e + G_1
-/// positive, and its plateau G_e not below zero by more than two standard errors (a liquid's
-/// plateau is zero within its scatter).
+/// positive and at most [`MAX_TAU_HOLDS`] holds, and its plateau G_e not below zero by more
+/// than two standard errors (a liquid's plateau is zero within its scatter). The
+/// amplitude's sign is the ringing's phase at the first reading, so G_e + G_1 may be
+/// negative in a good fit.
 pub fn physical_relaxation_envelope(t: &[f64], g: &[f64]) -> Option<Fit> {
     let hold = t.last().copied().unwrap_or(0.0);
-    physical(fit_relaxation_envelope(t, g), &[2]).filter(|f| {
-        f.params[2] <= MAX_TAU_HOLDS * hold
-            && f.params[0] + f.params[1] > 0.0
-            && f.params[0] > -2.0 * f.errors[0]
-    })
+    physical(fit_relaxation_envelope(t, g), &[2])
+        .filter(|f| f.params[2] <= MAX_TAU_HOLDS * hold && f.params[0] > -2.0 * f.errors[0])
 }
