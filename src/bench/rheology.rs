@@ -256,12 +256,15 @@ pub fn measure_transients(
     let dt = sample.dt();
     let (relaxation, relaxation_fit, relaxation_fit2) = measure_relaxation(sample, cfg);
     let every = ((cfg.hold_s / dt) / 1000.0).ceil().max(1.0) as u64;
-    // Without a fit (a liquid's), the size of the curve's first reading: the stress the
-    // step's ramp met (a liquid's viscous stress, of either sign as the plate stops).
+    // For a liquid (its relaxation has no modulus, a fit there is of noise) or without a
+    // fit, the size of the curve's first reading: the stress the step's ramp met (a
+    // liquid's viscous stress, of either sign as the plate stops).
+    let first = relaxation.v.first().map(|g| g.abs());
     let g0 = relaxation_fit
         .as_ref()
+        .filter(|_| !spec.melted)
         .map(|f| f.params[0] + f.params[1])
-        .or(relaxation.v.first().map(|g| g.abs()))
+        .or(first)
         .filter(|g| g.is_finite() && *g > 0.0)
         .unwrap_or(1.0);
     let creep_stress_pa = STRAIN * g0;
