@@ -189,7 +189,7 @@ impl Session {
             let mut p = sim.params;
             setup
                 .params
-                .apply(&mut p, &material_names(&scene), sim.body_density())
+                .apply(&mut p, &material_names(&scene), || sim.body_density())
                 .map_err(|m| anyhow::anyhow!("[params]: {m}"))?;
             if let Some(k) = setup.params.integrator {
                 sim.set_integrator(k);
@@ -558,7 +558,7 @@ impl Session {
         }
         if let Some(set) = &e.set {
             let mut p = self.sim.params;
-            set.apply(&mut p, &names, self.sim.body_density())
+            set.apply(&mut p, &names, || self.sim.body_density())
                 .map_err(|m| anyhow::anyhow!("frame {}: set: {m}", self.frame))?;
             if let Some(k) = set.integrator {
                 if self.gpu.is_some() && !GpuSolver::supports(k) {

@@ -68,12 +68,12 @@ pub struct ParamSet {
 
 impl ParamSet {
     /// Writes the set fields into `p`; `materials` are the scene's material names and
-    /// `body_density` the rest density "body" stands for.
+    /// `body_density` gives the rest density "body" stands for (asked only where it is set).
     pub fn apply(
         &self,
         p: &mut Params,
         materials: &[String],
-        body_density: f32,
+        body_density: impl FnOnce() -> f32,
     ) -> Result<(), String> {
         let targets: Vec<usize> = match &self.material {
             Some(name) => match materials.iter().position(|m| m == name) {
@@ -96,7 +96,7 @@ impl ParamSet {
             set(&mut m.viscosity_n_s_per_m, self.viscosity_n_s_per_m);
         }
         if let Some(r) = self.rest_density {
-            p.rest_density = r.resolve(|| body_density);
+            p.rest_density = r.resolve(body_density);
         }
         set(&mut p.pressure_n_m, self.pressure_n_m);
         set(&mut p.drag_n_s_per_m, self.drag_n_s_per_m);
@@ -431,7 +431,7 @@ impl Replay {
         };
         if let Some(p) = &raw.params {
             p.get_ref()
-                .apply(&mut probe, &materials, 1.0)
+                .apply(&mut probe, &materials, || 1.0)
                 .map_err(|m| err(line_of(text, p.span().start), format!("[params]: {m}")))?;
         }
         let mut events = Vec::with_capacity(raw.events.len());
@@ -482,7 +482,7 @@ impl Replay {
                 ));
             }
             if let Some(s) = &ev.set {
-                s.apply(&mut probe, &materials, 1.0)
+                s.apply(&mut probe, &materials, || 1.0)
                     .map_err(|m| err(line, format!("field `set`: {m}")))?;
             }
             if let Some(m) = ev.melt {
