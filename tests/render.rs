@@ -498,3 +498,85 @@ fn an_opacity_out_of_range_is_one_line_naming_the_file_field_and_range() {
         assert!(err.contains(part), "{err:?} lacks {part:?}");
     }
 }
+
+#[test]
+fn the_cpu_volume_gradient_is_the_gradient_pass_twin() {
+    use springbead::render::volume::volume_gradient;
+    use springbead::render::{Capture, Volume};
+    let Some(ctx) = gpu() else { return };
+    // The egg: two materials, a surface all round; and its volume as built.
+    let scene = registry::scene("egg").expect("scene");
+    let b = body::build(&scene).expect("builds");
+    let p = springbead::sim::Params::from_scene(&scene, &b);
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let per_cell = (p.cell_m / b.spacing_m).powi(3);
+    let v = Volume::from_beads(&sim.state.pos, &sim.material, p.cell_m, per_cell);
+    let mut cap = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    cap.renderer.upload_volume(&ctx, &v).expect("upload");
+    let from_gpu = cap.renderer.read_normals(&ctx).expect("read back");
+    let from_cpu = volume_gradient(&v);
+    assert_eq!(from_gpu.len(), from_cpu.len());
+    // wgpu's GL backend reads a 3D texture back as zeros (measured: every normal channel
+    // of the egg's volume 0, where its frames, drawn from the same texture, match Vulkan's
+    // references): on GL only the drawn frames below compare the two.
+    let compared = if ctx.backend() == wgpu::Backend::Gl {
+        0
+    } else {
+        from_cpu.len()
+    };
+    // Sums in another order (separable on the CPU): one step of 1/127 at most, on few
+    // texels.
+    let mut off = 0usize;
+    for (i, (g, c)) in from_gpu[..compared]
+        .iter()
+        .zip(&from_cpu[..compared])
+        .enumerate()
+    {
+        let d = (*g as i8 as i32 - *c as i8 as i32).abs();
+        assert!(
+            d <= 1,
+            "texel {} channel {}: GPU {} CPU {}",
+            i / 4,
+            i % 4,
+            *g as i8,
+            *c as i8
+        );
+        off += usize::from(d > 0);
+    }
+    let steep = from_cpu.chunks(4).filter(|t| t[3] as i8 > 32).count();
+    eprintln!("{off} of {compared} normal channels compared one step apart; {steep} steep texels");
+    assert!(off * 100 <= compared, "{off} channels differ");
+    assert!(
+        steep > 100,
+        "the egg's volume has only {steep} steep texels"
+    );
+    if compared > 0 {
+        assert!(
+            from_gpu.chunks(4).filter(|t| t[3] as i8 > 32).count() > 100,
+            "the gradient pass made no steep texel"
+        );
+    }
+    // Uploaded instead of made on the GPU, they draw the same frame.
+    let drawn_gpu = {
+        cap.renderer
+            .update_view(&ctx, &cap.camera, &Default::default(), &cap.settings);
+        cap.renderer
+            .render(&ctx, &cap.target.view, &cap.settings)
+            .expect("render");
+        cap.target.read(&ctx).expect("read")
+    };
+    cap.renderer
+        .upload_volume_with_normals(&ctx, &v, &from_cpu)
+        .expect("upload");
+    let times = cap
+        .renderer
+        .render(&ctx, &cap.target.view, &cap.settings)
+        .expect("render");
+    assert_eq!(
+        times.gradient_ms, 0.0,
+        "the uploaded normals were made again"
+    );
+    let drawn_cpu = cap.target.read(&ctx).expect("read");
+    let err = mae(&drawn_gpu, &drawn_cpu);
+    assert!(err < 0.05, "the twin's normals draw {err:.3} levels apart");
+}

@@ -293,8 +293,9 @@ fn every_binding_matches_its_table() {
         declared_solver, solver,
         "every solver binding is declared by some stage"
     );
-    // 45 declarations in the solver's files, 22 in the renderer's.
-    assert_eq!(checked, 67, "bindings checked");
+    // 45 declarations in the solver's files, 25 in the renderer's (the blit reads the frame,
+    // its sampler, the panel's overlay and a uniform).
+    assert_eq!(checked, 70, "bindings checked");
 }
 
 #[test]

@@ -17,8 +17,8 @@ fn viewer(beads: u32) -> Viewer {
         ..Setup::for_scene("bunny")
     };
     let mut v = Viewer::new(Session::new(&setup, None, None).expect("session"));
-    // One whole simulated frame per tick, so the tests count frames, not wall-clock time.
-    // (A large `budget_ms` does not do it: the panel's slider clamps it to 100 ms.)
+    // One whole simulated frame per tick on the test's thread, so the tests count frames,
+    // not wall-clock time (live, the simulation runs on its own thread).
     v.whole_frames = true;
     v
 }
@@ -43,19 +43,18 @@ fn tick(h: &mut Harness<'_, Viewer>, n: usize) {
 
 /// The frame and the step count a viewer is at.
 fn at(v: &Viewer) -> (u64, u64) {
-    (v.session.frame, v.session.sim.steps)
+    let s = v.session();
+    (s.frame, s.sim.steps)
 }
 
 #[test]
 fn in_whole_frame_mode_every_tick_is_one_whole_frame() {
     let mut h = harness(viewer(1500));
-    // The smallest budget, which splits a frame into many ticks without whole frames.
-    h.state_mut().budget_ms = 0.0;
-    let spf = h.state().session.steps_per_frame();
+    let spf = h.state().session().steps_per_frame();
     for k in 1..=3 {
         tick(&mut h, 1);
         assert!(
-            !h.state().session.frame_open(),
+            !h.state().session().frame_open(),
             "tick {k} left a frame open"
         );
         assert_eq!(at(h.state()), (k, k * spf), "after tick {k}");
@@ -72,7 +71,7 @@ fn in_whole_frame_mode_every_tick_is_one_whole_frame() {
 #[test]
 fn the_pause_button_stops_the_steps() {
     let mut h = harness(viewer(1500));
-    let spf = h.state().session.steps_per_frame();
+    let spf = h.state().session().steps_per_frame();
     tick(&mut h, 2);
     assert_eq!(
         at(h.state()),
@@ -95,13 +94,13 @@ fn the_pause_button_stops_the_steps() {
 fn the_strain_threshold_slider_reaches_the_solver() {
     let mut h = harness(viewer(1500));
     tick(&mut h, 1);
-    let old = h.state().session.sim.params.materials[0].strain_threshold;
+    let old = h.state().session().sim.params.materials[0].strain_threshold;
     h.get_by_role_and_label(egui::accesskit::Role::Slider, "strain threshold")
         .set_value_accesskit(0.123);
     h.run();
     tick(&mut h, 1);
-    assert_eq!(h.state().session.frame, 2);
-    let now = h.state().session.sim.params.materials[0].strain_threshold;
+    assert_eq!(h.state().session().frame, 2);
+    let now = h.state().session().sim.params.materials[0].strain_threshold;
     assert!(
         (now - 0.123).abs() < 1e-6,
         "the solver's strain threshold is {now} (was {old}), not the slider's 0.123"
@@ -114,23 +113,20 @@ fn the_reset_button_restores_the_initial_state() {
     fresh.tick().expect("tick");
     let mut h = harness(viewer(1500));
     tick(&mut h, 4);
-    assert_eq!(h.state().session.frame, 4);
-    assert!(h.state().session.state_bytes() != fresh.session.state_bytes());
+    assert_eq!(h.state().session().frame, 4);
+    assert!(h.state().session().state_bytes() != fresh.session().state_bytes());
     h.get_by_label("Reset").click();
     h.run();
     tick(&mut h, 1);
     // Reset, then one frame: the same state as one frame of a fresh start.
-    let s = &h.state().session.sim;
-    assert_eq!(
-        h.state().session.frame,
-        5,
-        "the reset keeps the frame count"
-    );
-    assert_eq!(s.steps, fresh.session.sim.steps);
-    assert_eq!(s.steps, fresh.session.steps_per_frame());
+    let guard = h.state().session();
+    let s = &guard.sim;
+    assert_eq!(guard.frame, 5, "the reset keeps the frame count");
+    assert_eq!(s.steps, fresh.session().sim.steps);
+    assert_eq!(s.steps, fresh.session().steps_per_frame());
     // (`assert!`, not `assert_eq!`: a failure would print the whole state twice.)
     assert!(
-        h.state().session.state_bytes() == fresh.session.state_bytes(),
+        guard.state_bytes() == fresh.session().state_bytes(),
         "the reset did not restore the initial state"
     );
 }
@@ -142,11 +138,11 @@ fn device() -> DeviceId {
 #[test]
 fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
     let mut v = viewer(3000);
-    v.session.start_recording().expect("recording");
+    v.session().start_recording().expect("recording");
     let size = (960u32, 540u32);
     let sphere0 = v.sphere().expect("the bunny scene has a sphere");
-    let body: Vec3A = v.session.sim.centroid().map(|c| c as f32).into();
-    let cam = v.session.camera;
+    let body: Vec3A = v.session().sim.centroid().map(|c| c as f32).into();
+    let cam = v.camera;
     let from = cam
         .project(sphere0.into(), size.0, size.1)
         .expect("the sphere is in view");
@@ -154,12 +150,12 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
         .project(body.into(), size.0, size.1)
         .expect("the body is in view");
     let feed = |v: &mut Viewer, e: WindowEvent| {
-        let mut camera = v.session.camera;
+        let mut camera = v.camera;
         let sphere = v.sphere();
         if let Some(t) = v.controls.window_event(&e, size, &mut camera, sphere) {
             v.steer(t);
         }
-        v.session.camera = camera;
+        v.camera = camera;
     };
     let at = |x: f32, y: f32| WindowEvent::CursorMoved {
         device_id: device(),
@@ -174,7 +170,10 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
             button: MouseButton::Left,
         },
     );
-    let frame_s = v.session.steps_per_frame() as f32 * v.session.sim.params.dt_s;
+    let frame_s = {
+        let s = v.session();
+        s.steps_per_frame() as f32 * s.sim.params.dt_s
+    };
     let mut last = sphere0;
     for k in 1..=30 {
         let t = k as f32 / 30.0;
@@ -207,30 +206,30 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
             button: MouseButton::Left,
         },
     );
-    let cut_before = v.session.sim.springs_cut;
+    let cut_before = v.session().sim.springs_cut;
     let a = v.controls.key(&Key::Character("c".into()));
     assert_eq!(a, Some(Action::CutUnderSphere));
     v.act(a.expect("c cuts"));
     v.tick().expect("tick");
     assert!(
-        v.session.sim.springs_cut > cut_before + 50,
+        v.session().sim.springs_cut > cut_before + 50,
         "the C key cut {} springs",
-        v.session.sim.springs_cut - cut_before
+        v.session().sim.springs_cut - cut_before
     );
     // What was recorded from these events replays the same simulation.
-    let take = v.session.recorded().expect("a take");
+    let take = v.session().recorded().expect("a take");
     let text = take.to_toml().expect("toml");
     let back = springbead::session::Replay::from_toml(&text, "take.toml", None).expect("parses");
     let mut replayed = Session::for_replay(&back, None).expect("session");
-    for _ in 0..v.session.frame {
+    for _ in 0..v.session().frame {
         replayed.step_frame().expect("frame");
     }
     assert!(
-        replayed.state_bytes() == v.session.state_bytes(),
+        replayed.state_bytes() == v.session().state_bytes(),
         "the take replays differently"
     );
     // Right-drag orbits the camera.
-    let yaw = v.session.camera.yaw_deg;
+    let yaw = v.camera.yaw_deg;
     feed(
         &mut v,
         WindowEvent::MouseInput {
@@ -240,7 +239,7 @@ fn simulated_mouse_input_moves_the_sphere_and_cuts_springs() {
         },
     );
     feed(&mut v, at(to.0 + 100.0, to.1));
-    assert!((v.session.camera.yaw_deg - yaw).abs() > 10.0);
+    assert!((v.camera.yaw_deg - yaw).abs() > 10.0);
 }
 
 /// A running Xvfb, stopped with SIGTERM when dropped (so it removes its socket and lock
@@ -412,10 +411,10 @@ fn the_record_buttons_save_a_take_that_replays_the_run() {
     h.run();
     tick(&mut h, 1);
     assert!(
-        h.state().session.recording.is_some(),
+        h.state().session().recording.is_some(),
         "Record did not start a take"
     );
-    assert_eq!(h.state().session.frame, 1, "a take starts from frame 0");
+    assert_eq!(h.state().session().frame, 1, "a take starts from frame 0");
     h.get_by_role_and_label(egui::accesskit::Role::Slider, "pressure (N·m)")
         .set_value_accesskit(0.004);
     h.run();
@@ -426,7 +425,10 @@ fn the_record_buttons_save_a_take_that_replays_the_run() {
     h.get_by_label("Stop and save").click();
     h.run();
     // The next tick saves first, then simulates on: keep the state the take ends with.
-    let (live_frame, live_state) = (h.state().session.frame, h.state().session.state_bytes());
+    let (live_frame, live_state) = {
+        let s = h.state().session();
+        (s.frame, s.state_bytes())
+    };
     h.state_mut().tick().expect("tick");
     assert!(take.exists(), "no take saved: {:?}", h.state().message);
     let replay = springbead::session::Replay::from_file(&take).expect("the take parses");
@@ -451,7 +453,7 @@ fn the_record_buttons_save_a_take_that_replays_the_run() {
 fn the_panel_shows_the_stability_bound_and_warns_past_it() {
     let mut h = harness(viewer(1500));
     tick(&mut h, 1);
-    let kind = h.state().session.sim.integrator();
+    let kind = h.state().session().sim.integrator();
     let bound = h
         .state()
         .bound
@@ -466,8 +468,9 @@ fn the_panel_shows_the_stability_bound_and_warns_past_it() {
     h.state_mut().held = true;
     h.state_mut().step_once = true;
     tick(&mut h, 1);
-    assert_eq!(h.state().session.frame, 2, "a step once is one frame");
-    let sim = &h.state().session.sim;
+    assert_eq!(h.state().session().frame, 2, "a step once is one frame");
+    let guard = h.state().session();
+    let sim = &guard.sim;
     assert_eq!(
         sim.guard.restores, 0,
         "one frame at 1.2x the bound needed no restore"
@@ -513,4 +516,40 @@ fn the_stats_stay_in_view_in_a_720_pixel_window() {
         screen.contains_rect(r) && r.max.y <= h.get_by_label("Stats").rect().min.y,
         "the last control is at {r:?}, not in view above the stats"
     );
+}
+
+#[test]
+fn below_real_time_the_panel_says_so_and_offers_the_beads_that_fit() {
+    use springbead::viewer::{Pace, Request};
+    let mut v = viewer(1500);
+    // Live (no tick here: the panel alone), 0.2 of real time, the steps allowing 0.25.
+    v.whole_frames = false;
+    v.pace = Some(Pace {
+        real_time_factor: 0.2,
+        steps_per_s: 400.0,
+        step_ms: 4.0,
+        steps_per_frame: 33,
+        frame_s: 0.033,
+        beads: 1500,
+    });
+    let mut h = harness(v);
+    h.run();
+    assert!(h.query_by_label_contains("below real time").is_some());
+    assert!(h.query_by_label_contains("real time ×0.20").is_some());
+    // 1500 × 0.25 × 0.8 = 300: the floor of 500 beads.
+    h.get_by_label("Rebuild with 500 beads (real time here)")
+        .click();
+    h.run();
+    let asked: Vec<Option<u32>> = h
+        .state()
+        .requests
+        .iter()
+        .map(|r| match r {
+            Request::Rebuild(setup) => setup.beads,
+            _ => None,
+        })
+        .collect();
+    assert_eq!(asked, vec![Some(500)]);
+    // No hardware GPU under the window here: no GPU offer.
+    assert!(h.query_by_label_contains("Simulate on the GPU").is_none());
 }

@@ -37,6 +37,33 @@ pub(super) enum BenchCommand {
         #[arg(long)]
         quick: bool,
     },
+    /// The live viewer in a window (under Xvfb where there is no display): the sphere
+    /// driven into the bunny while it draws `--frames` frames with adaptive quality on,
+    /// then as many with it off, the camera still, then both again with the camera turning
+    /// (every frame draws the volume anew); drawn fps, frame-time percentiles, render
+    /// scale and real-time factor of each (interactive.csv, frames.csv, and the window's
+    /// last frame, last_frame.png). Timings of this machine now.
+    Interactive {
+        #[command(flatten)]
+        out: OutArgs,
+        #[arg(long, default_value = "bunny")]
+        scene: String,
+        #[arg(long, allow_negative_numbers = true)]
+        beads: Option<u32>,
+        /// Frames drawn in each phase.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 300)]
+        frames: u64,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1280)]
+        width: u32,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 720)]
+        height: u32,
+        /// Only the phases with adaptive quality on.
+        #[arg(long)]
+        adaptive_only: bool,
+        /// Degrees the camera turns per frame in the turning phases (0: no such phases).
+        #[arg(long, allow_negative_numbers = true, default_value_t = 2.0)]
+        orbit: f32,
+    },
     /// Milliseconds per full step and per stage at several bead counts (speed.csv,
     /// speed.png).
     Speed {
@@ -93,6 +120,24 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
                 start.elapsed().as_secs_f64()
             );
         }
+        BenchCommand::Interactive {
+            out,
+            scene,
+            beads,
+            frames,
+            width,
+            height,
+            adaptive_only,
+            orbit,
+        } => interactive(
+            &out,
+            &scene,
+            beads,
+            frames,
+            (width, height),
+            adaptive_only,
+            orbit,
+        )?,
         BenchCommand::Speed {
             out,
             sizes,
@@ -133,5 +178,104 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             log::info!("wrote {}/speed.csv and speed.png", out.out.display());
         }
     }
+    Ok(())
+}
+
+/// `bench interactive`: one window, its phases, two CSV files.
+fn interactive(
+    out: &OutArgs,
+    scene: &str,
+    beads: Option<u32>,
+    frames: u64,
+    size: (u32, u32),
+    adaptive_only: bool,
+    orbit: f32,
+) -> anyhow::Result<()> {
+    use crate::viewer::script::{Phase, PhaseSummary, Script, frames_csv};
+    super::check_ranges(&[(
+        "--frames",
+        u32::try_from(frames).unwrap_or(u32::MAX),
+        2,
+        100_000,
+    )])?;
+    if !(orbit.is_finite() && orbit.abs() <= 90.0) {
+        bail!("--orbit {orbit}: out of range (allowed: -90 to 90 degrees per frame)");
+    }
+    let mut phases = Vec::new();
+    for orbit_deg in [0.0, orbit] {
+        if orbit_deg == 0.0 && !phases.is_empty() {
+            continue;
+        }
+        for adaptive in [true, false] {
+            if adaptive || !adaptive_only {
+                phases.push(Phase {
+                    frames,
+                    adaptive,
+                    orbit_deg,
+                });
+            }
+        }
+    }
+    // The sphere goes in at 0.3 m/s for 3 simulated seconds: at the pace of a slow machine
+    // it is still pushing when the run ends.
+    log::info!("{} phases of {frames} frames", phases.len());
+    let script = Script {
+        phases: phases.clone(),
+        sphere_push: Some((0.3, 90)),
+    };
+    let dir = out.create()?;
+    let opts = crate::viewer::app::ViewOptions {
+        setup: crate::session::Setup {
+            beads,
+            ..crate::session::Setup::for_scene(scene)
+        },
+        base: None,
+        replay: None,
+        exit_after_frames: 0,
+        screenshot: Some(dir.path().join("last_frame.png")),
+        size,
+        adaptive_quality: true,
+        script: Some(script),
+    };
+    let report = super::view::open_report(opts)?;
+    let mut csv = String::from(PhaseSummary::CSV_HEADER);
+    csv.push('\n');
+    for (i, p) in phases.iter().enumerate() {
+        let Some(s) = PhaseSummary::of(&report.frames, i, p) else {
+            continue;
+        };
+        log::info!(
+            "adaptive quality {}, camera turning {}°/frame: {} frames, {:.1} fps (p50; mean {:.1}), frame time p50 {:.1} ms, p95 {:.1} ms, scale {:.2}, {} slices; real time ×{:.3} ({:.0} steps/s, {:.2} ms per step × {}), {} simulated frames, centroid moved {:.4} m, sphere {:.3} m",
+            if p.adaptive { "on" } else { "off" },
+            p.orbit_deg,
+            s.frames,
+            s.fps_p50,
+            s.fps_mean,
+            s.frame_ms_p50,
+            s.frame_ms_p95,
+            s.render_scale_p50,
+            s.slices_p50,
+            s.real_time_factor,
+            s.steps_per_s,
+            s.step_ms_p50,
+            s.steps_per_frame,
+            s.sim_frames,
+            s.centroid_moved_m,
+            s.sphere_moved_m
+        );
+        csv.push_str(&s.csv_row());
+        csv.push('\n');
+    }
+    // last_frame.png: the window as it showed the last frame (written when the run ended).
+    std::fs::write(dir.path().join("interactive.csv"), csv)?;
+    std::fs::write(dir.path().join("frames.csv"), frames_csv(&report.frames))?;
+    dir.finish()?;
+    log::info!(
+        "wrote {}/interactive.csv, frames.csv and last_frame.png ({} at {}x{})",
+        out.out.display(),
+        report.adapter,
+        size.0,
+        size.1
+    );
     Ok(())
 }

@@ -32,6 +32,8 @@ pub(super) fn run() -> anyhow::Result<()> {
             exit_after_frames: 0,
             screenshot: None,
             size: (1280, 720),
+            adaptive_quality: true,
+            script: None,
         };
         match open(opts) {
             Ok(()) => return Ok(()),

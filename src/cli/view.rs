@@ -36,6 +36,10 @@ pub(super) struct ViewArgs {
     width: u32,
     #[arg(long, allow_negative_numbers = true, default_value_t = 720)]
     height: u32,
+    /// Draw at full quality always (without it the live viewer draws the slices smaller
+    /// and fewer to hold the panel's frame-time target, 33 ms by default).
+    #[arg(long)]
+    fixed_quality: bool,
 }
 
 pub(super) fn run(args: &ViewArgs) -> anyhow::Result<()> {
@@ -59,11 +63,18 @@ pub(super) fn run(args: &ViewArgs) -> anyhow::Result<()> {
         exit_after_frames: args.exit_after_frames.unwrap_or(0),
         screenshot: args.screenshot.clone(),
         size: (args.width, args.height),
+        adaptive_quality: !args.fixed_quality,
+        script: None,
     })
 }
 
 /// Checks the window's size and the scene before a window opens, then runs the viewer.
 pub(super) fn open(opts: ViewOptions) -> anyhow::Result<()> {
+    open_report(opts).map(|_| ())
+}
+
+/// [`open`], with what the run recorded.
+pub(super) fn open_report(opts: ViewOptions) -> anyhow::Result<crate::viewer::app::RunReport> {
     check_ranges(&[
         ("--width", opts.size.0, 64, 8192),
         ("--height", opts.size.1, 64, 8192),

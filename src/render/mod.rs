@@ -30,6 +30,9 @@ pub use crate::sim::gpu::FORMAT;
 pub const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 pub(crate) const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
+/// The smallest [`RenderSettings::render_scale`]: a quarter of the width and the height.
+pub const MIN_RENDER_SCALE: f32 = 0.25;
+
 /// Render settings a user tunes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
@@ -52,6 +55,10 @@ pub struct RenderSettings {
     /// left): the viewer centres the body in the part of the window its panel leaves free.
     /// Default 0.
     pub view_shift: f32,
+    /// Share of the target's width and height the frame is drawn into, from its top-left
+    /// corner (0.25 to 1): the viewer's adaptive quality draws smaller and upscales that
+    /// part (the viewer's blit). Default 1.
+    pub render_scale: f32,
 }
 
 impl Default for RenderSettings {
@@ -65,6 +72,7 @@ impl Default for RenderSettings {
             specular: 0.35,
             background: Vec3::new(0.06, 0.07, 0.09),
             view_shift: 0.0,
+            render_scale: 1.0,
         }
     }
 }
@@ -154,6 +162,40 @@ const SLICE_UNIFORMS: Mirror = mirror!(
 );
 const SOLID_UNIFORMS: Mirror = mirror!("SolidUniforms", SolidUniforms, [view_proj, light]);
 const SOLID_INSTANCE: Mirror = mirror!("Instance", SolidInstance, [place, color]);
+
+/// Keep in sync with `BlitUniforms` in shaders/render/blit.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BlitUniforms {
+    pub part: [f32; 4],
+    pub convert: [f32; 4],
+}
+
+impl BlitUniforms {
+    /// For a frame of `width` × `height` drawn at `scale` (its top-left part, a whole
+    /// number of pixels as the viewport rounds it); `srgb_source`: the frame is read
+    /// through its sRGB view; `srgb_target`: the target is sRGB.
+    pub fn new(width: u32, height: u32, scale: f32, srgb_source: bool, srgb_target: bool) -> Self {
+        let scale = scale.clamp(MIN_RENDER_SCALE, 1.0);
+        let (w, h) = (width.max(1) as f32, height.max(1) as f32);
+        Self {
+            part: [
+                (w * scale).round().max(1.0) / w,
+                (h * scale).round().max(1.0) / h,
+                0.5 / w,
+                0.5 / h,
+            ],
+            convert: [
+                f32::from(u8::from(srgb_source)),
+                f32::from(u8::from(srgb_target)),
+                0.0,
+                0.0,
+            ],
+        }
+    }
+}
+
+const BLIT_UNIFORMS: Mirror = mirror!("BlitUniforms", BlitUniforms, [part, convert]);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -305,6 +347,9 @@ pub struct VolumeRenderer {
     draw_solids: [bool; 2],
     /// The current volume's box (m) and surface level.
     volume_box: (Vec3, Vec3, f32),
+    /// The density changed since the normals were last made from it: the next frame makes
+    /// them again (a picture drawn again of the same state skips the gradient pass).
+    normals_stale: std::cell::Cell<bool>,
 }
 
 struct VolumeTextures {
@@ -344,23 +389,41 @@ pub(crate) fn geometry_buffers(
     (vertices, indices)
 }
 
+/// A 2D texture of one mip level and one sample.
+pub(crate) fn texture_2d(
+    device: &wgpu::Device,
+    label: &str,
+    (width, height): (u32, u32),
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+    view_formats: &[wgpu::TextureFormat],
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats,
+    })
+}
+
 pub(crate) fn depth_view(device: &wgpu::Device, width: u32, height: u32) -> wgpu::TextureView {
-    device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: Some("depth"),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        })
-        .create_view(&Default::default())
+    texture_2d(
+        device,
+        "depth",
+        (width, height),
+        DEPTH,
+        wgpu::TextureUsages::RENDER_ATTACHMENT,
+        &[],
+    )
+    .create_view(&Default::default())
 }
 
 impl VolumeRenderer {
@@ -514,6 +577,7 @@ impl VolumeRenderer {
                 solid_bind,
                 draw_solids: [false; 2],
                 volume_box: (Vec3::ZERO, Vec3::ONE, 0.2),
+                normals_stale: std::cell::Cell::new(true),
             })
         })?
     }
@@ -571,11 +635,16 @@ impl VolumeRenderer {
             let normals = make(
                 "normals",
                 wgpu::TextureFormat::Rgba8Snorm,
-                if self.staged {
-                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST
-                } else {
-                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING
-                },
+                // Written by the gradient pass (directly or through a buffer), or uploaded
+                // from the CPU twin (`upload_volume_with_normals`); read back by tests.
+                wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::COPY_DST
+                    | wgpu::TextureUsages::COPY_SRC
+                    | if self.staged {
+                        wgpu::TextureUsages::empty()
+                    } else {
+                        wgpu::TextureUsages::STORAGE_BINDING
+                    },
             );
             let staged_normals = self
                 .staged
@@ -624,29 +693,40 @@ impl VolumeRenderer {
     /// Uploads a volume made on the CPU.
     pub fn upload_volume(&mut self, ctx: &GpuContext, volume: &Volume) -> Result<(), GpuError> {
         self.ensure_textures(ctx, volume.dims)?;
+        self.normals_stale.set(true);
         self.volume_box = (volume.box_min, volume.box_max, volume.solid_level);
         if let Some(v) = &self.volume {
-            ctx.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &v.density,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                &volume.texels,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(4 * volume.dims[0]),
-                    rows_per_image: Some(volume.dims[1]),
-                },
-                wgpu::Extent3d {
-                    width: volume.dims[0],
-                    height: volume.dims[1],
-                    depth_or_array_layers: volume.dims[2],
-                },
-            );
+            write_texels(ctx, &v.density, volume.dims, &volume.texels);
         }
         Ok(())
+    }
+
+    /// Uploads a volume made on the CPU with its normals made on the CPU too
+    /// ([`volume::volume_gradient`], the gradient pass's twin): no gradient pass runs.
+    pub fn upload_volume_with_normals(
+        &mut self,
+        ctx: &GpuContext,
+        volume: &Volume,
+        normals: &[u8],
+    ) -> Result<(), GpuError> {
+        self.upload_volume(ctx, volume)?;
+        if let Some(v) = &self.volume
+            && normals.len() == volume.texels.len()
+        {
+            write_texels(ctx, &v.normals, volume.dims, normals);
+            self.normals_stale.set(false);
+        }
+        Ok(())
+    }
+
+    /// The normals texture as it is (RGBA8 snorm texels, x fastest), after any gradient
+    /// pass it still needs: what the slices shade with (tests compare it with the twin).
+    pub fn read_normals(&self, ctx: &GpuContext) -> Result<Vec<u8>, GpuError> {
+        self.update_normals(ctx)?;
+        let Some(v) = &self.volume else {
+            return Ok(Vec::new());
+        };
+        read_texels(ctx, &v.normals, v.dims, "reading the normals")
     }
 
     /// The density texture for a volume of `dims` cells spanning `box_min..box_max` that
@@ -660,6 +740,7 @@ impl VolumeRenderer {
         solid_level: f32,
     ) -> Result<Option<VolumeTarget>, GpuError> {
         self.ensure_textures(ctx, dims)?;
+        self.normals_stale.set(true);
         self.volume_box = (box_min, box_max, solid_level);
         Ok(self.volume.as_ref().map(|v| VolumeTarget {
             texture: v.density.clone(),
@@ -760,19 +841,16 @@ impl VolumeRenderer {
         self.draw_solids = [solids.sphere.is_some(), solids.floor.is_some()];
     }
 
-    /// Renders the frame into `target` (a view of a [`FORMAT`] texture of the renderer's
-    /// size); returns the gradient and slice times (each stage waits for the GPU).
-    pub fn render(
-        &self,
-        ctx: &GpuContext,
-        target: &wgpu::TextureView,
-        settings: &RenderSettings,
-    ) -> Result<FrameTimes, GpuError> {
-        let mut times = FrameTimes::default();
+    /// Makes the normals of the density uploaded last, if not made yet; returns the ms
+    /// that took (0 when they were current).
+    pub fn update_normals(&self, ctx: &GpuContext) -> Result<f64, GpuError> {
         let Some(v) = &self.volume else {
-            return Ok(times);
+            return Ok(0.0);
         };
-        times.gradient_ms = timed_submit(ctx, "volume gradient", |enc| {
+        if !self.normals_stale.replace(false) {
+            return Ok(0.0);
+        }
+        timed_submit(ctx, "volume gradient", |enc| {
             let mut pass = enc.begin_compute_pass(&Default::default());
             pass.set_pipeline(&self.gradient_pipeline);
             pass.set_bind_group(0, &v.gradient_bind, &[]);
@@ -785,7 +863,25 @@ impl VolumeRenderer {
             if let Some(staged) = &v.staged_normals {
                 copy_staged(enc, staged, &v.normals, v.dims);
             }
-        })?;
+        })
+    }
+
+    /// Renders the frame into `target` (a view of a [`FORMAT`] texture of the renderer's
+    /// size); returns the gradient and slice times (each stage waits for the GPU).
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        target: &wgpu::TextureView,
+        settings: &RenderSettings,
+    ) -> Result<FrameTimes, GpuError> {
+        let mut times = FrameTimes {
+            gradient_ms: self.update_normals(ctx)?,
+            ..Default::default()
+        };
+        let Some(v) = &self.volume else {
+            return Ok(times);
+        };
+        let scale = settings.render_scale.clamp(MIN_RENDER_SCALE, 1.0);
         times.slices_ms = timed_submit(ctx, "drawing the slices", |enc| {
             let mut pass = clear_pass(
                 enc,
@@ -793,6 +889,16 @@ impl VolumeRenderer {
                 Some((target, settings.background)),
                 &self.depth,
             );
+            if scale < 1.0 {
+                pass.set_viewport(
+                    0.0,
+                    0.0,
+                    (self.width as f32 * scale).round().max(1.0),
+                    (self.height as f32 * scale).round().max(1.0),
+                    0.0,
+                    1.0,
+                );
+            }
             pass.set_pipeline(&self.solid_pipeline);
             pass.set_bind_group(0, &self.solid_bind, &[]);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
@@ -909,22 +1015,16 @@ impl Offscreen {
         height: u32,
         view_formats: &[wgpu::TextureFormat],
     ) -> Self {
-        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("offscreen"),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+        let texture = texture_2d(
+            &ctx.device,
+            "offscreen",
+            (width, height),
+            FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::COPY_SRC
                 | wgpu::TextureUsages::TEXTURE_BINDING,
             view_formats,
-        });
+        );
         let view = texture.create_view(&Default::default());
         let linear_view = (!view_formats.is_empty()).then(|| {
             texture.create_view(&wgpu::TextureViewDescriptor {
@@ -954,53 +1054,92 @@ impl Offscreen {
 
     /// The target's pixels, RGBA8 (sRGB), top row first.
     pub fn read(&self, ctx: &GpuContext) -> Result<image::RgbaImage, GpuError> {
-        let row = (4 * self.width).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let size = row as u64 * self.height as u64;
-        let buffer = ctx.scoped("reading the frame", || {
-            let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("frame readback"),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            let mut enc = ctx.device.create_command_encoder(&Default::default());
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &buffer,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(row),
-                        rows_per_image: Some(self.height),
-                    },
-                },
-                wgpu::Extent3d {
-                    width: self.width,
-                    height: self.height,
-                    depth_or_array_layers: 1,
-                },
-            );
-            ctx.queue.submit([enc.finish()]);
-            buffer
-        })?;
-        let bytes = ctx.map_read(&buffer)?;
+        let bytes = read_texels(
+            ctx,
+            &self.texture,
+            [self.width, self.height, 1],
+            "reading the frame",
+        )?;
         let mut img = image::RgbaImage::new(self.width, self.height);
-        for y in 0..self.height {
-            let start = (y * row) as usize;
-            let line = &bytes[start..start + 4 * self.width as usize];
-            for x in 0..self.width {
-                let p = &line[4 * x as usize..4 * x as usize + 4];
-                img.put_pixel(x, y, image::Rgba([p[0], p[1], p[2], 255]));
-            }
+        for (p, px) in bytes.chunks_exact(4).zip(img.pixels_mut()) {
+            *px = image::Rgba([p[0], p[1], p[2], 255]);
         }
         Ok(img)
     }
+}
+
+/// Writes `texels` (4 bytes each, x fastest, rows unpadded) into a texture of `dims`.
+fn write_texels(ctx: &GpuContext, texture: &wgpu::Texture, dims: [u32; 3], texels: &[u8]) {
+    ctx.queue.write_texture(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        texels,
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(4 * dims[0]),
+            rows_per_image: Some(dims[1]),
+        },
+        wgpu::Extent3d {
+            width: dims[0],
+            height: dims[1],
+            depth_or_array_layers: dims[2],
+        },
+    );
+}
+
+/// The texels of a 4-byte-per-texel texture of `dims` (x fastest, rows unpadded), read back
+/// through a buffer.
+fn read_texels(
+    ctx: &GpuContext,
+    texture: &wgpu::Texture,
+    dims: [u32; 3],
+    context: &str,
+) -> Result<Vec<u8>, GpuError> {
+    let [w, h, d] = dims;
+    let row = staged_row_bytes(w);
+    let buffer = ctx.scoped(context, || {
+        let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (row as u64 * h as u64 * d as u64).max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: d,
+            },
+        );
+        ctx.queue.submit([enc.finish()]);
+        buffer
+    })?;
+    let bytes = ctx.map_read(&buffer)?;
+    let mut out = Vec::with_capacity(4 * (w * h * d) as usize);
+    for r in 0..(h * d) as usize {
+        let start = r * row as usize;
+        out.extend_from_slice(&bytes[start..start + 4 * w as usize]);
+    }
+    Ok(out)
 }
 
 /// Writes a PNG under a temporary name and renames it when complete.

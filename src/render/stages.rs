@@ -24,6 +24,7 @@ pub const MIRRORS: &[&Mirror] = &[
     &super::mesh::MESH_UNIFORMS,
     &super::mesh::MESH_INSTANCE,
     &super::gpu_volume::VOLUME_UNIFORMS,
+    &super::BLIT_UNIFORMS,
 ];
 
 macro_rules! render {
@@ -111,20 +112,34 @@ pub const STAGES: &[Stage] = &[
             Binding::new("instances", 1, Read, V).mirrors(&super::SOLID_INSTANCE),
         ]]
     ),
-    // The viewer's copy of the frame to the window's surface.
+    // The viewer's one pass to the window: the drawn part of the frame stretched over it,
+    // the panel's overlay laid on top.
     render!(
         "blit",
         common: false,
-        [Entry::new("vs"), Entry::new("fs"), Entry::new("fs_encode")],
-        [&[Binding::new(
-            "frame",
-            0,
-            BindingKind::Texture {
-                filterable: false,
-                dim: D2
-            },
-            F
-        )]]
+        [Entry::new("vs"), Entry::new("fs"), Entry::new("fs_frame")],
+        [&[
+            Binding::new("u", 0, Uniform, F).mirrors(&super::BLIT_UNIFORMS),
+            Binding::new(
+                "frame",
+                1,
+                BindingKind::Texture {
+                    filterable: true,
+                    dim: D2
+                },
+                F
+            ),
+            Binding::new("linear", 2, BindingKind::Sampler, F),
+            Binding::new(
+                "overlay",
+                3,
+                BindingKind::Texture {
+                    filterable: false,
+                    dim: D2
+                },
+                F
+            ),
+        ]]
     ),
     // The density volume made from the GPU solver's buffers.
     render!(

@@ -97,3 +97,107 @@ impl Volume {
         Self::from_beads(&sim.state.pos, &sim.material, cell, per_cell)
     }
 }
+
+/// Weight of offset `o` (-2..2) along an axis, as `tap` in volume_gradient.wgsl: the
+/// binomial blur [1 2 1] / 4, or its central difference [-1 -2 0 2 1] / 4.
+const BLUR: [f32; 5] = [0.0, 0.25, 0.5, 0.25, 0.0];
+const DERIV: [f32; 5] = [-0.25, -0.5, 0.0, 0.5, 0.25];
+
+/// The CPU twin of the `volume_gradient` stage: the normals of `volume`'s density (RGBA8
+/// snorm texels, x fastest): the gradient of the density blurred by [1 2 1] / 4 along each
+/// axis, pointing out of the body, and how steep it is (w), with the texture's clamped
+/// edges. Computed separably (blur, blur, difference), so sums come in another order than
+/// the shader's 5 × 5 × 5 loop: a texel may differ from the GPU's by one step of 1/127.
+/// The live viewer makes them on the simulation's thread, off the drawing one.
+pub fn volume_gradient(volume: &Volume) -> Vec<u8> {
+    let [nx, ny, nz] = volume.dims.map(|d| d as usize);
+    let n = nx * ny * nz;
+    let d: Vec<f32> = (0..n)
+        .map(|i| volume.texels[4 * i] as f32 / 255.0)
+        .collect();
+    let at = |x: usize, y: usize, z: usize| (z * ny + y) * nx + x;
+    // One pass of `w` along `axis` with clamped edges.
+    let pass = |src: &[f32], axis: usize, w: &[f32; 5]| -> Vec<f32> {
+        let len = [nx, ny, nz][axis] as isize;
+        let mut out = vec![0.0f32; n];
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let c = [x, y, z];
+                    let mut sum = 0.0f32;
+                    for (k, &wk) in w.iter().enumerate() {
+                        if wk == 0.0 {
+                            continue;
+                        }
+                        let mut p = c;
+                        p[axis] = (c[axis] as isize + k as isize - 2).clamp(0, len - 1) as usize;
+                        sum += wk * src[at(p[0], p[1], p[2])];
+                    }
+                    out[at(x, y, z)] = sum;
+                }
+            }
+        }
+        out
+    };
+    let bx = pass(&d, 0, &BLUR);
+    let by = pass(&d, 1, &BLUR);
+    let gx = pass(&pass(&by, 2, &BLUR), 0, &DERIV);
+    let gy = pass(&pass(&bx, 2, &BLUR), 1, &DERIV);
+    let gz = pass(&pass(&bx, 1, &BLUR), 2, &DERIV);
+    let snorm = |v: f32| ((v.clamp(-1.0, 1.0) * 127.0).round() as i8) as u8;
+    let mut out = vec![0u8; 4 * n];
+    for i in 0..n {
+        let g = Vec3::new(gx[i], gy[i], gz[i]);
+        let len = g.length();
+        let normal = if len > 1e-6 { -g / len } else { Vec3::Y };
+        let texel = [normal.x, normal.y, normal.z, (len * 4.0).min(1.0)];
+        for (c, v) in texel.into_iter().enumerate() {
+            out[4 * i + c] = snorm(v);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_normals_of_a_ball_point_out_of_it() {
+        // Beads on a lattice filling a ball of radius 0.3 m, cells of 0.05 m.
+        let mut pos = Vec::new();
+        for i in -12..=12 {
+            for j in -12..=12 {
+                for k in -12..=12 {
+                    let p = Vec3A::new(i as f32, j as f32, k as f32) * 0.025;
+                    if p.length() < 0.3 {
+                        pos.push(p);
+                    }
+                }
+            }
+        }
+        let material = vec![0u8; pos.len()];
+        let v = Volume::from_beads(&pos, &material, 0.05, 8.0);
+        let normals = volume_gradient(&v);
+        let [nx, ny, _] = v.dims.map(|d| d as usize);
+        let cell = (v.box_max - v.box_min)
+            / Vec3::new(v.dims[0] as f32, v.dims[1] as f32, v.dims[2] as f32);
+        let mut checked = 0;
+        for (i, t) in normals.chunks(4).enumerate() {
+            let steep = t[3] as i8 as f32 / 127.0;
+            if steep < 0.5 {
+                continue;
+            }
+            let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+            let center = v.box_min + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * cell;
+            let n = Vec3::new(t[0] as i8 as f32, t[1] as i8 as f32, t[2] as i8 as f32) / 127.0;
+            let out = center.normalize();
+            assert!(
+                n.dot(out) > 0.9,
+                "cell {x},{y},{z}: normal {n} against {out}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 100, "only {checked} steep cells");
+    }
+}

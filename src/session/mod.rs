@@ -31,7 +31,7 @@ use crate::scene::Scene;
 use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
-pub use picture::{Picture, PictureKind, StageTimes};
+pub use picture::{Picture, PictureKind, Snapshot, StageTimes};
 pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
 
 /// Fastest the viewer moves the sphere, m/s: at the bunny's time step a bead-spacing takes

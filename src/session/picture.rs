@@ -9,13 +9,16 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use super::Session;
+use crate::render::camera::Camera;
 use crate::render::gpu_volume::GpuVolume;
 use crate::render::mesh::MeshRenderer;
+use crate::render::volume::Volume;
 use crate::render::{Offscreen, RenderSettings, Solids, VolumeRenderer};
-use crate::sim::gpu::{GpuContext, GpuError};
+use crate::sim::Params;
+use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 use crate::surface::{FieldSettings, SurfaceMesh};
 
 /// How a session draws its frames.
@@ -38,6 +41,8 @@ pub struct Picture {
     gpu_volume: Option<(GpuVolume, u64)>,
     /// The simulation changed since the volume or the meshes were last made.
     stale: bool,
+    /// The sphere and the floor of the state [`Picture::prepare_volume`] made last.
+    prepared: Solids,
 }
 
 enum Draw {
@@ -68,6 +73,7 @@ impl Picture {
             draw,
             gpu_volume: None,
             stale: true,
+            prepared: Solids::default(),
         })
     }
 
@@ -114,6 +120,198 @@ impl Picture {
     }
 }
 
+/// A finished frame as a window draws it: what the picture needs of the simulation, and
+/// what the panel says of its pace, copied out of the session, so that drawing does not hold
+/// the session while the live viewer's simulation thread goes on.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    /// Frames completed (this is the state after frame `frame - 1`).
+    pub frame: u64,
+    pub time_s: f64,
+    pub steps: u64,
+    pub pos: Vec<Vec3A>,
+    pub material: Vec<u8>,
+    pub params: Params,
+    pub spacing_m: f32,
+    /// Each material's colour (linear RGB) and opacity.
+    pub looks: Vec<(Vec3, f32)>,
+    /// Wall-clock ms the last frame's steps took.
+    pub frame_sim_ms: f64,
+    pub steps_per_frame: u64,
+    /// Simulated seconds a frame stands for.
+    pub frame_time_s: f32,
+    pub beads: usize,
+    /// The slices' volume of these beads and its normals, when made ahead
+    /// ([`Snapshot::make_volume`]).
+    pub volume: Option<(Volume, Vec<u8>)>,
+    /// The session's camera at this frame (a replay's keyframes move it).
+    pub camera: Camera,
+    /// The stability bound of the springs as they are.
+    pub bound: crate::sim::stability::StabilityBound,
+}
+
+impl Snapshot {
+    /// Makes the slices' volume of the beads and its normals on the CPU (the gradient
+    /// pass's twin), so that drawing the snapshot only uploads them.
+    pub fn make_volume(&mut self) {
+        let cell = self.params.cell_m;
+        let per_cell = (cell / self.spacing_m.max(1e-9)).powi(3);
+        let volume = Volume::from_beads(&self.pos, &self.material, cell, per_cell);
+        let normals = crate::render::volume::volume_gradient(&volume);
+        self.volume = Some((volume, normals));
+    }
+}
+
+/// Bead positions and what colours them, borrowed from a session or a [`Snapshot`].
+struct Beads<'a> {
+    pos: &'a [Vec3A],
+    material: &'a [u8],
+    params: &'a Params,
+    spacing_m: f32,
+    looks: &'a [(Vec3, f32)],
+}
+
+fn material_looks(scene: &crate::scene::Scene) -> Vec<(Vec3, f32)> {
+    (0..scene.materials.len())
+        .map(|m| {
+            (
+                Vec3::from(scene.material_color(m)),
+                scene.material_opacity(m),
+            )
+        })
+        .collect()
+}
+
+impl Picture {
+    /// Draws `snap` into `target` with `camera` (the slices' volume is made on the CPU);
+    /// returns the stages' ms.
+    pub fn draw_snapshot(
+        &mut self,
+        target: &wgpu::TextureView,
+        snap: &Snapshot,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> anyhow::Result<StageTimes> {
+        let beads = Beads {
+            pos: &snap.pos,
+            material: &snap.material,
+            params: &snap.params,
+            spacing_m: snap.spacing_m,
+            looks: &snap.looks,
+        };
+        self.draw_beads(target, &beads, None, camera, settings)
+    }
+
+    /// Makes the slices' volume of `snap` (its density and its normals, uploaded when the
+    /// snapshot has them made, else made here) for the next [`Picture::draw_volume`],
+    /// without drawing: a slow GPU spreads a new state's work over two frames. Returns the
+    /// upload's and the gradient's ms. Slice pictures only.
+    pub fn prepare_volume(&mut self, snap: &Snapshot) -> anyhow::Result<[f64; 2]> {
+        let Draw::Slices(renderer) = &mut self.draw else {
+            anyhow::bail!("only a slice picture draws in parts");
+        };
+        let t = Instant::now();
+        match &snap.volume {
+            Some((volume, normals)) => {
+                renderer.upload_volume_with_normals(&self.ctx, volume, normals)?;
+            }
+            None => {
+                let cell = snap.params.cell_m;
+                let per_cell = (cell / snap.spacing_m.max(1e-9)).powi(3);
+                let volume = Volume::from_beads(&snap.pos, &snap.material, cell, per_cell);
+                renderer.upload_volume(&self.ctx, &volume)?;
+            }
+        }
+        let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+        let gradient_ms = renderer.update_normals(&self.ctx)?;
+        self.prepared = Solids::of(&snap.params);
+        self.stale = false;
+        Ok([upload_ms, gradient_ms])
+    }
+
+    /// Draws the volume made last by [`Picture::prepare_volume`] with `camera`; returns
+    /// the slices' ms.
+    pub fn draw_volume(
+        &mut self,
+        target: &wgpu::TextureView,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> anyhow::Result<f64> {
+        let Draw::Slices(renderer) = &mut self.draw else {
+            anyhow::bail!("only a slice picture draws in parts");
+        };
+        renderer.update_view(&self.ctx, camera, &self.prepared, settings);
+        Ok(renderer.render(&self.ctx, target, settings)?.slices_ms)
+    }
+
+    /// Draws `beads`; `gpu` is the GPU solver that holds the same state, with its
+    /// generation, whose buffers the volume is made from when it runs on this device.
+    fn draw_beads(
+        &mut self,
+        target: &wgpu::TextureView,
+        beads: &Beads<'_>,
+        gpu: Option<(&GpuSolver, u64)>,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> anyhow::Result<StageTimes> {
+        let ctx = &self.ctx;
+        let solids = Solids::of(beads.params);
+        let spacing = beads.spacing_m;
+        let t = Instant::now();
+        let times = match &mut self.draw {
+            Draw::Slices(renderer) => {
+                // When the GPU simulates on this device, the volume is made there.
+                match gpu {
+                    Some((g, generation)) if Arc::ptr_eq(g.context(), ctx) => {
+                        if self.gpu_volume.as_ref().map(|v| v.1) != Some(generation) {
+                            self.gpu_volume = Some((GpuVolume::new(ctx, g)?, generation));
+                            self.stale = true;
+                        }
+                        if let (true, Some((v, _))) = (self.stale, &self.gpu_volume) {
+                            v.build(ctx, g, renderer, spacing)?;
+                        }
+                    }
+                    _ if self.stale => {
+                        let cell = beads.params.cell_m;
+                        let per_cell = (cell / spacing.max(1e-9)).powi(3);
+                        let volume = Volume::from_beads(beads.pos, beads.material, cell, per_cell);
+                        renderer.upload_volume(ctx, &volume)?;
+                    }
+                    _ => {}
+                }
+                renderer.update_view(ctx, camera, &solids, settings);
+                let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+                let ft = renderer.render(ctx, target, settings)?;
+                [upload_ms, ft.gradient_ms, ft.slices_ms, 0.0]
+            }
+            Draw::Meshes { renderer, field } => {
+                let surfaces = crate::surface::surfaces(
+                    beads.pos,
+                    beads.material,
+                    beads.looks.len(),
+                    spacing,
+                    field,
+                );
+                let surface_ms = t.elapsed().as_secs_f64() * 1e3;
+                let t = Instant::now();
+                let meshes: Vec<(&SurfaceMesh, Vec3, f32)> = surfaces
+                    .iter()
+                    .map(|s| {
+                        let (color, opacity) = beads.looks[s.material as usize];
+                        (&s.mesh, color, opacity)
+                    })
+                    .collect();
+                renderer.update(ctx, &meshes, camera, &solids, settings);
+                let upload_ms = t.elapsed().as_secs_f64() * 1e3;
+                let ft = renderer.render(ctx, target, settings)?;
+                [surface_ms, upload_ms + ft.shadow_ms, ft.draw_ms, 0.0]
+            }
+        };
+        self.stale = false;
+        Ok(times)
+    }
+}
+
 impl Session {
     /// Gives the session a picture to draw (the old one, if any, is returned).
     pub fn set_picture(&mut self, picture: Option<Picture>) -> Option<Picture> {
@@ -149,60 +347,42 @@ impl Session {
         let Some(pic) = &mut self.picture else {
             anyhow::bail!("the session has no picture to draw");
         };
-        let ctx = &pic.ctx;
         // The CPU copy's parameters are current at every frame's end (the GPU's state comes
         // down for the blow-up guard), so the sphere is where the solver left it.
-        let solids = Solids::of(&self.sim.params);
-        let spacing = self.body.spacing_m;
-        let t = Instant::now();
-        let times = match &mut pic.draw {
-            Draw::Slices(renderer) => {
-                // When the GPU simulates on this device, the volume is made there.
-                match &self.gpu {
-                    Some(g) if Arc::ptr_eq(g.context(), ctx) => {
-                        let generation = self.gpu_generation;
-                        if pic.gpu_volume.as_ref().map(|v| v.1) != Some(generation) {
-                            pic.gpu_volume = Some((GpuVolume::new(ctx, g)?, generation));
-                            pic.stale = true;
-                        }
-                        if let (true, Some((v, _))) = (pic.stale, &pic.gpu_volume) {
-                            v.build(ctx, g, renderer, spacing)?;
-                        }
-                    }
-                    _ if pic.stale => renderer.upload_beads(ctx, &self.sim, spacing)?,
-                    _ => {}
-                }
-                renderer.update_view(ctx, &self.camera, &solids, settings);
-                let upload_ms = t.elapsed().as_secs_f64() * 1e3;
-                let ft = renderer.render(ctx, target, settings)?;
-                [upload_ms, ft.gradient_ms, ft.slices_ms, 0.0]
-            }
-            Draw::Meshes { renderer, field } => {
-                let surfaces = crate::surface::surfaces(
-                    &self.sim.state.pos,
-                    &self.sim.material,
-                    self.scene.materials.len(),
-                    spacing,
-                    field,
-                );
-                let surface_ms = t.elapsed().as_secs_f64() * 1e3;
-                let t = Instant::now();
-                let meshes: Vec<(&SurfaceMesh, Vec3, f32)> = surfaces
-                    .iter()
-                    .map(|s| {
-                        let m = s.material as usize;
-                        let color = Vec3::from(self.scene.material_color(m));
-                        (&s.mesh, color, self.scene.material_opacity(m))
-                    })
-                    .collect();
-                renderer.update(ctx, &meshes, &self.camera, &solids, settings);
-                let upload_ms = t.elapsed().as_secs_f64() * 1e3;
-                let ft = renderer.render(ctx, target, settings)?;
-                [surface_ms, upload_ms + ft.shadow_ms, ft.draw_ms, 0.0]
-            }
+        let colors = material_looks(&self.scene);
+        let beads = Beads {
+            pos: &self.sim.state.pos,
+            material: &self.sim.material,
+            params: &self.sim.params,
+            spacing_m: self.body.spacing_m,
+            looks: &colors,
         };
-        pic.stale = false;
-        Ok(times)
+        let gpu = self.gpu.as_ref().map(|g| (g, self.gpu_generation));
+        pic.draw_beads(target, &beads, gpu, &self.camera, settings)
+    }
+
+    /// The state of the frame completed last, copied out for drawing elsewhere
+    /// ([`Picture::draw_snapshot`]); `&mut` for the bound's cache.
+    pub fn snapshot(&mut self) -> Snapshot {
+        let bound = self.sim.current_bound();
+        let s = &self.sim;
+        Snapshot {
+            frame: self.frame,
+            time_s: s.time_s,
+            steps: s.steps,
+            pos: s.state.pos.clone(),
+            material: s.material.clone(),
+            params: s.params,
+            spacing_m: self.body.spacing_m,
+            looks: material_looks(&self.scene),
+            frame_sim_ms: self.last_frame_sim_ms,
+            steps_per_frame: self.steps_per_frame(),
+            frame_time_s: self.setup.frame_time_s,
+            beads: s.beads(),
+            volume: None,
+            camera: self.camera,
+            bound,
+        }
     }
 
     /// Draws the current state into `target` and reads it back (the readback's ms in the

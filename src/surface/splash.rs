@@ -9,7 +9,10 @@
 //! The reconstruction runs on one thread: on several, the library's density sums and its
 //! marching cubes' vertex order depend on the thread count. The mesh is then put in one
 //! order (vertices by position, triangles by their vertices) and smoothed in parallel, one
-//! vertex per task, so the result is the same bit for bit whatever the thread count.
+//! vertex per task; its vertex normals are summed on one thread (the library's parallel
+//! sum adds per-thread partial sums in the order the threads ran: last bits that changed
+//! with the thread count and the schedule), so the result is the same bit for bit whatever
+//! the thread count.
 //!
 //! The smoothing is the library's Laplacian (each vertex moves halfway to its neighbours'
 //! mean), which evens out marching cubes' slivers and the bead-scale bumps but shrinks the
@@ -74,7 +77,7 @@ pub fn reconstruct(
         );
         // Two rounds of the first-order correction leave well under 0.1 % of the loss.
         for _ in 0..2 {
-            let normals = mesh.par_vertex_normals();
+            let normals = mesh.vertex_normals();
             let area = area(&mesh);
             if area > 0.0 {
                 let d = ((before - volume(&mesh)) / area) as f32;
@@ -84,7 +87,7 @@ pub fn reconstruct(
             }
         }
     }
-    let normals = mesh.par_vertex_normals();
+    let normals = mesh.vertex_normals();
     let mut out = SurfaceMesh {
         positions: mesh
             .vertices

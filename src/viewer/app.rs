@@ -1,24 +1,40 @@
 //! The window: winit's `ApplicationHandler`, the surface, egui, and one frame per redraw.
 //!
-//! Each frame the session draws into an offscreen target (the same frame code as the
-//! headless commands), egui paints the panel over it, and a blit copies it to the surface;
-//! screenshots read the offscreen target, so they are exactly what the window shows.
+//! Each redraw draws the newest finished simulated frame into an offscreen target (the
+//! same frame code as the headless commands) when it changed: at the adaptive quality's
+//! scale, into the target's top-left part. egui paints the panel into a transparent
+//! overlay, again only when the panel's picture changed. One pass (`blit`) stretches the
+//! drawn part over the window and lays the overlay on it. A screenshot runs that pass into
+//! an offscreen target and reads it back, so it is exactly what the window shows.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use winit::application::ApplicationHandler;
 use winit::event::{ElementState, WindowEvent};
-use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
-use super::Viewer;
-use crate::render::{Offscreen, save_png};
+use super::script::{FrameRecord, Script};
+use super::{AdaptiveQuality, Viewer};
+use crate::render::{BlitUniforms, FORMAT, LINEAR_FORMAT, Offscreen, RenderSettings, save_png};
 use crate::session::{Picture, PictureKind, Replay, Session, Setup};
 use crate::sim::gpu::stages::{Stage, pipeline_layout};
 use crate::sim::gpu::{GpuContext, GpuError};
+
+/// Shortest time between two redraws: the window draws at most 60 frames a second, and
+/// leaves the rest of the machine to the simulation.
+const MIN_FRAME: Duration = Duration::from_micros(16_667);
+/// Without input the panel runs (and its stats are written) at least this often; in
+/// between, a redraw shows the panel painted before (egui's layout alone costs a software
+/// GPU's machine milliseconds a frame).
+const PANEL_REFRESH: Duration = Duration::from_millis(250);
+/// Longest the panel waits for the session before it leaves the panel as it was.
+const PANEL_LOCK_WAIT: Duration = Duration::from_millis(2);
+/// The overlay's format: egui paints sRGB-space colour into a plain texture.
+const OVERLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 /// What `springbead view` was asked for.
 #[derive(Clone, Debug)]
@@ -34,10 +50,22 @@ pub struct ViewOptions {
     /// Save the last frame here when exiting after N frames.
     pub screenshot: Option<PathBuf>,
     pub size: (u32, u32),
+    /// Live (not with `exit_after_frames`): hold the frame rate by the render quality.
+    pub adaptive_quality: bool,
+    /// A scripted live run (`bench interactive`): its phases set the frames drawn and the
+    /// quality; every frame is recorded.
+    pub script: Option<Script>,
+}
+
+/// What a run of the window leaves: the frames a script recorded, and its adapter.
+#[derive(Clone, Debug, Default)]
+pub struct RunReport {
+    pub frames: Vec<FrameRecord>,
+    pub adapter: String,
 }
 
 /// Opens the window and runs until it closes.
-pub fn run(opts: ViewOptions) -> anyhow::Result<()> {
+pub fn run(opts: ViewOptions) -> anyhow::Result<RunReport> {
     let event_loop = EventLoop::new().map_err(|e| {
         anyhow::anyhow!("cannot open a window ({e}); without a display, use `springbead render` or `springbead replay`")
     })?;
@@ -50,25 +78,46 @@ pub fn run(opts: ViewOptions) -> anyhow::Result<()> {
     event_loop
         .run_app(&mut app)
         .context("the window's event loop failed")?;
-    if let Some(g) = &app.gfx {
+    let mut report = RunReport::default();
+    if let Some(g) = &mut app.gfx {
         let frames = g.viewer.frames_drawn();
         let secs = start.elapsed().as_secs_f64();
         let s = &g.viewer.stats;
+        let pace = g.viewer.pace_over_run().map_or_else(
+            || "no simulated frame".to_string(),
+            |p| {
+                format!(
+                    "real time ×{:.3} ({:.0} steps/s; steps {:.2} ms × {} per {:.1} ms frame{})",
+                    p.real_time_factor,
+                    p.steps_per_s,
+                    p.step_ms,
+                    p.steps_per_frame,
+                    p.frame_s * 1e3,
+                    p.step_limit()
+                        .map_or(String::new(), |l| format!(": at most ×{l:.3}"))
+                )
+            },
+        );
         log::info!(
-            "drew {frames} frames in {secs:.1} s, simulated frame {} ({:.1} fps over the run, {:.1} fps over the last second; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms)",
-            g.viewer.session.frame,
+            "drew {frames} frames in {secs:.1} s, simulated frame {} ({:.1} fps over the run, {:.1} fps over the last second; {pace}; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms, to the window {:.1} ms; render scale {:.2}, {} slices)",
+            g.viewer.shown.frame,
             frames as f64 / secs.max(1e-9),
             s.fps,
             s.ms_sim,
             s.ms_upload,
             s.ms_gradient,
             s.ms_slices,
-            s.ms_ui
+            s.ms_ui,
+            s.ms_present,
+            g.viewer.quality.render_scale(),
+            g.viewer.quality.slices(g.viewer.settings.slices),
         );
+        report.frames = std::mem::take(&mut g.records);
+        report.adapter = format!("{} ({})", g.ctx.adapter.name, g.ctx.adapter.backend);
     }
     match app.error {
         Some(e) => Err(e),
-        None => Ok(()),
+        None => Ok(report),
     }
 }
 
@@ -84,34 +133,202 @@ struct Gfx {
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     ctx: Arc<GpuContext>,
+    /// What the volume is drawn into (at full quality all of it, else its top-left part).
     frame: Offscreen,
-    blit: wgpu::RenderPipeline,
-    blit_layout: wgpu::BindGroupLayout,
+    /// The panel, transparent elsewhere.
+    overlay: Overlay,
+    blit: Blit,
     egui_ctx: egui::Context,
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
+    /// What the overlay holds (`None`: nothing yet, or made again since).
+    painted: Option<Vec<egui::ClippedPrimitive>>,
+    /// An event egui wants to see came since the panel last ran.
+    ui_input: bool,
+    /// When the panel runs next without input (what egui asked for, at most
+    /// [`PANEL_REFRESH`] away).
+    ui_due: Option<Instant>,
     viewer: Viewer,
-    /// How the blit reads the frame for this surface.
-    blit_source: BlitSource,
+    /// When the last redraw began.
+    last_redraw: Option<Instant>,
+    script: Option<Script>,
+    records: Vec<FrameRecord>,
 }
 
-/// What the blit reads: the frame's sRGB view for an sRGB surface (decoded, then encoded
-/// again on write); its linear view for a plain one; without view formats (GL) the sRGB
-/// view, encoded in the shader (`fs_encode`) for a plain surface.
+/// The adaptive quality a window on `ctx` starts with: on a software adapter from the
+/// lowest level, on a hardware one from full quality; or off.
+fn adaptive(on: bool, ctx: &GpuContext) -> AdaptiveQuality {
+    match (on, ctx.adapter.device_type.as_str()) {
+        (false, _) => AdaptiveQuality::off(),
+        (true, "Cpu") => AdaptiveQuality::from_lowest(),
+        (true, _) => AdaptiveQuality::default(),
+    }
+}
+
+/// What a redraw did to the frame target.
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum BlitSource {
-    Srgb,
-    Linear,
-    SrgbEncoded,
+enum VolumeWork {
+    /// Nothing: the window shows the frame drawn before.
+    None,
+    /// Made a new state's volume, to draw next frame.
+    Prepared,
+    /// Drew the slices.
+    Drawn,
 }
 
-impl BlitSource {
-    fn for_surface(format: wgpu::TextureFormat, frame: &Offscreen) -> Self {
-        match (format.is_srgb(), frame.linear_view.is_some()) {
-            (true, _) => Self::Srgb,
-            (false, true) => Self::Linear,
-            (false, false) => Self::SrgbEncoded,
+/// A window-sized texture egui paints the panel into.
+struct Overlay {
+    view: wgpu::TextureView,
+    /// Left of this column of pixels the overlay is transparent.
+    left_px: u32,
+}
+
+impl Overlay {
+    fn new(ctx: &GpuContext, width: u32, height: u32) -> Self {
+        let texture = crate::render::texture_2d(
+            &ctx.device,
+            "panel overlay",
+            (width, height),
+            OVERLAY_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            &[],
+        );
+        Self {
+            view: texture.create_view(&Default::default()),
+            left_px: width,
         }
+    }
+}
+
+/// The `blit` stage: a pipeline for the window's surface, one for screenshots.
+struct Blit {
+    layout: wgpu::BindGroupLayout,
+    uniforms: wgpu::Buffer,
+    sampler: wgpu::Sampler,
+    surface_format: wgpu::TextureFormat,
+    /// With the overlay and without, for the surface and for a screenshot.
+    to_surface: [wgpu::RenderPipeline; 2],
+    to_offscreen: [wgpu::RenderPipeline; 2],
+    offscreen_format: wgpu::TextureFormat,
+}
+
+impl Blit {
+    fn new(ctx: &GpuContext, surface: wgpu::TextureFormat) -> Result<Self, GpuError> {
+        let d = &ctx.device;
+        let stage = Stage::find(crate::render::stages::STAGES, "blit")?;
+        let layout = stage.bind_group_layout(d, 0, false)?;
+        let uniforms = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("blit uniforms"),
+            size: std::mem::size_of::<BlitUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("blit"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        // A screenshot is written through the offscreen target's plain view where there is
+        // one (no conversion), else through its sRGB view.
+        let offscreen_format = if ctx.has(wgpu::DownlevelFlags::VIEW_FORMATS) {
+            LINEAR_FORMAT
+        } else {
+            FORMAT
+        };
+        Ok(Self {
+            to_surface: [
+                blit_pipeline(ctx, &layout, surface, "fs")?,
+                blit_pipeline(ctx, &layout, surface, "fs_frame")?,
+            ],
+            to_offscreen: [
+                blit_pipeline(ctx, &layout, offscreen_format, "fs")?,
+                blit_pipeline(ctx, &layout, offscreen_format, "fs_frame")?,
+            ],
+            surface_format: surface,
+            offscreen_format,
+            layout,
+            uniforms,
+            sampler,
+        })
+    }
+
+    /// The drawn part of `frame` (at `scale`) and the overlay, into `target`: the
+    /// window's surface, or else an offscreen target's view in `offscreen_format`. The
+    /// overlay is read only right of its left edge.
+    fn run(
+        &self,
+        ctx: &GpuContext,
+        frame: &Offscreen,
+        scale: f32,
+        overlay: &Overlay,
+        target: &wgpu::TextureView,
+        to_surface: bool,
+    ) -> Result<(), GpuError> {
+        let left = overlay.left_px.min(frame.width);
+        let (source, srgb_source) = match &frame.linear_view {
+            Some(v) => (v, false),
+            None => (&frame.view, true),
+        };
+        let (pipelines, format) = if to_surface {
+            (&self.to_surface, self.surface_format)
+        } else {
+            (&self.to_offscreen, self.offscreen_format)
+        };
+        let u = BlitUniforms::new(
+            frame.width,
+            frame.height,
+            scale,
+            srgb_source,
+            format.is_srgb(),
+        );
+        ctx.queue
+            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
+        let bind = Stage::find(crate::render::stages::STAGES, "blit")?.bind_group(
+            &ctx.device,
+            0,
+            false,
+            &self.layout,
+            &[
+                ("u", self.uniforms.as_entire_binding()),
+                ("frame", wgpu::BindingResource::TextureView(source)),
+                ("linear", wgpu::BindingResource::Sampler(&self.sampler)),
+                ("overlay", wgpu::BindingResource::TextureView(&overlay.view)),
+            ],
+        )?;
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("blit"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &bind, &[]);
+            let h = frame.height;
+            for (pipeline, x, w) in [
+                (&pipelines[1], 0, left),
+                (&pipelines[0], left, frame.width - left),
+            ] {
+                if w > 0 {
+                    pass.set_scissor_rect(x, 0, w, h);
+                    pass.set_pipeline(pipeline);
+                    pass.draw(0..3, 0..1);
+                }
+            }
+        }
+        ctx.queue.submit([enc.finish()]);
+        Ok(())
     }
 }
 
@@ -134,6 +351,8 @@ impl ApplicationHandler for App {
             return;
         };
         let response = g.egui_state.on_window_event(&g.window, &event);
+        // egui asks to repaint on every redraw request too: only other events are input.
+        g.ui_input |= response.repaint && !matches!(event, WindowEvent::RedrawRequested);
         match &event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => {
@@ -144,7 +363,10 @@ impl ApplicationHandler for App {
             }
             WindowEvent::RedrawRequested => match g.redraw() {
                 Ok(()) => {
-                    let n = self.opts.exit_after_frames;
+                    let n = match &g.script {
+                        Some(s) => s.frames(),
+                        None => self.opts.exit_after_frames,
+                    };
                     if n > 0 && g.viewer.frames_drawn() >= n {
                         if let Some(path) = &self.opts.screenshot
                             && let Err(e) = g.screenshot(path)
@@ -174,12 +396,16 @@ impl ApplicationHandler for App {
                 if pointer_free && !over_panel || !is_press(&event) {
                     let size = (g.config.width, g.config.height);
                     let sphere = g.viewer.sphere();
-                    let mut camera = g.viewer.session.camera;
+                    let before = g.viewer.camera;
+                    let mut camera = before;
                     let moved = g
                         .viewer
                         .controls
                         .window_event(&event, size, &mut camera, sphere);
-                    g.viewer.session.camera = camera;
+                    if camera != before {
+                        g.viewer.camera = camera;
+                        g.viewer.dirty = true;
+                    }
                     if let Some(t) = moved {
                         g.viewer.steer(t);
                     }
@@ -188,9 +414,25 @@ impl ApplicationHandler for App {
         }
     }
 
-    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         if let Some(g) = &self.gfx {
-            g.window.request_redraw();
+            // With adaptive quality, no faster than its target: what a frame leaves of it
+            // goes to the simulation and the display server, not to a frame no one needs.
+            let q = &g.viewer.quality;
+            let min = if q.on {
+                MIN_FRAME.max(Duration::from_secs_f32(q.target_ms.max(1.0) / 1e3))
+            } else {
+                MIN_FRAME
+            };
+            match g.last_redraw.map(|t| t + min) {
+                Some(next) if Instant::now() < next => {
+                    event_loop.set_control_flow(ControlFlow::WaitUntil(next));
+                }
+                _ => {
+                    event_loop.set_control_flow(ControlFlow::Wait);
+                    g.window.request_redraw();
+                }
+            }
         }
     }
 }
@@ -233,8 +475,9 @@ impl Gfx {
             ctx.adapter.backend,
             ctx.adapter.device_type
         );
-        // The surface's own formats (GL offers its sRGB and plain RGBA8 only): an sRGB one
-        // if any, else the first, which the blit encodes for.
+        // The surface's own formats: a plain 8-bit one if any, which the blit writes the
+        // frame's sRGB-encoded bytes into as they are (no conversion on a software GPU's
+        // cores); else the first, which the blit converts for.
         let caps = surface.get_capabilities(&adapter);
         let format = caps
             .formats
@@ -243,7 +486,7 @@ impl Gfx {
             .find(|f| {
                 matches!(
                     f,
-                    wgpu::TextureFormat::Bgra8UnormSrgb | wgpu::TextureFormat::Rgba8UnormSrgb
+                    wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Rgba8Unorm
                 )
             })
             .or_else(|| caps.formats.first().copied())
@@ -278,11 +521,11 @@ impl Gfx {
             Some(r) => Session::for_replay(r, sim_gpu)?,
             None => Session::new(&opts.setup, opts.base.as_deref(), sim_gpu)?,
         };
+        if let Some((speed, until)) = opts.script.as_ref().and_then(|s| s.sphere_push) {
+            session.push_sphere(speed, until)?;
+        }
         let (w, h) = (config.width, config.height);
-        session.set_picture(Some(Picture::new(ctx.clone(), PictureKind::Slices, w, h)?));
         let frame = Offscreen::new(&ctx, w, h)?;
-        let blit_source = BlitSource::for_surface(format, &frame);
-        let (blit, blit_layout) = blit_pipeline(&ctx, format, blit_source)?;
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
@@ -294,30 +537,35 @@ impl Gfx {
         );
         let egui_renderer = egui_wgpu::Renderer::new(
             &ctx.device,
-            frame.paint_target().1,
+            OVERLAY_FORMAT,
             egui_wgpu::RendererOptions::default(),
         );
-        log::debug!(
-            "surface {format:?}, frame painted through {:?}, blit {blit_source:?}",
-            frame.paint_target().1
-        );
+        log::debug!("surface {format:?}");
+        let whole_frames = opts.exit_after_frames > 0 && opts.script.is_none();
+        let mut viewer = Viewer::new(session);
+        viewer.whole_frames = whole_frames;
+        viewer.picture = Some(Picture::new(ctx.clone(), PictureKind::Slices, w, h)?);
+        viewer.window_gpu = Some(ctx.clone());
+        viewer.quality = adaptive(opts.adaptive_quality && !whole_frames, &ctx);
         Ok(Self {
-            blit_source,
             window,
             instance,
             surface,
+            blit: Blit::new(&ctx, config.format)?,
+            overlay: Overlay::new(&ctx, w, h),
             config,
-            ctx,
             frame,
-            blit,
-            blit_layout,
             egui_ctx,
             egui_state,
             egui_renderer,
-            viewer: Viewer {
-                whole_frames: opts.exit_after_frames > 0,
-                ..Viewer::new(session)
-            },
+            painted: None,
+            ui_input: true,
+            ui_due: None,
+            viewer,
+            last_redraw: None,
+            script: opts.script.clone(),
+            records: Vec::new(),
+            ctx,
         })
     }
 
@@ -329,11 +577,14 @@ impl Gfx {
         self.config.width = width;
         self.config.height = height;
         self.surface.configure(&self.ctx.device, &self.config);
-        if let Some(p) = self.viewer.session.picture_mut() {
+        if let Some(p) = &mut self.viewer.picture {
             p.resize(width, height);
         }
         self.frame = Offscreen::new(&self.ctx, width, height)?;
+        self.overlay = Overlay::new(&self.ctx, width, height);
+        self.painted = None;
         self.viewer.dirty = true;
+        self.viewer.new_state = true;
         Ok(())
     }
 
@@ -346,113 +597,252 @@ impl Gfx {
             self.resize(size.width, size.height)?;
         }
         let t0 = Instant::now();
+        let interval_ms = self
+            .last_redraw
+            .replace(t0)
+            .map(|t| t0.duration_since(t).as_secs_f64() * 1e3);
+        if let Some(script) = &self.script {
+            let phase = script.phases[script.phase_of(self.viewer.frames_drawn())];
+            if self.viewer.quality.on != phase.adaptive {
+                self.viewer.quality = adaptive(phase.adaptive, &self.ctx);
+                self.viewer.dirty = true;
+            }
+            if phase.orbit_deg != 0.0 {
+                self.viewer.camera.yaw_deg += phase.orbit_deg;
+                self.viewer.dirty = true;
+            }
+        }
         if let Err(e) = self.viewer.tick() {
             // A failed step (a GPU error, a bad parameter) is shown, not fatal.
             self.viewer.message = Some(format!("{e:#}"));
             self.viewer.held = true;
         }
-        self.draw_volume()?;
+        let work = self.draw_volume()?;
         let t = Instant::now();
         self.draw_panel();
         self.viewer.stats.ms_ui = t.elapsed().as_secs_f64() * 1e3;
-        self.present();
+        let t = Instant::now();
+        self.present()?;
+        self.viewer.stats.ms_present = t.elapsed().as_secs_f64() * 1e3;
         if self.viewer.screenshot_requested {
             self.viewer.screenshot_requested = false;
             let path = PathBuf::from(format!(
                 "springbead-screenshot-{:05}.png",
-                self.viewer.session.frame
+                self.viewer.shown.frame
             ));
             match self.screenshot(&path) {
                 Ok(()) => self.viewer.message = Some(format!("saved {}", path.display())),
                 Err(e) => self.viewer.message = Some(format!("{e:#}")),
             }
         }
-        self.viewer.stats.ms_frame = t0.elapsed().as_secs_f64() * 1e3;
-        Ok(())
-    }
-
-    /// The session's frame, into the offscreen target.
-    fn draw_volume(&mut self) -> anyhow::Result<()> {
-        let v = &mut self.viewer;
-        if std::mem::take(&mut v.dirty)
-            && let Some(p) = v.session.picture_mut()
-        {
-            p.mark_stale();
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.viewer.stats.ms_frame = ms;
+        // The quality follows what a frame that draws the slices costs, all of it (the
+        // panel and the way to the window too); frames that only show again what was
+        // drawn, or make a volume, say nothing of it.
+        if work == VolumeWork::Drawn {
+            self.viewer.quality.update(ms as f32);
         }
-        let [upload, gradient, slices, _] = v.session.draw(&self.frame.view, &v.settings)?;
-        v.stats.ms_upload = upload;
-        v.stats.ms_gradient = gradient;
-        v.stats.ms_slices = slices;
+        if let Some(script) = &self.script {
+            let record = self.record(script, interval_ms.unwrap_or(ms));
+            self.records.push(record);
+        }
         Ok(())
     }
 
+    /// The scripted run's record of the frame just drawn (`frame_ms`: since the one before).
+    fn record(&self, script: &Script, frame_ms: f64) -> FrameRecord {
+        let v = &self.viewer;
+        let snap = &v.shown;
+        let n = snap.pos.len().max(1) as f64;
+        let sum = snap.pos.iter().fold([0.0f64; 3], |a, p| {
+            [a[0] + p.x as f64, a[1] + p.y as f64, a[2] + p.z as f64]
+        });
+        let phase = script.phase_of(v.frames_drawn().saturating_sub(1));
+        // A phase's first frame: its own time (the interval spans the phase change).
+        let first_of_phase = self.records.last().is_none_or(|r| r.phase != phase);
+        FrameRecord {
+            phase,
+            frame_ms: if first_of_phase {
+                v.stats.ms_frame
+            } else {
+                frame_ms
+            },
+            render_scale: v.quality.render_scale(),
+            slices: v.quality.slices(v.settings.slices),
+            wall_s: v.started_s(),
+            sim_frame: snap.frame,
+            sim_s: snap.time_s,
+            steps: snap.steps,
+            step_ms: snap.frame_sim_ms / snap.steps_per_frame.max(1) as f64,
+            steps_per_frame: snap.steps_per_frame,
+            centroid_m: sum.map(|c| (c / n) as f32),
+            sphere_m: snap.params.sphere.map(|s| s.center_m.to_array()),
+            stages_ms: {
+                let st = &v.stats;
+                [
+                    st.ms_sim,
+                    st.ms_upload,
+                    st.ms_gradient,
+                    st.ms_slices,
+                    st.ms_ui,
+                    st.ms_present,
+                ]
+            },
+        }
+    }
+
+    /// Brings the frame target up to the newest finished frame, the camera and the
+    /// settings (at the adaptive quality's scale and slice count). A new state's volume is
+    /// made in one frame and drawn in the next while the quality is below full (a slow
+    /// GPU: neither frame then costs both); at full quality, or with whole frames, both
+    /// happen at once.
+    fn draw_volume(&mut self) -> anyhow::Result<VolumeWork> {
+        let v = &mut self.viewer;
+        let scale = v.quality.render_scale();
+        let settings = RenderSettings {
+            slices: v.quality.slices(v.settings.slices),
+            render_scale: scale,
+            ..v.settings
+        };
+        let Some(pic) = &mut v.picture else {
+            return Ok(VolumeWork::None);
+        };
+        v.stats.ms_upload = 0.0;
+        v.stats.ms_gradient = 0.0;
+        v.stats.ms_slices = 0.0;
+        // A volume made and not drawn yet is drawn before a newer one is made.
+        let draw_pending = v.dirty || settings != v.drawn_with;
+        if std::mem::take(&mut v.new_state) {
+            let pipelined = !v.whole_frames && v.quality.level() < 1.0;
+            if pipelined && draw_pending {
+                v.new_state = true;
+            } else {
+                let [upload, gradient] = pic.prepare_volume(&v.shown)?;
+                v.stats.ms_upload = upload;
+                v.stats.ms_gradient = gradient;
+                v.dirty = true;
+                if pipelined {
+                    return Ok(VolumeWork::Prepared);
+                }
+            }
+        }
+        if !(std::mem::take(&mut v.dirty) || settings != v.drawn_with) {
+            return Ok(VolumeWork::None);
+        }
+        v.stats.ms_slices = pic.draw_volume(&self.frame.view, &v.camera, &settings)?;
+        v.drawn_with = settings;
+        Ok(VolumeWork::Drawn)
+    }
+
+    /// Runs the panel when it is due (input, a change in the viewer, egui's own repaint
+    /// time); paints it into the overlay when its picture changed.
     fn draw_panel(&mut self) {
+        let now = Instant::now();
+        let due = self.ui_input
+            || self.viewer.whole_frames
+            || std::mem::take(&mut self.viewer.panel_stale)
+            || self.ui_due.is_none_or(|t| now >= t);
+        if !due {
+            return;
+        }
+        // The simulation thread gives the session up every few ms, but at its low priority
+        // a busy machine may keep it from doing so: then the panel shown stays a frame more.
+        let shared = self.viewer.session.clone();
+        let Some(mut session) = shared.try_lock_for(PANEL_LOCK_WAIT) else {
+            return;
+        };
+        self.ui_input = false;
         let raw = self.egui_state.take_egui_input(&self.window);
         let viewer = &mut self.viewer;
         let mut panel_points = 0.0;
         let out = self.egui_ctx.run_ui(raw, |ui| {
             if viewer.show_panel {
-                panel_points = super::panel::panel(ui, viewer);
+                panel_points = super::panel::panel_with(ui, viewer, &mut session);
             }
         });
+        drop(session);
         // Centre the body in what the panel leaves free (from the next frame on).
         let panel_px = panel_points * out.pixels_per_point;
         viewer.settings.view_shift = -panel_px / self.frame.width.max(1) as f32;
+        let delay = out
+            .viewport_output
+            .get(&egui::ViewportId::ROOT)
+            .map_or(Duration::ZERO, |v| v.repaint_delay);
+        self.ui_due = Some(now + delay.min(PANEL_REFRESH));
         self.egui_state
             .handle_platform_output(&self.window, out.platform_output);
         let prims = self.egui_ctx.tessellate(out.shapes, out.pixels_per_point);
-        let screen = egui_wgpu::ScreenDescriptor {
-            size_in_pixels: [self.frame.width, self.frame.height],
-            pixels_per_point: out.pixels_per_point,
-        };
         let (d, q) = (&self.ctx.device, &self.ctx.queue);
-        for (id, deltas) in &out.textures_delta.set {
-            for delta in deltas {
-                self.egui_renderer.update_texture(d, q, *id, delta);
+        let unchanged = out.textures_delta.set.is_empty()
+            && self
+                .painted
+                .as_ref()
+                .is_some_and(|p| same_picture(p, &prims));
+        if !unchanged {
+            let screen = egui_wgpu::ScreenDescriptor {
+                size_in_pixels: [self.frame.width, self.frame.height],
+                pixels_per_point: out.pixels_per_point,
+            };
+            for (id, deltas) in &out.textures_delta.set {
+                for delta in deltas {
+                    self.egui_renderer.update_texture(d, q, *id, delta);
+                }
             }
+            let mut enc = d.create_command_encoder(&Default::default());
+            let extra = self
+                .egui_renderer
+                .update_buffers(d, q, &mut enc, &prims, &screen);
+            {
+                let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("panel"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &self.overlay.view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                self.egui_renderer
+                    .render(&mut pass.forget_lifetime(), &prims, &screen);
+            }
+            q.submit(extra.into_iter().chain([enc.finish()]));
+            // The leftmost pixel anything of the panel may cover (its popups too).
+            let left = prims
+                .iter()
+                .map(|p| (p.clip_rect.min.x.max(0.0) * out.pixels_per_point).floor())
+                .fold(self.frame.width as f32, f32::min);
+            self.overlay.left_px = left as u32;
+            self.painted = Some(prims);
         }
-        let mut enc = d.create_command_encoder(&Default::default());
-        let extra = self
-            .egui_renderer
-            .update_buffers(d, q, &mut enc, &prims, &screen);
-        {
-            let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("panel"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: self.frame.paint_target().0,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Load,
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            self.egui_renderer
-                .render(&mut pass.forget_lifetime(), &prims, &screen);
-        }
-        q.submit(extra.into_iter().chain([enc.finish()]));
         for id in &out.textures_delta.free {
             self.egui_renderer.free_texture(id);
+            self.painted = None;
         }
     }
 
-    /// Copies the frame to the window; a lost or outdated surface is configured again.
-    fn present(&mut self) {
+    /// Lays the frame and the panel on the window; a lost or outdated surface is
+    /// configured again.
+    fn present(&mut self) -> anyhow::Result<()> {
         let texture = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t) => t,
             wgpu::CurrentSurfaceTexture::Suboptimal(t) => {
                 self.surface.configure(&self.ctx.device, &self.config);
                 t
             }
-            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => return,
+            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => {
+                return Ok(());
+            }
             wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Validation => {
                 self.surface.configure(&self.ctx.device, &self.config);
-                return;
+                return Ok(());
             }
             wgpu::CurrentSurfaceTexture::Lost => {
                 match self.instance.create_surface(self.window.clone()) {
@@ -462,77 +852,66 @@ impl Gfx {
                     }
                     Err(e) => log::warn!("the window's surface was lost: {e}"),
                 }
-                return;
+                return Ok(());
             }
         };
         let target = texture.texture.create_view(&Default::default());
-        let source = match (self.blit_source, &self.frame.linear_view) {
-            (BlitSource::Linear, Some(linear)) => linear,
-            _ => &self.frame.view,
-        };
-        let bind = Stage::find(crate::render::stages::STAGES, "blit").and_then(|stage| {
-            stage.bind_group(
-                &self.ctx.device,
-                0,
-                false,
-                &self.blit_layout,
-                &[("frame", wgpu::BindingResource::TextureView(source))],
-            )
-        });
-        let bind = match bind {
-            Ok(b) => b,
-            Err(e) => {
-                log::error!("{e}");
-                return;
-            }
-        };
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &target,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.blit);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.draw(0..3, 0..1);
-        }
-        self.ctx.queue.submit([enc.finish()]);
+        self.blit.run(
+            &self.ctx,
+            &self.frame,
+            self.viewer.drawn_with.render_scale,
+            &self.overlay,
+            &target,
+            true,
+        )?;
         self.window.pre_present_notify();
         self.ctx.queue.present(texture);
+        Ok(())
     }
 
-    /// Saves the last frame (what the window shows) as a PNG, atomically.
+    /// Saves what the window shows as a PNG, atomically.
     fn screenshot(&self, path: &Path) -> anyhow::Result<()> {
-        let img = self.frame.read(&self.ctx)?;
+        let shot = Offscreen::new(&self.ctx, self.frame.width, self.frame.height)?;
+        let target = shot.linear_view.as_ref().unwrap_or(&shot.view);
+        self.blit.run(
+            &self.ctx,
+            &self.frame,
+            self.viewer.drawn_with.render_scale,
+            &self.overlay,
+            target,
+            false,
+        )?;
+        let img = shot.read(&self.ctx)?;
         save_png(&img, path)?;
         log::info!("saved {}", path.display());
         Ok(())
     }
 }
 
+/// Whether two tessellations of the panel paint the same pixels (same clip rectangles,
+/// same meshes; a paint callback never counts as the same).
+fn same_picture(a: &[egui::ClippedPrimitive], b: &[egui::ClippedPrimitive]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.clip_rect == y.clip_rect
+                && match (&x.primitive, &y.primitive) {
+                    (egui::epaint::Primitive::Mesh(m), egui::epaint::Primitive::Mesh(n)) => m == n,
+                    _ => false,
+                }
+        })
+}
+
 fn blit_pipeline(
     ctx: &GpuContext,
+    layout: &wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
-    source: BlitSource,
-) -> Result<(wgpu::RenderPipeline, wgpu::BindGroupLayout), GpuError> {
+    entry: &str,
+) -> Result<wgpu::RenderPipeline, GpuError> {
     let d = &ctx.device;
     let stage = Stage::find(crate::render::stages::STAGES, "blit")?;
     let module = stage.module(d);
-    let layout = stage.bind_group_layout(d, 0, false)?;
-    let pipeline_layout = pipeline_layout(d, "blit", &[&layout]);
-    let pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+    let pipeline_layout = pipeline_layout(d, "blit", &[layout]);
+    Ok(d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("blit"),
         layout: Some(&pipeline_layout),
         vertex: wgpu::VertexState {
@@ -543,14 +922,7 @@ fn blit_pipeline(
         },
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some(stage.entry(
-                if source == BlitSource::SrgbEncoded {
-                    "fs_encode"
-                } else {
-                    "fs"
-                },
-                false,
-            )?),
+            entry_point: Some(stage.entry(entry, false)?),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,
@@ -563,6 +935,5 @@ fn blit_pipeline(
         multisample: Default::default(),
         multiview_mask: None,
         cache: None,
-    });
-    Ok((pipeline, layout))
+    }))
 }

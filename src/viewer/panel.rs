@@ -39,7 +39,7 @@ impl Edits {
 /// A slider that schedules a parameter change when moved.
 fn param_slider(
     ui: &mut Ui,
-    v: &mut Viewer,
+    s: &mut Session,
     label: &str,
     value: f32,
     range: std::ops::RangeInclusive<f32>,
@@ -55,7 +55,7 @@ fn param_slider(
     if r.changed() && x != value {
         let mut p = ParamSet::default();
         set(&mut p, x);
-        v.session.input(Event {
+        s.input(Event {
             set: Some(p),
             ..Default::default()
         });
@@ -66,6 +66,13 @@ fn param_slider(
 /// view at its foot, and the controls above them scroll (at 1280x720 they are taller than
 /// the window).
 pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
+    let shared = v.session.clone();
+    let mut guard = shared.lock();
+    panel_with(ui, v, &mut guard)
+}
+
+/// [`panel`] with the session already locked.
+pub fn panel_with(ui: &mut Ui, v: &mut Viewer, s: &mut Session) -> f32 {
     egui::Panel::right("springbead-panel")
         .default_size(300.0)
         .show(ui, |ui| {
@@ -77,7 +84,7 @@ pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
                 .show(ui, |ui| {
                     egui::CollapsingHeader::new("Stats")
                         .default_open(true)
-                        .show(ui, |ui| stats(ui, v));
+                        .show(ui, |ui| stats(ui, v, s));
                 });
             let height = stats_panel.response.rect.height();
             let key = ui.scope_id().with("springbead-stats-height");
@@ -88,69 +95,69 @@ pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
             egui::ScrollArea::vertical()
                 .id_salt("springbead-controls")
                 .scroll_bar_visibility(egui::scroll_area::ScrollBarVisibility::AlwaysVisible)
-                .show(ui, |ui| contents(ui, v));
+                .show(ui, |ui| contents(ui, v, s));
         })
         .response
         .rect
         .width()
 }
 
-fn contents(ui: &mut Ui, v: &mut Viewer) {
+fn contents(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     ui.heading("springbead");
     if let Some(m) = &v.message {
         ui.label(RichText::new(m).italics());
     }
-    buttons(ui, v);
+    buttons(ui, v, s);
     ui.separator();
     egui::CollapsingHeader::new("Scene")
         .default_open(true)
-        .show(ui, |ui| scene(ui, v));
+        .show(ui, |ui| scene(ui, v, s));
     egui::CollapsingHeader::new("Solver")
         .default_open(true)
-        .show(ui, |ui| solver(ui, v));
+        .show(ui, |ui| solver(ui, v, s));
     egui::CollapsingHeader::new("Material")
         .default_open(true)
-        .show(ui, |ui| material(ui, v));
+        .show(ui, |ui| material(ui, v, s));
     egui::CollapsingHeader::new("Render")
         .default_open(false)
-        .show(ui, |ui| render(ui, v));
+        .show(ui, |ui| render(ui, v, s));
     egui::CollapsingHeader::new("Record and replay")
         .default_open(false)
-        .show(ui, |ui| record(ui, v));
+        .show(ui, |ui| record(ui, v, s));
 }
 
-fn buttons(ui: &mut Ui, v: &mut Viewer) {
+fn buttons(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     ui.horizontal_wrapped(|ui| {
         let label = if v.held { "Resume" } else { "Pause" };
         if ui.button(label).clicked() {
-            v.act(Action::TogglePause);
+            v.act_on(s, Action::TogglePause);
         }
         if ui.button("Step").clicked() {
-            v.act(Action::Step);
+            v.act_on(s, Action::Step);
         }
         if ui.button("Reset").clicked() {
-            v.act(Action::Reset);
+            v.act_on(s, Action::Reset);
         }
         if ui.button("Cut under sphere").clicked() {
-            v.act(Action::CutUnderSphere);
+            v.act_on(s, Action::CutUnderSphere);
         }
-        let melting = v.session.sim.params.melt_rate_per_s > 0.0;
+        let melting = s.sim.params.melt_rate_per_s > 0.0;
         if ui
             .button(if melting { "Stop melting" } else { "Melt" })
             .clicked()
         {
-            v.session.input(Event {
+            s.input(Event {
                 melt: Some(if melting { 0.0 } else { 1.0 }),
                 ..Default::default()
             });
         }
         if ui.button("Screenshot").clicked() {
-            v.act(Action::Screenshot);
+            v.act_on(s, Action::Screenshot);
         }
     });
 }
 
-fn scene(ui: &mut Ui, v: &mut Viewer) {
+fn scene(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     egui::ComboBox::from_label("scene")
         .selected_text(v.edit.scene.clone())
         .show_ui(ui, |ui| {
@@ -171,7 +178,7 @@ fn scene(ui: &mut Ui, v: &mut Viewer) {
     );
     ui.add(egui::Slider::new(&mut v.edit.connections, 2..=40).text("connections per bead"));
     if ui.button("Rebuild").clicked() {
-        let mut setup = v.session.setup.clone();
+        let mut setup = s.setup.clone();
         setup.scene = if v.edit.open_path.trim().is_empty() {
             v.edit.scene.clone()
         } else {
@@ -179,13 +186,12 @@ fn scene(ui: &mut Ui, v: &mut Viewer) {
         };
         setup.beads = Some(v.edit.beads);
         setup.connections = Some(v.edit.connections);
-        if setup.scene != v.session.setup.scene {
+        if setup.scene != s.setup.scene {
             setup.beads = None;
             setup.connections = None;
         }
         v.requests.push(Request::Rebuild(setup));
     }
-    let s = &v.session;
     let backend = match s.gpu() {
         Some(g) => format!("GPU: {} ({})", g.adapter().name, g.adapter().backend),
         None => "CPU".into(),
@@ -193,10 +199,10 @@ fn scene(ui: &mut Ui, v: &mut Viewer) {
     ui.label(format!("simulating on the {backend}"));
 }
 
-fn solver(ui: &mut Ui, v: &mut Viewer) {
-    let current = v.session.sim.integrator();
+fn solver(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    let current = s.sim.integrator();
     let mut choice = current;
-    let on_gpu = v.session.gpu().is_some();
+    let on_gpu = s.gpu().is_some();
     egui::ComboBox::from_label("integrator")
         .selected_text(current.name())
         .show_ui(ui, |ui| {
@@ -207,7 +213,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
             }
         });
     if choice != current {
-        v.session.input(Event {
+        s.input(Event {
             set: Some(ParamSet {
                 integrator: Some(choice),
                 ..Default::default()
@@ -215,13 +221,13 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
             ..Default::default()
         });
     }
-    let p = v.session.sim.params;
+    let p = s.sim.params;
     let critical = v.bound.and_then(|b| b.critical_dt(current));
-    param_slider(ui, v, "dt (s)", p.dt_s, 1e-6..=5e-3, true, |s, x| {
+    param_slider(ui, s, "dt (s)", p.dt_s, 1e-6..=5e-3, true, |s, x| {
         s.dt_s = Some(x)
     });
-    let frame_time = v.session.setup.frame_time_s;
-    let mut substeps = v.session.steps_per_frame() as u32;
+    let frame_time = s.setup.frame_time_s;
+    let mut substeps = s.steps_per_frame() as u32;
     if ui
         .add(
             egui::Slider::new(&mut substeps, 1..=2000)
@@ -230,7 +236,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
         )
         .changed()
     {
-        v.session.input(Event {
+        s.input(Event {
             set: Some(ParamSet {
                 dt_s: Some(frame_time / substeps.max(1) as f32),
                 ..Default::default()
@@ -262,7 +268,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
     }
     param_slider(
         ui,
-        v,
+        s,
         "pressure (N·m)",
         p.pressure_n_m,
         0.0..=0.05,
@@ -271,7 +277,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
     );
     param_slider(
         ui,
-        v,
+        s,
         "melt rate (1/s)",
         p.melt_rate_per_s,
         0.0..=5.0,
@@ -280,7 +286,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
     );
     param_slider(
         ui,
-        v,
+        s,
         "gravity (m/s²)",
         -p.gravity_m_s2.y,
         0.0..=30.0,
@@ -291,7 +297,7 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
     if let Some(sp) = p.sphere {
         param_slider(
             ui,
-            v,
+            s,
             "sphere radius (m)",
             sp.radius_m,
             0.02..=0.6,
@@ -299,22 +305,13 @@ fn solver(ui: &mut Ui, v: &mut Viewer) {
             |s, x| s.sphere_radius_m = Some(x),
         );
     }
-    ui.checkbox(&mut v.whole_frames, "whole frames")
-        .on_hover_text("every drawn frame simulates one whole frame, however long it takes");
-    // Hidden in whole-frame mode: the slider would clamp a budget set outside its range.
-    if !v.whole_frames {
-        ui.add(egui::Slider::new(&mut v.budget_ms, 2.0..=100.0).text("sim budget per frame (ms)"));
-    }
+    ui.checkbox(&mut v.whole_frames, "whole frames").on_hover_text(
+        "every drawn frame simulates one whole frame on the window's thread, however long it takes",
+    );
 }
 
-fn material(ui: &mut Ui, v: &mut Viewer) {
-    let names: Vec<String> = v
-        .session
-        .scene
-        .materials
-        .iter()
-        .map(|m| m.name.clone())
-        .collect();
+fn material(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    let names: Vec<String> = s.scene.materials.iter().map(|m| m.name.clone()).collect();
     v.edit.material = v.edit.material.min(names.len().saturating_sub(1));
     egui::ComboBox::from_label("material")
         .selected_text(names[v.edit.material].clone())
@@ -324,12 +321,12 @@ fn material(ui: &mut Ui, v: &mut Viewer) {
             }
         });
     let i = v.edit.material;
-    let m = v.session.sim.params.materials[i];
+    let m = s.sim.params.materials[i];
     let name = Some(names[i].clone());
     let n = name.clone();
     param_slider(
         ui,
-        v,
+        s,
         "stiffness (N/m)",
         m.stiffness_n_per_m,
         1.0..=20_000.0,
@@ -342,7 +339,7 @@ fn material(ui: &mut Ui, v: &mut Viewer) {
     let n = name.clone();
     param_slider(
         ui,
-        v,
+        s,
         "damping (N·s/m)",
         m.damping_n_s_per_m,
         0.0..=20.0,
@@ -354,7 +351,7 @@ fn material(ui: &mut Ui, v: &mut Viewer) {
     );
     param_slider(
         ui,
-        v,
+        s,
         "strain threshold",
         m.strain_threshold,
         0.01..=5.0,
@@ -366,20 +363,20 @@ fn material(ui: &mut Ui, v: &mut Viewer) {
     );
 }
 
-fn render(ui: &mut Ui, v: &mut Viewer) {
-    let s = &mut v.settings;
+fn render(ui: &mut Ui, v: &mut Viewer, _s: &mut Session) {
+    let rs = &mut v.settings;
     let mut changed = false;
     changed |= ui
-        .add(egui::Slider::new(&mut s.slices, 8..=512).text("slices"))
+        .add(egui::Slider::new(&mut rs.slices, 8..=512).text("slices"))
         .changed();
     changed |= ui
         .add(
-            egui::Slider::new(&mut s.opacity, 0.05..=10.0)
+            egui::Slider::new(&mut rs.opacity, 0.05..=10.0)
                 .logarithmic(true)
                 .text("opacity"),
         )
         .changed();
-    for (k, c) in s.colors.iter_mut().enumerate() {
+    for (k, c) in rs.colors.iter_mut().enumerate() {
         ui.horizontal(|ui| {
             let mut rgb = c.to_array();
             if ui.color_edit_button_rgb(&mut rgb).changed() {
@@ -390,36 +387,46 @@ fn render(ui: &mut Ui, v: &mut Viewer) {
         });
     }
     let (mut yaw, mut pitch) = (
-        s.light_dir.x.atan2(s.light_dir.z).to_degrees(),
-        s.light_dir.y.clamp(-1.0, 1.0).asin().to_degrees(),
+        rs.light_dir.x.atan2(rs.light_dir.z).to_degrees(),
+        rs.light_dir.y.clamp(-1.0, 1.0).asin().to_degrees(),
     );
     let a = ui.add(egui::Slider::new(&mut yaw, -180.0..=180.0).text("light yaw (°)"));
     let b = ui.add(egui::Slider::new(&mut pitch, 5.0..=90.0).text("light height (°)"));
     if a.changed() || b.changed() {
         let (y, p) = (yaw.to_radians(), pitch.to_radians());
-        s.light_dir = glam::Vec3::new(p.cos() * y.sin(), p.sin(), p.cos() * y.cos());
+        rs.light_dir = glam::Vec3::new(p.cos() * y.sin(), p.sin(), p.cos() * y.cos());
         changed = true;
     }
     changed |= ui
-        .add(egui::Slider::new(&mut s.specular, 0.0..=1.0).text("specular"))
+        .add(egui::Slider::new(&mut rs.specular, 0.0..=1.0).text("specular"))
         .changed();
+    let q = &mut v.quality;
+    ui.checkbox(&mut q.on, "adaptive quality").on_hover_text(
+        "holds the frame time by drawing the slices smaller (stretched over the window) and fewer",
+    );
+    if q.on {
+        ui.add(egui::Slider::new(&mut q.target_ms, 10.0..=100.0).text("frame time target (ms)"));
+    }
+    ui.label(format!(
+        "drawn at {:.0} % of the window's width and height, {} of {} slices",
+        100.0 * q.render_scale(),
+        q.slices(v.settings.slices),
+        v.settings.slices
+    ));
     if changed {
         v.dirty = true;
     }
 }
 
-fn record(ui: &mut Ui, v: &mut Viewer) {
+fn record(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     ui.horizontal(|ui| {
         let label = ui.label("take");
         ui.text_edit_singleline(&mut v.edit.record_path)
             .labelled_by(label.id);
     });
-    if v.session.recording.is_some() {
-        let n = v.session.recording.as_ref().map_or(0, Vec::len);
-        ui.label(format!(
-            "REC: recording, frame {}, {n} events",
-            v.session.frame
-        ));
+    if s.recording.is_some() {
+        let n = s.recording.as_ref().map_or(0, Vec::len);
+        ui.label(format!("REC: recording, frame {}, {n} events", s.frame));
         if ui.button("Stop and save").clicked() {
             v.requests.push(Request::SaveRecording(PathBuf::from(
                 v.edit.record_path.trim(),
@@ -443,54 +450,187 @@ fn record(ui: &mut Ui, v: &mut Viewer) {
     }
 }
 
-fn stats(ui: &mut Ui, v: &mut Viewer) {
+/// How a stats line is shown.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LineStyle {
+    Plain,
+    Strong,
+    Warning,
+}
+
+/// Live, the stats are written again once a second, not at every frame: they stay readable,
+/// and the panel is painted again only when something in it changed.
+const STATS_REFRESH: std::time::Duration = std::time::Duration::from_millis(1000);
+
+fn stats(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    let due = v.whole_frames
+        || v.stats_text.0.is_none_or(|t| t.elapsed() >= STATS_REFRESH)
+        || v.stats_text.1.is_empty();
+    if due {
+        v.panel_pace = v.pace;
+        let lines = stats_lines(v, s);
+        v.stats_text = (Some(std::time::Instant::now()), lines);
+    }
+    for (text, style) in &v.stats_text.1 {
+        match style {
+            LineStyle::Plain => ui.label(text),
+            LineStyle::Strong => ui.label(RichText::new(text).strong()),
+            LineStyle::Warning => ui.colored_label(egui::Color32::from_rgb(255, 170, 60), text),
+        };
+    }
+    offers(ui, v, s);
+}
+
+fn stats_lines(v: &Viewer, s: &mut Session) -> Vec<(String, LineStyle)> {
+    use LineStyle::{Plain, Strong, Warning};
     let st = v.stats;
-    let s = &v.session.sim;
-    ui.label(format!(
-        "{:.1} fps drawn, {:.1} simulated frames/s",
-        st.fps, st.sim_fps
-    ));
-    ui.label(format!(
-        "frame {:.1} ms: sim {:.1}, volume {:.1}, gradient {:.1}, slices {:.1}, ui {:.1}",
-        st.ms_frame, st.ms_sim, st.ms_upload, st.ms_gradient, st.ms_slices, st.ms_ui
-    ));
-    if v.session.gpu().is_none() && s.steps > 0 {
-        let t = &s.times;
-        let n = s.steps as f64;
-        ui.label(format!(
-            "per step (ms): cut {:.3}, histogram {:.3}, springs {:.3}, integrate {:.3}, obstacles {:.3}",
-            t.cut_ms / n,
-            t.histogram_ms / n,
-            t.springs_ms / n,
-            t.integrate_ms / n,
-            t.obstacles_ms / n
+    let mut out = vec![
+        (
+            format!(
+                "{:.1} fps drawn, {:.1} simulated frames/s",
+                st.fps, st.sim_fps
+            ),
+            Plain,
+        ),
+        (
+            format!(
+                "frame {:.1} ms: sim {:.1}, volume {:.1}, gradient {:.1}, slices {:.1}, ui {:.1}, to the window {:.1}",
+                st.ms_frame,
+                st.ms_sim,
+                st.ms_upload,
+                st.ms_gradient,
+                st.ms_slices,
+                st.ms_ui,
+                st.ms_present
+            ),
+            Plain,
+        ),
+    ];
+    if let Some(p) = v.panel_pace {
+        out.push((
+            format!(
+                "real time ×{:.2}: {:.2} simulated s per wall s, {:.0} steps/s",
+                p.real_time_factor, p.real_time_factor, p.steps_per_s
+            ),
+            Plain,
         ));
-    } else if v.session.gpu().is_some() {
-        ui.label(format!(
-            "GPU: {:.1} ms for the last frame's {} steps",
-            v.session.last_frame_sim_ms,
-            v.session.steps_per_frame()
+        out.push((
+            format!(
+                "steps: {:.2} ms × {} per {:.1} ms frame = {:.0} ms{}",
+                p.step_ms,
+                p.steps_per_frame,
+                p.frame_s * 1e3,
+                p.frame_cost_ms(),
+                p.step_limit()
+                    .map_or(String::new(), |l| format!(" (at most ×{l:.2})"))
+            ),
+            Plain,
+        ));
+        if behind(v, s) {
+            out.push((
+                "below real time: the body moves slower than it would".into(),
+                Warning,
+            ));
+        }
+    }
+    let gpu = s.gpu().is_some();
+    let sim = &s.sim;
+    if !gpu && sim.steps > 0 {
+        let t = &sim.times;
+        let n = sim.steps as f64;
+        out.push((
+            format!(
+                "per step (ms): cut {:.3}, histogram {:.3}, springs {:.3}, integrate {:.3}, obstacles {:.3}",
+                t.cut_ms / n,
+                t.histogram_ms / n,
+                t.springs_ms / n,
+                t.integrate_ms / n,
+                t.obstacles_ms / n
+            ),
+            Plain,
+        ));
+    } else if gpu {
+        out.push((
+            format!(
+                "GPU: {:.1} ms for the last frame's {} steps",
+                s.last_frame_sim_ms,
+                s.steps_per_frame()
+            ),
+            Plain,
         ));
     }
-    ui.label(format!(
-        "frame {} (t = {:.2} s), {} steps of {:.2e} s",
-        v.session.frame, s.time_s, s.steps, s.params.dt_s
+    let sim = &s.sim;
+    out.push((
+        format!(
+            "frame {} (t = {:.2} s), {} steps of {:.2e} s",
+            s.frame, sim.time_s, sim.steps, sim.params.dt_s
+        ),
+        Plain,
     ));
-    ui.label(format!(
-        "{} beads, {} springs alive, {} cut",
-        s.beads(),
-        s.table().alive(),
-        s.springs_cut
+    out.push((
+        format!(
+            "{} beads, {} springs alive, {} cut",
+            sim.beads(),
+            sim.table().alive(),
+            sim.springs_cut
+        ),
+        Plain,
     ));
-    ui.label(format!(
-        "kinetic {:.3} J, elastic {:.3} J",
-        s.kinetic_energy(),
-        s.spring_energy()
+    out.push((
+        format!(
+            "kinetic {:.3} J, elastic {:.3} J",
+            sim.kinetic_energy(),
+            sim.spring_energy()
+        ),
+        Plain,
     ));
     if v.held {
-        ui.label(RichText::new("held (space resumes, . steps)").strong());
+        out.push(("held (space resumes, . steps)".into(), Strong));
     }
-    if v.session.paused {
-        ui.label("paused by the replay");
+    if s.paused {
+        out.push(("paused by the replay".into(), Plain));
+    }
+    out
+}
+
+/// Whether the live simulation runs below real time for want of speed (not held, not
+/// paused by a replay).
+fn behind(v: &Viewer, s: &Session) -> bool {
+    v.panel_pace.is_some_and(|p| p.behind()) && !v.held && !s.paused && !v.whole_frames
+}
+
+/// What would bring the simulation to real time here, as one-click rebuilds.
+fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    let Some(p) = v.panel_pace else {
+        return;
+    };
+    if !behind(v, s) {
+        return;
+    }
+    let on_cpu = s.gpu().is_none();
+    if on_cpu
+        && let Some(ctx) = &v.window_gpu
+        && ctx.adapter.device_type != "Cpu"
+        && ui
+            .button(format!("Simulate on the GPU ({})", ctx.adapter.name))
+            .on_hover_text("rebuilds the scene on the window's GPU")
+            .clicked()
+    {
+        let mut setup = s.setup.clone();
+        setup.backend = crate::session::Backend::Gpu;
+        v.requests.push(Request::Rebuild(setup));
+    }
+    if let Some(n) = p.beads_for_real_time()
+        && n < s.scene.beads
+        && ui
+            .button(format!("Rebuild with {n} beads (real time here)"))
+            .on_hover_text(
+                "the step cost scales with the beads: a fifth of the time is left for drawing",
+            )
+            .clicked()
+    {
+        let mut setup = s.setup.clone();
+        setup.beads = Some(n);
+        v.requests.push(Request::Rebuild(setup));
     }
 }
