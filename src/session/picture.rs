@@ -133,13 +133,9 @@ pub struct Snapshot {
     pub material: Vec<u8>,
     pub params: Params,
     pub spacing_m: f32,
-    /// Each material's colour (linear RGB) and opacity.
-    pub looks: Vec<(Vec3, f32)>,
     /// Wall-clock ms the last frame's steps took.
     pub frame_sim_ms: f64,
     pub steps_per_frame: u64,
-    /// Simulated seconds a frame stands for.
-    pub frame_time_s: f32,
     pub beads: usize,
     /// The slices' volume of these beads and its normals, when made ahead
     /// ([`Snapshot::make_volume`]).
@@ -162,7 +158,7 @@ impl Snapshot {
     }
 }
 
-/// Bead positions and what colours them, borrowed from a session or a [`Snapshot`].
+/// Bead positions and what colours them, borrowed from a session.
 struct Beads<'a> {
     pos: &'a [Vec3A],
     material: &'a [u8],
@@ -183,25 +179,6 @@ fn material_looks(scene: &crate::scene::Scene) -> Vec<(Vec3, f32)> {
 }
 
 impl Picture {
-    /// Draws `snap` into `target` with `camera` (the slices' volume is made on the CPU);
-    /// returns the stages' ms.
-    pub fn draw_snapshot(
-        &mut self,
-        target: &wgpu::TextureView,
-        snap: &Snapshot,
-        camera: &Camera,
-        settings: &RenderSettings,
-    ) -> anyhow::Result<StageTimes> {
-        let beads = Beads {
-            pos: &snap.pos,
-            material: &snap.material,
-            params: &snap.params,
-            spacing_m: snap.spacing_m,
-            looks: &snap.looks,
-        };
-        self.draw_beads(target, &beads, None, camera, settings)
-    }
-
     /// Makes the slices' volume of `snap` (its density and its normals, uploaded when the
     /// snapshot has them made, else made here) for the next [`Picture::draw_volume`],
     /// without drawing: a slow GPU spreads a new state's work over two frames. Returns the
@@ -362,7 +339,7 @@ impl Session {
     }
 
     /// The state of the frame completed last, copied out for drawing elsewhere
-    /// ([`Picture::draw_snapshot`]); `&mut` for the bound's cache.
+    /// ([`Picture::prepare_volume`]); `&mut` for the bound's cache.
     pub fn snapshot(&mut self) -> Snapshot {
         let bound = self.sim.current_bound();
         let s = &self.sim;
@@ -374,10 +351,8 @@ impl Session {
             material: s.material.clone(),
             params: s.params,
             spacing_m: self.body.spacing_m,
-            looks: material_looks(&self.scene),
             frame_sim_ms: self.last_frame_sim_ms,
             steps_per_frame: self.steps_per_frame(),
-            frame_time_s: self.setup.frame_time_s,
             beads: s.beads(),
             volume: None,
             camera: self.camera,
