@@ -99,7 +99,7 @@ pub fn run(opts: ViewOptions) -> anyhow::Result<RunReport> {
             },
         );
         log::info!(
-            "drew {frames} frames in {secs:.1} s, simulated frame {} ({:.1} fps over the run, {:.1} fps over the last second; {pace}; last frame: sim {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms, to the window {:.1} ms; render scale {:.2}, {} slices)",
+            "drew {frames} frames in {secs:.1} s, simulated frame {} ({:.1} fps over the run, {:.1} fps over the last second; {pace}; last frame: tick {:.1} ms, volume {:.1} ms, gradient {:.1} ms, slices {:.1} ms, panel {:.1} ms, to the window {:.1} ms; render scale {:.2}, {} slices)",
             g.viewer.shown.frame,
             frames as f64 / secs.max(1e-9),
             s.fps,

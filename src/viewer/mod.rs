@@ -54,6 +54,8 @@ pub struct FrameStats {
     pub fps: f32,
     /// Simulated frames completed per second.
     pub sim_fps: f32,
+    /// Wall ms of the tick: one whole simulated frame with whole frames, else taking the
+    /// simulation thread's newest frame.
     pub ms_sim: f64,
     pub ms_upload: f64,
     pub ms_gradient: f64,
@@ -283,7 +285,7 @@ impl Viewer {
             self.fps_window.2 += 1;
         }
         self.pace_window.push(Mark {
-            wall_s: self.started.elapsed().as_secs_f64(),
+            wall_s: self.started_s(),
             sim_s: snap.time_s,
             steps: snap.steps,
         });
@@ -383,8 +385,9 @@ impl Viewer {
 
     /// After a new session: its colours, its panel values, its first frame.
     fn reset_view(&mut self, s: &mut Session) {
-        self.settings.colors = RenderSettings::for_scene(&s.scene).colors;
-        self.settings.material_opacity = RenderSettings::for_scene(&s.scene).material_opacity;
+        let looks = RenderSettings::for_scene(&s.scene);
+        self.settings.colors = looks.colors;
+        self.settings.material_opacity = looks.material_opacity;
         self.controls.forget_sphere();
         self.edit = panel::Edits::for_session(s);
         self.show(s.snapshot());

@@ -494,7 +494,7 @@ fn stats_lines(v: &Viewer, s: &mut Session) -> Vec<(String, LineStyle)> {
         ),
         (
             format!(
-                "frame {:.1} ms: sim {:.1}, volume {:.1}, gradient {:.1}, slices {:.1}, ui {:.1}, to the window {:.1}",
+                "frame {:.1} ms: tick {:.1}, volume {:.1}, gradient {:.1}, slices {:.1}, ui {:.1}, to the window {:.1}",
                 st.ms_frame,
                 st.ms_sim,
                 st.ms_upload,
