@@ -10,6 +10,7 @@ const FLAG_SPHERE: u32 = 2u;
 const FLAG_FLOOR: u32 = 4u;
 const FLAG_PRESSURE: u32 = 8u;
 const FLAG_VISCOSITY: u32 = 16u;
+const FLAG_PAIRS: u32 = 32u;
 // Fixed-point scale of the momentum splat (MOMENTUM_SCALE in src/sim/cpu/histogram_splat.rs).
 const MOMENTUM_SCALE: f32 = 0.00390625;
 const MOMENTUM_MAX_M_S: f32 = 100.0;
@@ -45,6 +46,15 @@ struct SimParams {
     inv_mass: vec4<f32>,
     viscosity: vec4<f32>,
     viscosity_weight: vec4<u32>,
+    // The liquid's pair pressure per material (k, kⁿ, ρ₀) and its kernel's reach.
+    liquid_pressure: vec4<f32>,
+    liquid_near: vec4<f32>,
+    liquid_rest: vec4<f32>,
+    liquid_h: f32,
+    liquid_inv_h: f32,
+    // The pair stage's hash table has liquid_mask + 1 buckets.
+    liquid_mask: u32,
+    liquid_pad: u32,
     pairs: array<Pair, 16>,
 }
 
@@ -61,6 +71,19 @@ struct Grid {
     // xyz: cells per axis, w: cells in all.
     dims: vec4<u32>,
     first: vec4<i32>,
+}
+
+// Where the pair stage's parts start in its buffer, in u32 words (liquid_layout in
+// src/sim/gpu/mod.rs): starts (B + 1), cursors (B), order (n), cells (4 n, from a multiple
+// of 4), densities (2 n), forces (4 n).
+fn liquid_order_at(mask: u32) -> u32 {
+    return 2u * (mask + 1u) + 1u;
+}
+fn liquid_cell_at(mask: u32, beads: u32) -> u32 {
+    return (liquid_order_at(mask) + beads + 3u) & ~3u;
+}
+fn liquid_force_at(mask: u32, beads: u32) -> u32 {
+    return liquid_cell_at(mask, beads) + 6u * beads;
 }
 
 // Index of slot s of bead i in the interleaved neighbour table.

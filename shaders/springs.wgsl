@@ -1,5 +1,5 @@
 // Stage `springs`: Hooke springs with a dashpot along each, gathered per bead over its slots
-// of the neighbour table, plus pressure, gravity and drag. CPU twin: src/sim/cpu/springs.rs
+// of the neighbour table, plus the liquid's pair force, pressure, gravity and drag. CPU twin: src/sim/cpu/springs.rs
 // (and histogram_pressure.rs, mod.rs::acceleration_from_spring_force).
 // Both ends of a spring test the same strain from the same two positions, so a spring is
 // always cut on both sides in the same step.
@@ -15,6 +15,7 @@
 @group(0) @binding(9) var<storage, read> rest: array<f32>;
 @group(0) @binding(10) var<storage, read> material: array<u32>;
 @group(0) @binding(12) var<storage, read_write> gradient: array<vec4<f32>>;
+@group(0) @binding(13) var<storage, read_write> liquid: array<u32>;
 
 const MIN_LENGTH_M: f32 = 1e-9;
 
@@ -116,6 +117,11 @@ fn acceleration(i: u32, v_of: u32) -> vec3<f32> {
         let dv = vj - vi;
         let magnitude = pc.stiffness * (len - rest[slot]) + pc.damping * (((dv.x * d.x + dv.y * d.y) + dv.z * d.z) * inv);
         f += d * (magnitude * inv);
+    }
+    // The liquid's pair force (stage liquid_pairs), added to the springs' as on the CPU.
+    if (params.flags & FLAG_PAIRS) != 0u {
+        let a = liquid_force_at(params.liquid_mask, params.beads) + 4u * i;
+        f += vec3<f32>(bitcast<f32>(liquid[a]), bitcast<f32>(liquid[a + 1u]), bitcast<f32>(liquid[a + 2u]));
     }
     if (params.flags & FLAG_PRESSURE) != 0u {
         f += histogram_force(xi, vi, mi);

@@ -160,6 +160,58 @@ fn gpu_matches_cpu_with_the_liquid_terms() {
     }
 }
 
+/// The liquid's pair pressure (stage liquid_pairs: the hash table's counting sort, the
+/// densities and the pair forces) on the GPU and on the CPU: after 400 steps the same place,
+/// for the GPU's integrators (on lavapipe, bit for bit: 0 apart; 400 steps, not 1000, as a
+/// pair step costs lavapipe about 45 ms at 2000 beads).
+#[test]
+fn gpu_matches_cpu_with_the_pair_pressure() {
+    let liquid = |p: &mut Params, b: &Body| {
+        let sim = Simulation::new(b, *p, IntegratorKind::ExplicitEuler).expect("valid");
+        let rest = sim.liquid_body_density()[0];
+        let m = &mut p.materials[0];
+        m.liquid_pressure_n = 2.0;
+        m.liquid_near_pressure_n = 2.0;
+        m.liquid_rest_density = rest;
+    };
+    for kind in [
+        IntegratorKind::ExplicitEuler,
+        IntegratorKind::SymplecticEuler,
+        IntegratorKind::VelocityVerlet,
+    ] {
+        let Some((rel, cpu, g)) = divergence(kind, 400, liquid) else {
+            return;
+        };
+        assert!(cpu.params.has_liquid_pairs() && cpu.params.materials[0].liquid_rest_density > 1.0);
+        // As for the plain terms above: the same operations in the same order, a few ulp
+        // apart per step where WGSL's sqrt and division differ.
+        assert!(
+            rel <= 1e-5,
+            "{kind}: GPU and CPU differ by {rel:e} of the body size with the pair pressure"
+        );
+        // The pairs moved the body: the same run without them ends elsewhere.
+        let (b, mut p) = bunny(PARITY_BEADS);
+        liquid(&mut p, &b);
+        p.materials[0].liquid_pressure_n = 0.0;
+        p.materials[0].liquid_near_pressure_n = 0.0;
+        let mut plain = Simulation::new(&b, p, kind).expect("valid");
+        plain.run(400);
+        let apart = plain
+            .state
+            .pos
+            .iter()
+            .zip(&cpu.state.pos)
+            .map(|(a, c)| (*a - *c).abs().max_element())
+            .fold(0.0f32, f32::max)
+            / size(&b);
+        assert!(
+            apart > 1e-3,
+            "{kind}: the pair pressure moved the body by only {apart:e}"
+        );
+        assert!(g.finite() && cpu.finite());
+    }
+}
+
 #[test]
 fn gpu_matches_cpu_after_1000_steps_of_explicit_euler() {
     gpu_matches_cpu_after_1000_steps(IntegratorKind::ExplicitEuler);
@@ -293,8 +345,8 @@ fn a_missing_downlevel_flag_or_limit_is_named() {
     let missing = Needs::SOLVER.missing(&ctx.downlevel, &few, features);
     assert_eq!(
         missing,
-        ["max_storage_buffers_per_shader_stage >= 12 (it has 4)"],
-        "the solver binds twelve storage buffers"
+        ["max_storage_buffers_per_shader_stage >= 13 (it has 4)"],
+        "the solver binds thirteen storage buffers"
     );
     let no_filtering = |f| wgpu::TextureFormatFeatures {
         flags: wgpu::TextureFormatFeatureFlags::empty(),

@@ -69,6 +69,15 @@ fn a_free_body_with_pressure_and_the_liquid_terms_keeps_its_momentum() {
     let mut viscous = eos;
     viscous.materials[0].viscosity_n_s_per_m = 0.05;
     terms.push(("state equation and viscosity", viscous));
+    let mut pairs = viscous;
+    pairs.materials[0].liquid_pressure_n = 5.0;
+    pairs.materials[0].liquid_near_pressure_n = 5.0;
+    pairs.materials[0].liquid_rest_density =
+        Simulation::new(&b, base, IntegratorKind::ExplicitEuler)
+            .expect("valid")
+            .liquid_body_density()[0];
+    assert!(pairs.materials[0].liquid_rest_density > 1.0);
+    terms.push(("the liquid's pair pressure", pairs));
     for (what, p) in terms {
         for kind in IntegratorKind::ALL
             .iter()
@@ -135,6 +144,80 @@ fn a_lone_bead_feels_no_pressure_force() {
             );
         }
     }
+}
+
+/// The liquid's pair pressure against its closed form on two beads, and Newton's third law
+/// on a cloud: two beads at r < h push each other apart with exactly opposite forces of
+/// ½ (P₁ + P₂) q + ½ (Pⁿ₁ + Pⁿ₂) q², q = 1 - r/h, where each bead's ρ = q², ρⁿ = q³; a lone
+/// bead, and two beads farther apart than h, feel nothing; on a random cloud of two
+/// materials the forces sum to zero to their rounding.
+#[test]
+fn the_pair_pressure_is_equal_and_opposite_and_as_its_formula() {
+    use springbead::sim::cpu::liquid_pairs::{LiquidPairs, PairConstants};
+    let c = PairConstants {
+        pressure: [3.0, 0.5, 0.0, 0.0],
+        near: [2.0, 4.0, 0.0, 0.0],
+        rest: [0.3, 0.1, 0.0, 0.0],
+        h: 0.05,
+    };
+    let mut pairs = LiquidPairs::default();
+    for r in [0.001f32, 0.01, 0.03, 0.049] {
+        let a = Vec3A::new(0.3, -0.2, 0.7);
+        let pos = [a, a + Vec3A::new(0.6, -0.8, 0.0) * r];
+        pairs.update(&pos, &[0, 1], &c);
+        // The pair as the f32 positions hold it.
+        let d = (pos[0].as_dvec3() - pos[1].as_dvec3()).length();
+        let q = 1.0 - d / 0.05f32 as f64;
+        let p = [3.0 * (q * q - 0.3), 0.5 * (q * q - 0.1)];
+        let pn = [2.0 * q * q * q, 4.0 * q * q * q];
+        let push = 0.5 * (p[0] + p[1]) * q + 0.5 * (pn[0] + pn[1]) * q * q;
+        let f = pairs.force[0].as_dvec3();
+        let want = (pos[0].as_dvec3() - pos[1].as_dvec3()) / d * push;
+        // f32 rounding: q = 1 - r/h loses digits as q gets small (relative error about
+        // 2^-24 / q), and the force is a cubic in q.
+        let tol = 4.0 * 2f64.powi(-24) / q * 3.0;
+        assert!(
+            (f - want).length() <= tol * want.length(),
+            "r {r}: {f} against {want}"
+        );
+        assert_eq!(pairs.force[0], -pairs.force[1], "r {r}");
+    }
+    let far = [Vec3A::ZERO, Vec3A::new(0.0, 0.0501, 0.0)];
+    pairs.update(&far, &[0, 0], &c);
+    assert_eq!(pairs.force, vec![Vec3A::ZERO; 2]);
+    pairs.update(&[Vec3A::new(0.01, 0.02, 0.03)], &[0], &c);
+    assert_eq!(pairs.force, vec![Vec3A::ZERO]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let cloud: Vec<Vec3A> = (0..4000)
+        .map(|_| Vec3A::new(rng.random(), rng.random(), rng.random()) * 0.3)
+        .collect();
+    let material: Vec<u8> = (0..cloud.len()).map(|i| (i % 2) as u8).collect();
+    pairs.update(&cloud, &material, &c);
+    let sum = pairs
+        .force
+        .iter()
+        .fold(DVec3::ZERO, |s, f| s + f.as_dvec3());
+    // The CPU bins into the beads' box of cells, the GPU into a hash table: the same
+    // neighbours in the same order, so the same forces, bit for bit.
+    let mut hashed = LiquidPairs::default();
+    hashed.update_hashed(&cloud, &material, &c);
+    assert!(
+        hashed.force == pairs.force,
+        "the hashed binning gives other forces"
+    );
+    assert!(
+        hashed.density == pairs.density,
+        "the hashed binning gives other densities"
+    );
+    let scale: f64 = pairs.force.iter().map(|f| f.length() as f64).sum();
+    assert!(
+        scale > 1.0,
+        "the cloud's beads push each other ({scale} N in all)"
+    );
+    assert!(
+        sum.length() <= 1e-6 * scale,
+        "the pair forces sum to {sum} N ({scale} N in all)"
+    );
 }
 
 /// How a body's beads sit: the share in near-empty neighbourhoods (fewer than 15 % of the
@@ -221,7 +304,12 @@ fn demo_beads() -> u32 {
 /// The bunny melts into a puddle, not a gas: under 5 % of the beads in near-empty
 /// neighbourhoods, the 90th-percentile speed under 0.2 m/s, no bead more than 0.3 m above
 /// the floor at the end of the demo. (With the paper's pure repulsion: 20 % of the beads
-/// near-empty, 1 % above 2 m, 0.5 m/s at 20k beads.)
+/// near-empty, 1 % above 2 m, 0.5 m/s at 20k beads.) And the puddle keeps the body's volume:
+/// its beads' median count of neighbours within two spacings stays within 0.6 to 1.4 times
+/// the built body's. The band is wide because the built count is a random chain's (a settled
+/// liquid at the same rest density counts about 12 % fewer) and a puddle a few beads thick
+/// loses neighbours at its surfaces; with the cell state equation alone the puddle was
+/// pressed to 2.35 times the count at 20k beads (2.5 at 4k).
 #[test]
 fn the_melted_bunny_ends_as_a_puddle() {
     let (mut s, r) = demo("bunny_melt", demo_beads());
@@ -241,8 +329,9 @@ fn the_melted_bunny_ends_as_a_puddle() {
     );
     let floor = s.sim.params.floor.expect("floor").height_m;
     let m = spread(&s.sim.state.pos, &s.sim.state.vel, radius, built, floor);
+    let after = median(neighbour_counts(&s.sim.state.pos, radius));
     eprintln!(
-        "bunny_melt at {} beads: {:.2} % near-empty, p90 speed {:.4} m/s, top {:.3} m above the floor, {:.1} s",
+        "bunny_melt at {} beads: neighbours {built} -> {after}, {:.2} % near-empty, p90 speed {:.4} m/s, top {:.3} m above the floor, {:.1} s",
         s.sim.beads(),
         m.gas_share * 100.0,
         m.p90_speed,
@@ -259,6 +348,11 @@ fn the_melted_bunny_ends_as_a_puddle() {
         m.top_above_floor < 0.3,
         "a bead {} m above the floor",
         m.top_above_floor
+    );
+    let kept = after as f64 / built as f64;
+    assert!(
+        (0.6..=1.4).contains(&kept),
+        "the puddle's neighbour count is {kept:.2} times the built body's"
     );
 }
 
@@ -344,22 +438,13 @@ fn the_dropped_egg_white_spreads_as_one_liquid_under_its_yolk() {
     );
 }
 
-/// A block of liquid (every spring cut) at its rest density, released on the floor under
-/// gravity: it keeps its volume within 5 % (its beads' typical neighbour count, which is
-/// the bulk density, stays within 5 %) and does not fly apart (no bead near-empty, none
-/// flung above the block's height). The liquid is weakly compressible, as a particle liquid
-/// is: hydrostatic balance, (1/ρ) dP/dy = -m g with dP/dρ = k_p ρ₀ / 4 at rest, compresses
-/// a column of height H by about 4 m g H / (k_p ρ₀), so a 5 % bound on a 0.3 m block of 8
-/// beads per cell asks for k_p ≈ 0.3 N·m (at k_p = 0.01 it squeezes by a third).
-#[test]
-#[ignore = "fails: the block does not keep its volume (issue #21 stays open). Under gravity it \
-            collapses to a sheet on the floor (bulk density +27 %, top bead at 0 m after 1.5 s); \
-            without gravity it heats up (p90 speed 3.4 m/s): the state equation's cohesive \
-            branch (dP/dρ < 0 below 0.62 ρ₀) lets beads clump and release energy"]
-fn a_liquid_block_on_the_floor_keeps_its_volume() {
-    let text = r#"
+/// A 0.3 m cube of `beads` beads of one liquid material (a chain only, its springs to be
+/// cut), with `material` lines added to its material and `after` after its body.
+fn block_scene(beads: u32, material: &str, after: &str) -> Scene {
+    let text = format!(
+        r#"
 name = "block"
-beads = 3000
+beads = {beads}
 seed = 5
 
 [[materials]]
@@ -368,44 +453,59 @@ connections = 2
 stiffness_n_per_m = 400.0
 damping_n_s_per_m = 0.6
 mass_kg = 0.01
-viscosity_n_s_per_m = 0.1
+{material}
 
 [[bodies]]
 material = "liquid"
 center_m = [0.0, 0.151, 0.0]
-shape = { kind = "box", half_extents_m = [0.15, 0.15, 0.15] }
+shape = {{ kind = "box", half_extents_m = [0.15, 0.15, 0.15] }}
+{after}
+"#
+    );
+    Scene::from_toml(&text, "block").expect("valid scene")
+}
 
-[floor]
-height_m = 0.0
-friction = 0.3
-
-[solver]
-integrator = "symplectic-euler"
-pressure_n_m = 0.3
-rest_density = "body"
-cutting = false
-"#;
-    let scene = Scene::from_toml(text, "block").expect("valid scene");
+/// A liquid block at its rest density, released on the floor, keeps its volume within 5 %
+/// and does not fly apart: it slumps and spreads as a liquid does, its beads' median count of
+/// neighbours within two spacings (its bulk density, counted here by brute force, not with
+/// the solver's kernels) stays within 5 % of the block's at rest, no bead leaves the body and
+/// none rises above the block's top. "At its rest density": the block's springs are cut and
+/// it first settles in zero gravity with a strong drag, so the random chain's clumps are
+/// relaxed before the clock starts. (With the cell pressure's state equation alone, the
+/// block collapsed into a sheet on the floor: bulk density +27 %, no bead above 0 m after
+/// 1.5 s.)
+#[test]
+fn a_liquid_block_on_the_floor_keeps_its_volume() {
+    let scene = block_scene(
+        2000,
+        "viscosity_n_s_per_m = 0.1\nliquid_pressure_n = 40.0",
+        "[floor]\nheight_m = 0.0\nfriction = 0.3\n\n[solver]\nintegrator = \"symplectic-euler\"\npressure_n_m = 0.002\ncutting = false",
+    );
     let b = body::build(&scene).expect("builds");
     let mut sim =
         Simulation::for_scene(&scene, &b, scene.solver.integrator).expect("valid simulation");
-    assert!(sim.params.rest_density > 1.0);
+    assert!(sim.params.materials[0].liquid_rest_density > 1.0);
     sim.cut_all_springs();
-    if std::env::var_os("NO_GRAVITY").is_some() {
-        sim.params.gravity_m_s2 = Vec3A::ZERO;
-    }
-    let radius = 2.0 * sim.params.cell_m / scene.solver.cell_spacings;
+    let dt = sim.params.dt_s as f64;
+    let steps = |s: f64| (s / dt) as u64;
+    // Settle: no gravity, a drag that stops any bead within about 10 ms.
+    let (gravity, drag) = (sim.params.gravity_m_s2, sim.params.drag_n_s_per_m);
+    sim.params.gravity_m_s2 = Vec3A::ZERO;
+    sim.params.drag_n_s_per_m = 1.0;
+    sim.run(steps(0.4));
+    sim.params.gravity_m_s2 = gravity;
+    sim.params.drag_n_s_per_m = drag;
+    sim.state.vel.iter_mut().for_each(|v| *v = Vec3A::ZERO);
+    // Two and a half spacings: about 45 neighbours, so the median moves in steps of 2 %.
+    let radius = 2.5 * sim.params.cell_m / scene.solver.cell_spacings;
     let before = median(neighbour_counts(&sim.state.pos, radius));
     let height = sim.state.pos.iter().map(|p| p.y).fold(f32::MIN, f32::max);
-    let steps = (1.5 / sim.params.dt_s) as u64;
+    let n = steps(1.0);
     for k in 0..10 {
-        sim.run(steps / 10);
+        sim.run(n / 10);
         let top = sim.state.pos.iter().map(|p| p.y).fold(f32::MIN, f32::max);
-        let low = sim.state.pos.iter().map(|p| p.y).fold(f32::MAX, f32::min);
-        eprintln!(
-            "{k}: y {low}..{top}, rest {}, dt {}",
-            sim.params.rest_density, sim.params.dt_s
-        );
+        let now = median(neighbour_counts(&sim.state.pos, radius));
+        eprintln!("{k}: top {top:.3} m, neighbours {now} (at rest {before})");
     }
     assert!(sim.finite());
     assert_eq!(sim.halted(), None);
@@ -413,11 +513,12 @@ cutting = false
     let m = spread(&sim.state.pos, &sim.state.vel, radius, before, 0.0);
     let change = after as f64 / before as f64 - 1.0;
     eprintln!(
-        "liquid block: neighbours {before} -> {after} ({:+.1} % density), near-empty {:.2} %, top {:.3} m (was {height:.3}), p90 speed {:.4} m/s after {steps} steps",
+        "liquid block: neighbours {before} -> {after} ({:+.1} % density), near-empty {:.2} %, top {:.3} m (was {height:.3}), p90 speed {:.4} m/s after {n} steps of {} s",
         change * 100.0,
         m.gas_share * 100.0,
         m.top_above_floor,
-        m.p90_speed
+        m.p90_speed,
+        sim.params.dt_s
     );
     assert!(
         change.abs() <= 0.05,
@@ -433,5 +534,58 @@ cutting = false
         m.top_above_floor <= height,
         "a bead rose to {} m",
         m.top_above_floor
+    );
+}
+
+/// The automatic step keeps a liquid stable, and the pair pressure's stability bound is
+/// near where the method fails (not a guess ten times too safe): a settled block of pure
+/// pair liquid (springs cut, no gravity) stays calm for 0.1 s with symplectic Euler at 0.9
+/// of the predicted critical step, and blows up at twice it. (Measured on this block: the
+/// first unstable step is 1.07-1.21 times the prediction, see doc/decisions.md.)
+#[test]
+fn the_pair_pressure_bound_is_where_symplectic_euler_fails() {
+    let scene = block_scene(
+        2000,
+        "liquid_pressure_n = 40.0",
+        "[solver]\nintegrator = \"symplectic-euler\"\ngravity_m_s2 = [0.0, 0.0, 0.0]\npressure_n_m = 0.0\ncutting = false",
+    );
+    let b = body::build(&scene).expect("builds");
+    let mut sim =
+        Simulation::for_scene(&scene, &b, scene.solver.integrator).expect("valid simulation");
+    sim.cut_all_springs();
+    sim.guard.enabled = false;
+    let critical = sim
+        .current_bound()
+        .critical_dt(IntegratorKind::SymplecticEuler)
+        .expect("a bound") as f32;
+    assert!(
+        sim.params.dt_s < critical,
+        "the automatic step is below the bound"
+    );
+    sim.params.drag_n_s_per_m = 1.0;
+    sim.run((0.2 / sim.params.dt_s) as u64);
+    sim.params.drag_n_s_per_m = 0.0;
+    let settled = (sim.state.pos.clone(), sim.state.vel.clone());
+    let mut energy_after = |factor: f32| {
+        sim.state.pos.clone_from(&settled.0);
+        sim.state.vel.clone_from(&settled.1);
+        sim.params.dt_s = factor * critical;
+        sim.run((0.1 / sim.params.dt_s) as u64);
+        sim.kinetic_energy()
+    };
+    let calm = energy_after(0.9);
+    let wild = energy_after(2.0);
+    eprintln!(
+        "pair liquid, critical step {critical} s: kinetic energy {calm} J at 0.9 of it, {wild} J at twice it"
+    );
+    // The settled block relaxes a little on its own (about 0.4 J over 0.1 s, whatever the
+    // step); an unstable one gains thousands of joules.
+    assert!(
+        calm.is_finite() && calm < 2.0,
+        "unstable at 0.9 of the bound: {calm} J"
+    );
+    assert!(
+        !wild.is_finite() || wild > 100.0,
+        "still stable at twice the bound: {wild} J"
     );
 }

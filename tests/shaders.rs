@@ -293,9 +293,10 @@ fn every_binding_matches_its_table() {
         declared_solver, solver,
         "every solver binding is declared by some stage"
     );
-    // 45 declarations in the solver's files, 25 in the renderer's (the blit reads the frame,
-    // its sampler, the panel's overlay and a uniform).
-    assert_eq!(checked, 70, "bindings checked");
+    // 50 declarations in the solver's files (the liquid pairs' stage declares four, and the
+    // springs read its forces), 25 in the renderer's (the blit reads the frame, its sampler,
+    // the panel's overlay and a uniform).
+    assert_eq!(checked, 75, "bindings checked");
 }
 
 #[test]

@@ -20,6 +20,15 @@ pub struct MaterialParams {
     /// it (their histogram cells), with this coefficient, N·s/m. It damps the neighbours'
     /// relative motion only, so a falling liquid still falls. Default 0 (off).
     pub viscosity_n_s_per_m: f32,
+    /// The liquid's pair pressure k, N: beads within the histogram's cell h of each other
+    /// push apart with k (ρ - ρ₀)(1 - r/h), ρ a bead's kernel sum Σ (1 - r/h)² (see
+    /// `sim::cpu::liquid_pairs`); cohesive below `liquid_rest_density`. Default 0 (off).
+    pub liquid_pressure_n: f32,
+    /// The liquid's near-pressure kⁿ, N: always repulsive, kⁿ ρⁿ (1 - r/h)², ρⁿ = Σ (1 - r/h)³,
+    /// so beads do not clump below the cell. Default 0.
+    pub liquid_near_pressure_n: f32,
+    /// The pair pressure's rest density ρ₀, a kernel sum (a bead's Σ (1 - r/h)²). Default 0.
+    pub liquid_rest_density: f32,
 }
 
 impl Default for MaterialParams {
@@ -30,6 +39,9 @@ impl Default for MaterialParams {
             strain_threshold: 0.5,
             mass_kg: 0.01,
             viscosity_n_s_per_m: 0.0,
+            liquid_pressure_n: 0.0,
+            liquid_near_pressure_n: 0.0,
+            liquid_rest_density: 0.0,
         }
     }
 }
@@ -136,6 +148,13 @@ impl Params {
         self.pressure_n_m > 0.0 && self.materials.iter().any(|m| m.viscosity_n_s_per_m > 0.0)
     }
 
+    /// Whether any material has the liquid's pair pressure (`sim::cpu::liquid_pairs`).
+    pub fn has_liquid_pairs(&self) -> bool {
+        self.materials
+            .iter()
+            .any(|m| m.liquid_pressure_n > 0.0 || m.liquid_near_pressure_n > 0.0)
+    }
+
     /// Checks every field against the range the solver is made for.
     pub fn validate(&self) -> Result<(), ParamError> {
         check("dt_s", self.dt_s, 1e-7, 0.1)?;
@@ -173,6 +192,13 @@ impl Params {
                 0.0,
                 1e6,
             )?;
+            for (name, v, hi) in [
+                ("liquid_pressure_n", m.liquid_pressure_n, 1e6),
+                ("liquid_near_pressure_n", m.liquid_near_pressure_n, 1e6),
+                ("liquid_rest_density", m.liquid_rest_density, 1e4),
+            ] {
+                check(&format!("materials[{i}].{name}"), v, 0.0, hi)?;
+            }
         }
         if let Some(s) = &self.sphere {
             check("sphere.radius_m", s.radius_m, 1e-4, 1e4)?;

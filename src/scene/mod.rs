@@ -106,6 +106,19 @@ pub struct MaterialDesc {
     /// (0: none). Acts where the scene has pressure.
     #[serde(default)]
     pub viscosity_n_s_per_m: f32,
+    /// The liquid's pair pressure, N (0: off): beads closer than the histogram's cell push
+    /// apart above the rest density and pull together below it, so a melted body keeps its
+    /// volume (`sim::cpu::liquid_pairs`). Acts with or without the scene's pressure.
+    #[serde(default)]
+    pub liquid_pressure_n: f32,
+    /// The liquid's near-pressure, N: a repulsion at short range that keeps beads from
+    /// clumping. Default: the pair pressure's value.
+    #[serde(default)]
+    pub liquid_near_pressure_n: Option<f32>,
+    /// The pair pressure's rest density, a kernel sum: a number, or "body" (the default):
+    /// this material's beads' mean as built.
+    #[serde(default = "default_liquid_rest")]
+    pub liquid_rest_density: RestDensity,
     /// Display colour, linear RGB in 0..1.
     #[serde(default = "default_color")]
     pub color: [f32; 3],
@@ -115,6 +128,9 @@ pub struct MaterialDesc {
     pub opacity: f32,
 }
 
+fn default_liquid_rest() -> RestDensity {
+    RestDensity::Named(RestDensityName::Body)
+}
 fn default_opacity() -> f32 {
     1.0
 }
@@ -359,6 +375,13 @@ impl Scene {
             v.range(&f("strain_threshold"), m.strain_threshold, 1e-4, 1e9)?;
             v.range(&f("mass_kg"), m.mass_kg, 1e-9, 1e6)?;
             v.range(&f("viscosity_n_s_per_m"), m.viscosity_n_s_per_m, 0.0, 1e6)?;
+            v.range(&f("liquid_pressure_n"), m.liquid_pressure_n, 0.0, 1e6)?;
+            if let Some(near) = m.liquid_near_pressure_n {
+                v.range(&f("liquid_near_pressure_n"), near, 0.0, 1e6)?;
+            }
+            if let RestDensity::Value(r) = m.liquid_rest_density {
+                v.range(&f("liquid_rest_density"), r, 0.0, 1e4)?;
+            }
             for (c, value) in m.color.iter().enumerate() {
                 v.range(&f(&format!("color[{c}]")), *value, 0.0, 1.0)?;
             }

@@ -189,7 +189,12 @@ impl Session {
             let mut p = sim.params;
             setup
                 .params
-                .apply(&mut p, &material_names(&scene), || sim.body_density())
+                .apply(
+                    &mut p,
+                    &material_names(&scene),
+                    || sim.body_density(),
+                    || sim.liquid_body_density(),
+                )
                 .map_err(|m| anyhow::anyhow!("[params]: {m}"))?;
             if let Some(k) = setup.params.integrator {
                 sim.set_integrator(k);
@@ -558,8 +563,13 @@ impl Session {
         }
         if let Some(set) = &e.set {
             let mut p = self.sim.params;
-            set.apply(&mut p, &names, || self.sim.body_density())
-                .map_err(|m| anyhow::anyhow!("frame {}: set: {m}", self.frame))?;
+            set.apply(
+                &mut p,
+                &names,
+                || self.sim.body_density(),
+                || self.sim.liquid_body_density(),
+            )
+            .map_err(|m| anyhow::anyhow!("frame {}: set: {m}", self.frame))?;
             if let Some(k) = set.integrator {
                 if self.gpu.is_some() && !GpuSolver::supports(k) {
                     log::warn!("{k} runs on the CPU only; the GPU keeps its integrator");
@@ -765,6 +775,11 @@ impl Session {
                         strain_threshold: Some(mp.strain_threshold),
                         mass_kg: Some(mp.mass_kg),
                         viscosity_n_s_per_m: Some(mp.viscosity_n_s_per_m),
+                        liquid_pressure_n: Some(mp.liquid_pressure_n),
+                        liquid_near_pressure_n: Some(mp.liquid_near_pressure_n),
+                        liquid_rest_density: Some(crate::scene::RestDensity::Value(
+                            mp.liquid_rest_density,
+                        )),
                         ..Default::default()
                     }),
                     ..Default::default()

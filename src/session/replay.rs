@@ -43,6 +43,16 @@ pub struct ParamSet {
     pub mass_kg: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viscosity_n_s_per_m: Option<f32>,
+    /// The liquid's pair pressure, N; where it is set alone, the near-pressure takes the
+    /// same value and a material without a rest density takes its built beads' ("body").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_pressure_n: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_near_pressure_n: Option<f32>,
+    /// The pair pressure's rest density (a kernel sum), or "body" (the material's built
+    /// beads' mean).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_rest_density: Option<crate::scene::RestDensity>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pressure_n_m: Option<f32>,
     /// The state equation's rest density, beads per cell, or "body" (the built body's).
@@ -67,13 +77,15 @@ pub struct ParamSet {
 }
 
 impl ParamSet {
-    /// Writes the set fields into `p`; `materials` are the scene's material names and
-    /// `body_density` gives the rest density "body" stands for (asked only where it is set).
+    /// Writes the set fields into `p`; `materials` are the scene's material names,
+    /// `body_density` gives the rest density "body" stands for and `liquid_density` each
+    /// material's pair rest density "body" (each asked only where it is needed).
     pub fn apply(
         &self,
         p: &mut Params,
         materials: &[String],
         body_density: impl FnOnce() -> f32,
+        liquid_density: impl FnOnce() -> [f32; crate::model::MAX_MATERIALS],
     ) -> Result<(), String> {
         let targets: Vec<usize> = match &self.material {
             Some(name) => match materials.iter().position(|m| m == name) {
@@ -94,6 +106,33 @@ impl ParamSet {
             set(&mut m.strain_threshold, self.strain_threshold);
             set(&mut m.mass_kg, self.mass_kg);
             set(&mut m.viscosity_n_s_per_m, self.viscosity_n_s_per_m);
+            set(&mut m.liquid_pressure_n, self.liquid_pressure_n);
+            set(
+                &mut m.liquid_near_pressure_n,
+                self.liquid_near_pressure_n.or(self.liquid_pressure_n),
+            );
+        }
+        // The pair pressure's rest density: as given, or "body" where the pressure is set
+        // on a material that has none.
+        let mut built = None;
+        let mut liquid_density = Some(liquid_density);
+        let mut own = |i: usize| -> f32 {
+            let b = built.get_or_insert_with(|| liquid_density.take().map_or([0.0; 4], |f| f()));
+            b.get(i).copied().unwrap_or(0.0)
+        };
+        for &i in &targets {
+            let m = p.materials[i];
+            let rest = match self.liquid_rest_density {
+                Some(r) => r.resolve(|| own(i)),
+                None if self.liquid_pressure_n.is_some()
+                    && m.liquid_rest_density == 0.0
+                    && m.liquid_pressure_n > 0.0 =>
+                {
+                    own(i)
+                }
+                None => m.liquid_rest_density,
+            };
+            p.materials[i].liquid_rest_density = rest;
         }
         if let Some(r) = self.rest_density {
             p.rest_density = r.resolve(body_density);
@@ -431,7 +470,7 @@ impl Replay {
         };
         if let Some(p) = &raw.params {
             p.get_ref()
-                .apply(&mut probe, &materials, || 1.0)
+                .apply(&mut probe, &materials, || 1.0, || [1.0; 4])
                 .map_err(|m| err(line_of(text, p.span().start), format!("[params]: {m}")))?;
         }
         let mut events = Vec::with_capacity(raw.events.len());
@@ -482,7 +521,7 @@ impl Replay {
                 ));
             }
             if let Some(s) = &ev.set {
-                s.apply(&mut probe, &materials, || 1.0)
+                s.apply(&mut probe, &materials, || 1.0, || [1.0; 4])
                     .map_err(|m| err(line, format!("field `set`: {m}")))?;
             }
             if let Some(m) = ev.melt {
@@ -555,4 +594,61 @@ fn check_camera(c: &CameraKey) -> Result<(), String> {
         range("target_m", Some(v), -1e4, 1e4)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The pair pressure set alone: the near-pressure takes its value and a material
+    /// without a rest density takes its built beads' ("body"), the other materials keep
+    /// theirs; a rest density given as a number is kept as it is.
+    #[test]
+    fn a_pair_pressure_set_alone_fills_in_its_near_pressure_and_rest_density() {
+        let names = vec!["white".to_string(), "yolk".to_string()];
+        let mut p = Params::default();
+        p.materials[1].liquid_rest_density = 0.7;
+        let set = ParamSet {
+            material: Some("white".into()),
+            liquid_pressure_n: Some(2.0),
+            ..Default::default()
+        };
+        set.apply(&mut p, &names, || 1.0, || [3.5, 4.5, 0.0, 0.0])
+            .expect("valid");
+        let (w, y) = (p.materials[0], p.materials[1]);
+        assert_eq!(
+            (
+                w.liquid_pressure_n,
+                w.liquid_near_pressure_n,
+                w.liquid_rest_density
+            ),
+            (2.0, 2.0, 3.5)
+        );
+        assert_eq!(
+            (
+                y.liquid_pressure_n,
+                y.liquid_near_pressure_n,
+                y.liquid_rest_density
+            ),
+            (0.0, 0.0, 0.7)
+        );
+        let set = ParamSet {
+            liquid_pressure_n: Some(1.0),
+            liquid_near_pressure_n: Some(5.0),
+            liquid_rest_density: Some(crate::scene::RestDensity::Value(2.0)),
+            ..Default::default()
+        };
+        set.apply(&mut p, &names, || 1.0, || panic!("not asked"))
+            .expect("valid");
+        for m in &p.materials[..2] {
+            assert_eq!(
+                (
+                    m.liquid_pressure_n,
+                    m.liquid_near_pressure_n,
+                    m.liquid_rest_density
+                ),
+                (1.0, 5.0, 2.0)
+            );
+        }
+    }
 }

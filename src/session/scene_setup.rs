@@ -20,6 +20,12 @@ impl Params {
                 strain_threshold: d.strain_threshold,
                 mass_kg: d.mass_kg,
                 viscosity_n_s_per_m: d.viscosity_n_s_per_m,
+                liquid_pressure_n: d.liquid_pressure_n,
+                liquid_near_pressure_n: d.liquid_near_pressure_n.unwrap_or(d.liquid_pressure_n),
+                liquid_rest_density: match d.liquid_rest_density {
+                    crate::scene::RestDensity::Value(v) => v,
+                    crate::scene::RestDensity::Named(_) => 0.0,
+                },
             };
         }
         Self {
@@ -56,6 +62,18 @@ impl Simulation {
     ) -> Result<Self, SimError> {
         let mut sim = Self::new(body, Params::from_scene(scene, body), integrator)?;
         sim.params.rest_density = scene.solver.rest_density.resolve(|| sim.body_density());
+        if sim.params.has_liquid_pairs() {
+            let built = sim.liquid_body_density();
+            for (i, (m, d)) in sim
+                .params
+                .materials
+                .iter_mut()
+                .zip(&scene.materials)
+                .enumerate()
+            {
+                m.liquid_rest_density = d.liquid_rest_density.resolve(|| built[i]);
+            }
+        }
         sim.choose_dt(scene.solver.dt_s, scene.solver.dt_safety, &scene.origin)?;
         Ok(sim)
     }

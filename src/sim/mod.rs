@@ -309,8 +309,13 @@ impl Simulation {
         let coef = Coefficients::new(&p);
         let mut measured = None;
         // The fused step has no liquid viscosity (it needs the beads' velocities on the
-        // grid before the bead pass): scenes with it take the plain path.
-        if self.fused && cpu::fused_step::supports(self.integrator.kind()) && !p.has_viscosity() {
+        // grid before the bead pass) and no pair pressure: scenes with them take the plain
+        // path.
+        if self.fused
+            && cpu::fused_step::supports(self.integrator.kind())
+            && !p.has_viscosity()
+            && !p.has_liquid_pairs()
+        {
             let (cut_slots, m) = cpu::fused_step::fused_euler_step(
                 self.integrator.kind(),
                 &mut self.state,
@@ -606,6 +611,26 @@ impl Simulation {
         if s1 > 0.0 { (s2 / s1) as f32 } else { 0.0 }
     }
 
+    /// Each material's mean kernel density ρ = Σ (1 - r/h)² as built, h the histogram's
+    /// cell: the liquid pair pressure's rest density "body" (0 for a material of no beads).
+    pub fn liquid_body_density(&self) -> [f32; params::MAX_MATERIALS] {
+        let d =
+            cpu::liquid_pairs::LiquidPairs::densities_at(&self.initial.0.pos, self.params.cell_m);
+        let mut sum = [0.0f64; params::MAX_MATERIALS];
+        let mut n = [0u32; params::MAX_MATERIALS];
+        for (rho, &m) in d.iter().zip(&self.material) {
+            sum[m as usize] += rho[0] as f64;
+            n[m as usize] += 1;
+        }
+        std::array::from_fn(|m| {
+            if n[m] > 0 {
+                (sum[m] / n[m] as f64) as f32
+            } else {
+                0.0
+            }
+        })
+    }
+
     /// The histogram grid the solver would use for beads at `pos`.
     pub fn histogram_grid_for(&self, pos: &[Vec3A]) -> grid::GridSpec {
         let (lo, hi) = grid::cell_bounds(pos, 1.0 / self.params.cell_m);
@@ -653,6 +678,23 @@ impl Simulation {
             self.params.drag_n_s_per_m,
             iterations,
         );
+        let lightest = mass.iter().copied().fold(f32::INFINITY, f32::min);
+        let springs = if self.params.has_liquid_pairs() {
+            let h = self.params.cell_m;
+            let mut pairs = cpu::liquid_pairs::LiquidPairs::default();
+            let c = cpu::liquid_pairs::PairConstants::new(&self.params);
+            pairs.update(&self.state.pos, &self.material, &c);
+            let most = |v: [f32; params::MAX_MATERIALS]| v.iter().copied().fold(0.0, f32::max);
+            springs.with_pairs(
+                most(c.pressure),
+                most(c.near),
+                pairs.most_neighbours(&self.state.pos, h),
+                h,
+                lightest,
+            )
+        } else {
+            springs
+        };
         // A body without a spring mode keeps asking for its time step (see
         // `stability::auto_dt`): the pressure's waves are added to the springs' mode.
         if self.params.pressure_n_m <= 0.0 || springs.omega_max_rad_s == 0.0 {
@@ -661,7 +703,6 @@ impl Simulation {
         let mut h = cpu::Histogram::default();
         h.update(&self.state.pos, self.params.cell_m);
         let densest = h.counts.iter().copied().max().unwrap_or(0) as f32 / grid::SPLAT_ONE as f32;
-        let lightest = mass.iter().copied().fold(f32::INFINITY, f32::min);
         let most_viscous = coef.viscosity.iter().copied().fold(0.0, f32::max);
         springs.with_pressure(
             self.params.pressure_n_m,

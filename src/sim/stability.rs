@@ -124,6 +124,30 @@ impl StabilityBound {
         }
     }
 
+    /// The bound with the liquid's pair pressure added (`sim::cpu::liquid_pairs`): a bead
+    /// pushed by neighbours whose kernel weights Σ (1 - r/h) sum to at most `reach` has
+    /// κ = (k + kⁿ/2) reach² / (5.5 h), with k and kⁿ the largest pair and near-pressure
+    /// constants and `mass_kg` the lightest bead. The form is the pair force's stiffness
+    /// (its slope 1/h, times the neighbours' pressures, which scale with reach²); the weights
+    /// are measured, where a settled liquid block goes unstable with symplectic Euler at
+    /// four (k, kⁿ) pairs (see doc/decisions.md, "The liquid's pair pressure").
+    pub fn with_pairs(
+        self,
+        pressure_n: f32,
+        near_n: f32,
+        reach: f32,
+        h_m: f32,
+        mass_kg: f32,
+    ) -> Self {
+        let k = pressure_n as f64 + 0.5 * near_n as f64;
+        let kappa = k * (reach as f64).powi(2) / (5.5 * h_m as f64) / mass_kg as f64;
+        Self {
+            omega_max_rad_s: (self.omega_max_rad_s.powi(2) + kappa).sqrt(),
+            pressure_omega_rad_s: (self.pressure_omega_rad_s.powi(2) + kappa).sqrt(),
+            ..self
+        }
+    }
+
     /// The predicted critical time step of `kind`, s; None where the method has no bound.
     pub fn critical_dt(&self, kind: IntegratorKind) -> Option<f64> {
         critical_dt(kind, self.omega_max_rad_s.powi(2), self.gamma_per_s)

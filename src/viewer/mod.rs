@@ -39,7 +39,7 @@ pub use quality::AdaptiveQuality;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Request {
     /// Build the scene again with this setup (scene, beads, connections).
-    Rebuild(Setup),
+    Rebuild(Box<Setup>),
     StartRecording,
     /// Stop recording and save the take here.
     SaveRecording(PathBuf),

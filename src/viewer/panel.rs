@@ -190,7 +190,7 @@ fn scene(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
             setup.beads = None;
             setup.connections = None;
         }
-        v.requests.push(Request::Rebuild(setup));
+        v.requests.push(Request::Rebuild(Box::new(setup)));
     }
     let backend = match s.gpu() {
         Some(g) => format!("GPU: {} ({})", g.adapter().name, g.adapter().backend),
@@ -618,7 +618,7 @@ fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     {
         let mut setup = s.setup.clone();
         setup.backend = crate::session::Backend::Gpu;
-        v.requests.push(Request::Rebuild(setup));
+        v.requests.push(Request::Rebuild(Box::new(setup)));
     }
     if let Some(n) = p.beads_for_real_time()
         && n < s.scene.beads
@@ -631,6 +631,6 @@ fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     {
         let mut setup = s.setup.clone();
         setup.beads = Some(n);
-        v.requests.push(Request::Rebuild(setup));
+        v.requests.push(Request::Rebuild(Box::new(setup)));
     }
 }

@@ -14,6 +14,7 @@ pub(crate) mod histogram_gradient;
 pub(crate) mod histogram_pressure;
 pub(crate) mod histogram_splat;
 pub(crate) mod lanes;
+pub mod liquid_pairs;
 pub(crate) mod obstacles;
 pub(crate) mod packed_rows;
 mod spring_lanes;
@@ -60,6 +61,8 @@ pub struct Histogram {
     pub momentum: Vec<[u32; 4]>,
     /// The cells' mean velocity, m/s, where the liquid viscosity is on (else empty).
     pub flow: Vec<Vec3A>,
+    /// The liquid's pair pressure, where a material has it (see [`liquid_pairs`]).
+    pub pairs: liquid_pairs::LiquidPairs,
 }
 
 impl Default for Histogram {
@@ -71,6 +74,7 @@ impl Default for Histogram {
             rest_density: 0.0,
             momentum: Vec::new(),
             flow: Vec::new(),
+            pairs: liquid_pairs::LiquidPairs::default(),
         }
     }
 }
@@ -176,9 +180,23 @@ pub fn bead_acceleration(
     coef: &Coefficients,
     histogram: Option<&Histogram>,
 ) -> Vec3A {
+    let f = row_spring_force(i, pos, vel, material, table, coef);
+    acceleration_from_spring_force(f, pos[i], vel[i], material[i], params, coef, histogram)
+}
+
+/// The spring force on bead `i` over its row of the table.
+#[inline(always)]
+fn row_spring_force(
+    i: usize,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    table: &NeighborTable,
+    coef: &Coefficients,
+) -> Vec3A {
     let g = table.width * NeighborTable::GROUP;
     let row = (i / NeighborTable::GROUP) * g..(i / NeighborTable::GROUP + 1) * g;
-    let f = springs::spring_force(
+    springs::spring_force(
         i,
         pos,
         vel,
@@ -186,7 +204,28 @@ pub fn bead_acceleration(
         &table.partner[row.clone()],
         &table.rest_m[row],
         coef,
-    );
+    )
+}
+
+/// [`bead_acceleration`] with the liquid's pair force `pair` added to the springs' (the
+/// plain path's only: the fused step has no pair pressure).
+#[inline]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
+)]
+pub fn pair_bead_acceleration(
+    i: usize,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    table: &NeighborTable,
+    params: &Params,
+    coef: &Coefficients,
+    histogram: Option<&Histogram>,
+    pair: Vec3A,
+) -> Vec3A {
+    let f = row_spring_force(i, pos, vel, material, table, coef) + pair;
     acceleration_from_spring_force(f, pos[i], vel[i], material[i], params, coef, histogram)
 }
 
@@ -293,6 +332,20 @@ impl CpuForces<'_> {
     }
 }
 
+impl CpuForces<'_> {
+    /// The liquid's pair forces at `pos` where a material has them (stage liquid_pairs).
+    fn update_pairs(&mut self, pos: &[Vec3A]) -> bool {
+        if !self.params.has_liquid_pairs() {
+            return false;
+        }
+        let t = std::time::Instant::now();
+        let c = liquid_pairs::PairConstants::new(self.params);
+        self.histogram.pairs.update(pos, self.material, &c);
+        self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+        true
+    }
+}
+
 impl ForceField for CpuForces<'_> {
     fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
         // A scene without pressure pays nothing for the histogram.
@@ -300,23 +353,24 @@ impl ForceField for CpuForces<'_> {
         if pressure {
             self.update_histogram(pos, vel);
         }
+        let pairs = self.update_pairs(pos);
         let t = std::time::Instant::now();
         let histogram = pressure.then_some(&*self.histogram);
+        let pairs = pairs.then_some(&self.histogram.pairs.force[..]);
         let (material, table, params, coef) = (self.material, self.table, self.params, self.coef);
         out.par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, chunk)| {
                 for (k, a) in chunk.iter_mut().enumerate() {
-                    *a = bead_acceleration(
-                        c * CHUNK + k,
-                        pos,
-                        vel,
-                        material,
-                        table,
-                        params,
-                        coef,
-                        histogram,
-                    );
+                    let i = c * CHUNK + k;
+                    *a = match pairs {
+                        Some(pair) => pair_bead_acceleration(
+                            i, pos, vel, material, table, params, coef, histogram, pair[i],
+                        ),
+                        None => {
+                            bead_acceleration(i, pos, vel, material, table, params, coef, histogram)
+                        }
+                    };
                 }
             });
         self.times.springs_ms += t.elapsed().as_secs_f64() * 1e3;
@@ -327,7 +381,9 @@ impl ForceField for CpuForces<'_> {
         if pressure {
             self.update_histogram(pos, vel);
         }
+        let pairs = self.update_pairs(pos);
         let histogram = pressure.then_some(&*self.histogram);
+        let pairs = pairs.then_some(&self.histogram.pairs.force[..]);
         let (material, params, coef) = (self.material, self.params, self.coef);
         out.par_chunks_mut(CHUNK)
             .enumerate()
@@ -335,7 +391,7 @@ impl ForceField for CpuForces<'_> {
                 for (k, a) in chunk.iter_mut().enumerate() {
                     let i = c * CHUNK + k;
                     *a = acceleration_from_spring_force(
-                        Vec3A::ZERO,
+                        pairs.map_or(Vec3A::ZERO, |p| p[i]),
                         pos[i],
                         vel[i],
                         material[i],

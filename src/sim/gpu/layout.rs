@@ -42,6 +42,16 @@ pub struct SimParams {
     /// Each material's liquid viscosity and its momentum splat weight (`Coefficients`).
     pub viscosity: [f32; 4],
     pub viscosity_weight: [u32; 4],
+    /// The liquid's pair pressure per material: k, kⁿ, ρ₀ (`sim::cpu::liquid_pairs`).
+    pub liquid_pressure: [f32; 4],
+    pub liquid_near: [f32; 4],
+    pub liquid_rest: [f32; 4],
+    /// The pair kernel's reach h, m, and 1/h.
+    pub liquid_h: f32,
+    pub liquid_inv_h: f32,
+    /// The pair stage's hash table has `liquid_mask` + 1 buckets.
+    pub liquid_mask: u32,
+    pub liquid_pad: u32,
     pub pairs: [Pair; 16],
 }
 
@@ -72,6 +82,8 @@ pub const FLAG_PRESSURE: u32 = 8;
 /// The liquid viscosity is on: the momentum splat and the cells' flow run, and the springs
 /// stage adds the viscous force.
 pub const FLAG_VISCOSITY: u32 = 16;
+/// The liquid's pair pressure is on: stage liquid_pairs runs before each force evaluation.
+pub const FLAG_PAIRS: u32 = 32;
 
 /// Threads per workgroup of the per-bead and per-cell stages (WORKGROUP in common.wgsl).
 pub const WORKGROUP: u32 = 64;

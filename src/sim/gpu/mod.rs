@@ -20,8 +20,8 @@ use super::integrators::{IntegratorKind, State};
 use super::{Coefficients, Params, Simulation};
 use crate::model::MAX_MATERIALS;
 use layout::{
-    Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PRESSURE, FLAG_SPHERE, FLAG_VISCOSITY, Grid, Pair,
-    SimParams, WORKGROUP,
+    Clock, FLAG_CUTTING, FLAG_FLOOR, FLAG_PAIRS, FLAG_PRESSURE, FLAG_SPHERE, FLAG_VISCOSITY, Grid,
+    Pair, SimParams, WORKGROUP,
 };
 
 pub use stages::{COMMON, STAGES, Stage};
@@ -114,7 +114,7 @@ const F_WRITE: wgpu::TextureFormatFeatureFlags =
     wgpu::TextureFormatFeatureFlags::STORAGE_WRITE_ONLY;
 
 impl Needs {
-    /// The GPU backend: the bindings of [`stages::SOLVER_BINDINGS`] (one uniform, twelve
+    /// The GPU backend: the bindings of [`stages::SOLVER_BINDINGS`] (one uniform, thirteen
     /// storage buffers) in every compute stage, workgroups of [`WORKGROUP`].
     pub const SOLVER: Needs = Needs {
         what: "the GPU solver",
@@ -564,6 +564,7 @@ struct Buffers {
     material: wgpu::Buffer,
     counts: wgpu::Buffer,
     gradient: wgpu::Buffer,
+    liquid: wgpu::Buffer,
 }
 
 /// A compute pipeline and its entry point.
@@ -583,6 +584,13 @@ struct Pipelines {
     momentum_splat: Kernel,
     momentum_splat_estimated: Kernel,
     cell_flow: Kernel,
+    pair_clear: Kernel,
+    pair_count: Kernel,
+    pair_scan: Kernel,
+    pair_scatter: Kernel,
+    pair_sort: Kernel,
+    pair_density: Kernel,
+    pair_force: Kernel,
     cut: Kernel,
     forces: Kernel,
     forces_estimated: Kernel,
@@ -646,6 +654,10 @@ fn sim_params(p: &Params, beads: u32, width: u32, capacity: u32) -> SimParams {
     if p.has_viscosity() {
         flags |= FLAG_VISCOSITY;
     }
+    if p.has_liquid_pairs() {
+        flags |= FLAG_PAIRS;
+    }
+    let liquid = super::cpu::liquid_pairs::PairConstants::new(p);
     let sphere = p.sphere.unwrap_or(super::SphereObstacle {
         center_m: Vec3A::ZERO,
         radius_m: 0.0,
@@ -678,8 +690,24 @@ fn sim_params(p: &Params, beads: u32, width: u32, capacity: u32) -> SimParams {
         inv_mass: coef.inv_mass,
         viscosity: coef.viscosity,
         viscosity_weight: coef.viscosity_weight,
+        liquid_pressure: liquid.pressure,
+        liquid_near: liquid.near,
+        liquid_rest: liquid.rest,
+        liquid_h: liquid.h,
+        liquid_inv_h: 1.0 / liquid.h,
+        liquid_mask: super::cpu::liquid_pairs::table_mask(beads as usize),
+        liquid_pad: 0,
         pairs,
     }
+}
+
+/// The pair stage's buffer for `beads` beads, in u32 words: the hash table's starts and
+/// cursors, the sorted order, then four words of cell, two of densities and four of force
+/// per bead (the offsets of `liquid_*_at` in shaders/common.wgsl).
+fn liquid_words(beads: u32) -> u64 {
+    let b = super::cpu::liquid_pairs::table_mask(beads as usize) as u64 + 1;
+    let cells = (2 * b + 1 + beads as u64).next_multiple_of(4);
+    cells + 10 * beads as u64
 }
 
 fn vec4s(v: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -736,6 +764,7 @@ impl GpuSolver {
             ("gradient grid", capacity as u64 * 32),
             // The counts, then four words of momentum per cell.
             ("histogram", capacity as u64 * 20),
+            ("liquid pairs", liquid_words(beads) * 4),
         ] {
             if bytes > limit {
                 return Err(GpuError::TooLarge {
@@ -813,6 +842,7 @@ impl GpuSolver {
                 material: init("materials", bytemuck::cast_slice(&material), storage),
                 counts: zeroed("histogram", capacity as u64 * 20),
                 gradient: zeroed("gradient", capacity as u64 * 32),
+                liquid: zeroed("liquid pairs", liquid_words(beads) * 4),
             };
             // Every stage shares one layout and one bind group.
             let table = Stage::find(STAGES, "springs")?;
@@ -832,6 +862,7 @@ impl GpuSolver {
                 ("material", b.material.as_entire_binding()),
                 ("counts", b.counts.as_entire_binding()),
                 ("gradient", b.gradient.as_entire_binding()),
+                ("liquid", b.liquid.as_entire_binding()),
             ];
             let bind_group = table.bind_group(d, 0, false, &layout, &resources)?;
             let pipeline_layout = stages::pipeline_layout(d, "springbead stages", &[&layout]);
@@ -860,6 +891,13 @@ impl GpuSolver {
                 momentum_splat: pipe("histogram_splat", "momentum_splat")?,
                 momentum_splat_estimated: pipe("histogram_splat", "momentum_splat_estimated")?,
                 cell_flow: pipe("histogram_gradient", "cell_flow")?,
+                pair_clear: pipe("liquid_pairs", "pair_clear")?,
+                pair_count: pipe("liquid_pairs", "pair_count")?,
+                pair_scan: pipe("liquid_pairs", "pair_scan")?,
+                pair_scatter: pipe("liquid_pairs", "pair_scatter")?,
+                pair_sort: pipe("liquid_pairs", "pair_sort")?,
+                pair_density: pipe("liquid_pairs", "pair_density")?,
+                pair_force: pipe("liquid_pairs", "pair_force")?,
                 cut: pipe("springs", "cut")?,
                 forces: pipe("springs", "forces")?,
                 forces_estimated: pipe("springs", "forces_estimated")?,
@@ -1008,6 +1046,38 @@ impl GpuSolver {
         }
     }
 
+    /// The dispatches of the liquid's pair stage where a material has it (else none): the
+    /// counting sort of the beads into the hash table's buckets, their densities and forces.
+    fn pair_dispatches(&self) -> Vec<(&Kernel, u32)> {
+        if !self.params.has_liquid_pairs() {
+            return Vec::new();
+        }
+        let p = &self.pipelines;
+        let beads = self.groups(self.beads);
+        let buckets = super::cpu::liquid_pairs::table_mask(self.beads as usize) + 2;
+        // The bucket passes loop over what one dispatch does not cover.
+        let per_bucket = self.groups(buckets).min(65_535);
+        vec![
+            (&p.pair_clear, per_bucket),
+            (&p.pair_count, beads),
+            (&p.pair_scan, 1),
+            (&p.pair_scatter, beads),
+            (&p.pair_sort, per_bucket),
+            (&p.pair_density, beads),
+            (&p.pair_force, beads),
+        ]
+    }
+
+    /// The forces' grids: the histogram where there is pressure, then the pair stage.
+    fn force_grids(&self, pass: &mut wgpu::ComputePass<'_>, estimated: bool) {
+        if self.params.pressure_n_m > 0.0 {
+            self.histogram(pass, estimated);
+        }
+        for (kernel, groups) in self.pair_dispatches() {
+            self.dispatch(pass, kernel, groups);
+        }
+    }
+
     /// The dispatches of `stage` (`histogram`, `cut`, `springs`, `integrate` or
     /// `obstacles`) in one step of this solver's integrator, as [`Self::encode_step`]
     /// records them once the start-of-step acceleration is known; empty where the step
@@ -1021,10 +1091,13 @@ impl GpuSolver {
         let obstacles = self.params.sphere.is_some() || self.params.floor.is_some();
         match stage {
             // Verlet evaluates the forces (and so the histogram) twice a step.
-            "histogram" if pressure => {
-                let mut d = self.histogram_dispatches(false);
-                if verlet {
-                    d.extend(self.histogram_dispatches(true));
+            "histogram" if pressure || self.params.has_liquid_pairs() => {
+                let mut d = Vec::new();
+                for estimated in [false, true].into_iter().take(if verlet { 2 } else { 1 }) {
+                    if pressure {
+                        d.extend(self.histogram_dispatches(estimated));
+                    }
+                    d.extend(self.pair_dispatches());
                 }
                 d
             }
@@ -1050,16 +1123,13 @@ impl GpuSolver {
     fn encode_step(&mut self, pass: &mut wgpu::ComputePass<'_>) {
         let p = &self.pipelines;
         let n = self.groups(self.beads);
-        let pressure = self.params.pressure_n_m > 0.0;
         let cuts = self.params.cutting || self.params.melt_rate_per_s > 0.0;
         if cuts {
             self.dispatch(pass, &p.cut, n);
         }
         match self.kind {
             IntegratorKind::VelocityVerlet => {
-                if pressure {
-                    self.histogram(pass, false);
-                }
+                self.force_grids(pass, false);
                 // The start-of-step acceleration: on the first step, and again in a step
                 // whose cut pass cut something (the CPU twin invalidates its cache then).
                 let start = if self.acc_valid {
@@ -1069,17 +1139,13 @@ impl GpuSolver {
                 };
                 self.dispatch(pass, start, n);
                 self.dispatch(pass, &p.kick_drift, n);
-                if pressure {
-                    self.histogram(pass, true);
-                }
+                self.force_grids(pass, true);
                 self.dispatch(pass, &p.forces_estimated, n);
                 self.dispatch(pass, &p.kick, n);
                 self.acc_valid = true;
             }
             kind => {
-                if pressure {
-                    self.histogram(pass, false);
-                }
+                self.force_grids(pass, false);
                 self.dispatch(pass, &p.forces, n);
                 let update = if kind == IntegratorKind::SymplecticEuler {
                     &p.symplectic_euler

@@ -420,6 +420,13 @@ pub const SIM_PARAMS: Mirror = mirror!(
         inv_mass,
         viscosity,
         viscosity_weight,
+        liquid_pressure,
+        liquid_near,
+        liquid_rest,
+        liquid_h,
+        liquid_inv_h,
+        liquid_mask,
+        liquid_pad,
         pairs,
     ]
 );
@@ -460,6 +467,8 @@ pub const SOLVER_BINDINGS: &[Binding] = &[
     Binding::new("material", 10, Read, C),
     Binding::new("counts", 11, ReadWrite, C),
     Binding::new("gradient", 12, ReadWrite, C).mirrors(&VEC4),
+    // The liquid pair stage's buckets, order, cells, densities and forces (u32 words).
+    Binding::new("liquid", 13, ReadWrite, C),
 ];
 
 /// A solver stage: `shaders/<name>.wgsl` after common.wgsl, on [`SOLVER_BINDINGS`].
@@ -493,6 +502,18 @@ pub const STAGES: &[Stage] = &[
     solver!(
         "springs",
         ["cut", "forces", "forces_estimated", "forces_if_cut"]
+    ),
+    solver!(
+        "liquid_pairs",
+        [
+            "pair_clear",
+            "pair_count",
+            "pair_scan",
+            "pair_scatter",
+            "pair_sort",
+            "pair_density",
+            "pair_force"
+        ]
     ),
     solver!("explicit_euler", ["explicit_euler"]),
     solver!("symplectic_euler", ["symplectic_euler"]),

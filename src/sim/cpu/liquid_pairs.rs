@@ -1,0 +1,325 @@
+//! Stage liquid_pairs: the liquid's pressure between pairs of beads (Clavet, Beaudoin and
+//! Poulin 2005, "double density relaxation", in force form), the twin of
+//! `shaders/liquid_pairs.wgsl`.
+//!
+//! Each bead's two densities are kernel sums over its neighbours j within h (the histogram's
+//! cell): ρ_i = Σ (1 - r/h)², ρⁿ_i = Σ (1 - r/h)³. Its pressure P_i = k (ρ_i - ρ₀) and
+//! near-pressure Pⁿ_i = kⁿ ρⁿ_i come from its own material. A pair pushes apart along
+//! their line with F = ½ (P_i + P_j) q + ½ (Pⁿ_i + Pⁿ_j) q², q = 1 - r/h: cohesive where the
+//! beads are below their rest density, repulsive above it and always repulsive at short
+//! range, so a liquid keeps its volume and cannot collapse below the histogram's cell (which
+//! the cell pressure cannot see). Each pair's force on j is exactly minus its force on i, so
+//! the forces sum to zero (to the rounding of the sums) and a lone bead feels none.
+//!
+//! The beads are binned by a spatial hash of their cell, counting-sorted in bead order, so
+//! every bead visits its neighbours in the same order on every run and on the GPU.
+
+use glam::{IVec3, Vec3A};
+use rayon::prelude::*;
+
+use super::CHUNK;
+use crate::model::{MAX_MATERIALS, Params};
+
+/// The hash of a cell (the same in the shader): a table index of `mask + 1` buckets.
+#[inline]
+pub fn cell_hash(c: IVec3, mask: u32) -> u32 {
+    let x = (c.x as u32).wrapping_mul(0x8da6_b343);
+    let y = (c.y as u32).wrapping_mul(0xd816_3841);
+    let z = (c.z as u32).wrapping_mul(0xcb1a_b31f);
+    (x ^ y ^ z) & mask
+}
+
+/// The cell of a point, for cells of edge `h` (`inv_h` = 1/h).
+#[inline]
+pub fn cell_of(p: Vec3A, inv_h: f32) -> IVec3 {
+    super::super::grid::floor_i32(p * inv_h)
+}
+
+/// Each material's pair constants, from [`Params`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairConstants {
+    /// k, N.
+    pub pressure: [f32; MAX_MATERIALS],
+    /// kⁿ, N.
+    pub near: [f32; MAX_MATERIALS],
+    /// ρ₀ (a kernel sum).
+    pub rest: [f32; MAX_MATERIALS],
+    /// The kernel's reach h, m.
+    pub h: f32,
+}
+
+impl PairConstants {
+    pub fn new(p: &Params) -> Self {
+        Self {
+            pressure: p.materials.map(|m| m.liquid_pressure_n),
+            near: p.materials.map(|m| m.liquid_near_pressure_n),
+            rest: p.materials.map(|m| m.liquid_rest_density),
+            h: p.cell_m,
+        }
+    }
+}
+
+/// The binned beads and each bead's densities and pair force, kept between steps.
+#[derive(Clone, Debug, Default)]
+pub struct LiquidPairs {
+    /// The hash table's buckets: entries `start[b]..start[b + 1]` of `sorted`.
+    pub start: Vec<u32>,
+    /// The beads in bucket order: position, and the bead's index in the fourth lane.
+    sorted: Vec<glam::Vec4>,
+    /// The cell of each entry of `sorted`.
+    sorted_cell: Vec<IVec3>,
+    /// Each bead's cell.
+    pub cell: Vec<IVec3>,
+    /// ρ, ρⁿ per bead.
+    pub density: Vec<[f32; 2]>,
+    /// The pair force on each bead, N.
+    pub force: Vec<Vec3A>,
+    pub mask: u32,
+    /// Where the beads' cells fit a box of at most [`DENSE_CELLS_PER_BEAD`] cells a bead:
+    /// its first cell (less one) and its cells per axis (two more than the beads reach),
+    /// and the buckets are its cells in x-fastest order; else the buckets are the hash's.
+    dense: Option<(IVec3, [i32; 3])>,
+    /// Each chunk's beads' neighbours, as the density pass found them (in its order), so
+    /// the force pass does not search again.
+    lists: Vec<NeighbourList>,
+    /// The counting sort's scratch: each bead's bucket, each bucket's next free entry.
+    keys: Vec<u32>,
+    next: Vec<u32>,
+}
+
+/// The neighbours of a chunk of beads: bead k's are `index[start[k]..start[k + 1]]`.
+#[derive(Clone, Debug, Default)]
+struct NeighbourList {
+    start: Vec<u32>,
+    index: Vec<u32>,
+}
+
+/// The largest box of cells (per bead) that the CPU bins into directly: three x-neighbour
+/// cells are then one run of the sorted beads. The visiting order, and so every sum, is the
+/// hash table's (which the GPU uses), only found faster.
+pub const DENSE_CELLS_PER_BEAD: i64 = 8;
+
+/// The hash table's size for `n` beads: the power of two at or above 2n (at least 64).
+pub fn table_mask(n: usize) -> u32 {
+    ((2 * n).max(64).next_power_of_two() - 1) as u32
+}
+
+impl LiquidPairs {
+    /// Bins the beads at `pos`, then makes their densities and pair forces.
+    pub fn update(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        self.bin(pos, c.h);
+        self.densities(pos, c.h);
+        self.forces(pos, material, c);
+    }
+
+    /// The counting sort of the beads by their cells (their box's, or their hash's), in
+    /// bead order.
+    fn bin(&mut self, pos: &[Vec3A], h: f32) {
+        let n = pos.len();
+        let inv_h = 1.0 / h;
+        self.mask = table_mask(n);
+        self.cell.clear();
+        self.cell
+            .par_extend(pos.par_iter().map(|&p| cell_of(p, inv_h)));
+        let (lo, hi) = self
+            .cell
+            .iter()
+            .fold((IVec3::MAX, IVec3::MIN), |(lo, hi), c| {
+                (lo.min(*c), hi.max(*c))
+            });
+        // Cells per axis with a cell to spare on each side (non-finite positions make a box
+        // too large to count, and so the hash).
+        let span =
+            (hi.as_i64vec3() - lo.as_i64vec3() + glam::I64Vec3::splat(3)).max(glam::I64Vec3::ONE);
+        let cells = span
+            .x
+            .checked_mul(span.y)
+            .and_then(|c| c.checked_mul(span.z));
+        self.dense = cells
+            .is_some_and(|c| n > 0 && c <= DENSE_CELLS_PER_BEAD * n as i64 + 64)
+            .then(|| (lo.wrapping_sub(IVec3::ONE), span.as_ivec3().to_array()));
+        self.counting_sort(pos);
+    }
+
+    /// Sorts the beads into their buckets, in bead order.
+    fn counting_sort(&mut self, pos: &[Vec3A]) {
+        let buckets = match self.dense {
+            Some((_, d)) => (d[0] * d[1] * d[2]) as usize,
+            None => self.mask as usize + 1,
+        };
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.extend(self.cell.iter().map(|c| self.bucket(*c) as u32));
+        self.start.clear();
+        self.start.resize(buckets + 1, 0);
+        for &b in &keys {
+            self.start[b as usize + 1] += 1;
+        }
+        for b in 0..buckets {
+            self.start[b + 1] += self.start[b];
+        }
+        let n = pos.len();
+        self.sorted.clear();
+        self.sorted.resize(n, glam::Vec4::ZERO);
+        self.sorted_cell.clear();
+        self.sorted_cell.resize(n, IVec3::ZERO);
+        let mut next = std::mem::take(&mut self.next);
+        next.clear();
+        next.extend_from_slice(&self.start[..buckets]);
+        for (i, &b) in keys.iter().enumerate() {
+            let k = next[b as usize] as usize;
+            self.sorted[k] = pos[i].extend(f32::from_bits(i as u32));
+            self.sorted_cell[k] = self.cell[i];
+            next[b as usize] += 1;
+        }
+        self.keys = keys;
+        self.next = next;
+    }
+
+    /// The bucket of cell `c`.
+    #[inline(always)]
+    fn bucket(&self, c: IVec3) -> usize {
+        match self.dense {
+            Some((lo, d)) => {
+                let u = c.wrapping_sub(lo);
+                (u.x + d[0] * (u.y + d[1] * u.z)) as usize
+            }
+            None => cell_hash(c, self.mask) as usize,
+        }
+    }
+
+    /// Calls `each(j, r)` for every other bead j within h of bead i (r = x_i - x_j, |r| < h),
+    /// cells in z, y, x order and beads in index order.
+    #[inline(always)]
+    fn neighbours(&self, i: usize, pos: &[Vec3A], h: f32, mut each: impl FnMut(usize, Vec3A)) {
+        let (ci, xi) = (self.cell[i], pos[i]);
+        let mut visit = |e: &glam::Vec4| {
+            let j = e.w.to_bits() as usize;
+            let r = xi - Vec3A::from(e.truncate());
+            if j != i && r.dot(r) < h * h {
+                each(j, r);
+            }
+        };
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                if self.dense.is_some() {
+                    // The three cells along x are one run of the sorted beads.
+                    let b = self.bucket(ci.wrapping_add(IVec3::new(-1, dy, dz)));
+                    let (lo, hi) = (self.start[b] as usize, self.start[b + 3] as usize);
+                    self.sorted[lo..hi].iter().for_each(&mut visit);
+                    continue;
+                }
+                for dx in -1..=1 {
+                    let c = ci.wrapping_add(IVec3::new(dx, dy, dz));
+                    let b = cell_hash(c, self.mask) as usize;
+                    let (lo, hi) = (self.start[b] as usize, self.start[b + 1] as usize);
+                    for (e, ce) in self.sorted[lo..hi].iter().zip(&self.sorted_cell[lo..hi]) {
+                        if *ce == c {
+                            visit(e);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn densities(&mut self, pos: &[Vec3A], h: f32) {
+        let mut density = std::mem::take(&mut self.density);
+        density.resize(pos.len(), [0.0; 2]);
+        let mut lists = std::mem::take(&mut self.lists);
+        lists.resize_with(pos.len().div_ceil(CHUNK), NeighbourList::default);
+        density
+            .par_chunks_mut(CHUNK)
+            .zip(lists.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (chunk, list))| {
+                list.start.clear();
+                list.index.clear();
+                for (o, d) in chunk.iter_mut().enumerate() {
+                    let (mut rho, mut near) = (0.0f32, 0.0f32);
+                    list.start.push(list.index.len() as u32);
+                    self.neighbours(k * CHUNK + o, pos, h, |j, r| {
+                        let q = 1.0 - r.dot(r).sqrt() / h;
+                        let q2 = q * q;
+                        rho += q2;
+                        near += q2 * q;
+                        list.index.push(j as u32);
+                    });
+                    *d = [rho, near];
+                }
+                list.start.push(list.index.len() as u32);
+            });
+        self.density = density;
+        self.lists = lists;
+    }
+
+    /// The pair forces, over the neighbours the density pass found (in its order).
+    fn forces(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        let pressure = |i: usize| {
+            let m = material[i] as usize;
+            let [rho, near] = self.density[i];
+            (c.pressure[m] * (rho - c.rest[m]), c.near[m] * near)
+        };
+        let mut force = std::mem::take(&mut self.force);
+        force.resize(pos.len(), Vec3A::ZERO);
+        force
+            .par_chunks_mut(CHUNK)
+            .zip(self.lists.par_iter())
+            .enumerate()
+            .for_each(|(k, (chunk, list))| {
+                for (o, f) in chunk.iter_mut().enumerate() {
+                    let i = k * CHUNK + o;
+                    let (pi, ni) = pressure(i);
+                    let mut sum = Vec3A::ZERO;
+                    let nbrs = &list.index[list.start[o] as usize..list.start[o + 1] as usize];
+                    for &j in nbrs {
+                        let j = j as usize;
+                        let r = pos[i] - pos[j];
+                        let len = r.dot(r).sqrt();
+                        if len > 0.0 {
+                            let (pj, nj) = pressure(j);
+                            let q = 1.0 - len / c.h;
+                            let push = 0.5 * (pi + pj) * q + 0.5 * (ni + nj) * (q * q);
+                            sum += r * (push / len);
+                        }
+                    }
+                    *f = sum;
+                }
+            });
+        self.force = force;
+    }
+
+    /// The largest kernel sum Σ_j (1 - r/h) of any bead (0 for none): the stability bound's
+    /// measure of how many neighbours push at once.
+    pub fn most_neighbours(&self, pos: &[Vec3A], h: f32) -> f32 {
+        (0..pos.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut s = 0.0f32;
+                self.neighbours(i, pos, h, |_, r| s += 1.0 - r.dot(r).sqrt() / h);
+                s
+            })
+            .reduce(|| 0.0, f32::max)
+    }
+
+    /// [`LiquidPairs::update`] with the hash table's buckets whatever the beads' box (the
+    /// GPU's binning): the same neighbours in the same order, so the same forces.
+    pub fn update_hashed(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        self.bin(pos, c.h);
+        if self.dense.is_some() {
+            self.dense = None;
+            self.counting_sort(pos);
+        }
+        self.densities(pos, c.h);
+        self.forces(pos, material, c);
+    }
+
+    /// Each bead's densities (ρ, ρⁿ) at `pos`: the rest density "body" of a material is its
+    /// beads' mean ρ as built.
+    pub fn densities_at(pos: &[Vec3A], h: f32) -> Vec<[f32; 2]> {
+        let mut s = Self::default();
+        s.bin(pos, h);
+        s.densities(pos, h);
+        s.density
+    }
+}
