@@ -681,14 +681,12 @@ impl Simulation {
         let lightest = mass.iter().copied().fold(f32::INFINITY, f32::min);
         let springs = if self.params.has_liquid_pairs() {
             let h = self.params.cell_m;
-            let mut pairs = cpu::liquid_pairs::LiquidPairs::default();
             let c = cpu::liquid_pairs::PairConstants::new(&self.params);
-            pairs.update(&self.state.pos, &self.material, &c);
             let most = |v: [f32; params::MAX_MATERIALS]| v.iter().copied().fold(0.0, f32::max);
             springs.with_pairs(
                 most(c.pressure),
                 most(c.near),
-                pairs.most_neighbours(&self.state.pos, h),
+                cpu::liquid_pairs::LiquidPairs::most_neighbours(&self.state.pos, h),
                 h,
                 lightest,
             )

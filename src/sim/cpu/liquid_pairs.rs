@@ -289,15 +289,17 @@ impl LiquidPairs {
         self.force = force;
     }
 
-    /// The largest kernel sum Σ_j (1 - r/h) of any bead (0 for none): the stability bound's
-    /// measure of how many neighbours push at once.
-    pub fn most_neighbours(&self, pos: &[Vec3A], h: f32) -> f32 {
+    /// The largest kernel sum Σ_j (1 - r/h) of any bead at `pos` (0 for none): the
+    /// stability bound's measure of how many neighbours push at once.
+    pub fn most_neighbours(pos: &[Vec3A], h: f32) -> f32 {
+        let mut s = Self::default();
+        s.bin(pos, h);
         (0..pos.len())
             .into_par_iter()
             .map(|i| {
-                let mut s = 0.0f32;
-                self.neighbours(i, pos, h, |_, r| s += 1.0 - r.dot(r).sqrt() / h);
-                s
+                let mut sum = 0.0f32;
+                s.neighbours(i, pos, h, |_, r| sum += 1.0 - r.dot(r).sqrt() / h);
+                sum
             })
             .reduce(|| 0.0, f32::max)
     }
