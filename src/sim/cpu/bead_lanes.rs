@@ -55,7 +55,12 @@ pub(super) fn locate<const N: usize, S: Simd<N>>(
     );
     // The splat's quantised offsets, (vi - 64 c) / 64, exact in f32 as the grid's.
     let sixty_fourth = s.splat(1.0 / 64.0);
-    let frac = [0, 1, 2].map(|a| s.mul(s.sub(v[a], s.mul(c[a], sixty_four)), sixty_fourth));
+    // Written out, not `[0, 1, 2].map(..)`: a closure here does not inherit the kernel's
+    // target features, so its lane operations became calls.
+    let mut frac = [s.splat(0.0); 3];
+    for a in 0..3 {
+        frac[a] = s.mul(s.sub(v[a], s.mul(c[a], sixty_four)), sixty_fourth);
+    }
     (s.to_idx(index), inside, frac)
 }
 

@@ -347,6 +347,7 @@ impl SpringPass<'_> {
             .zip(rest_m.par_chunks(g * (CHUNK / G)))
             .zip(self.force.par_chunks_mut(CHUNK))
             .enumerate()
+            .with_max_len(1)
             .map(|(c, ((slots, rests), fs))| {
                 let chunk = Chunk {
                     s,
@@ -387,6 +388,7 @@ impl SpringPass<'_> {
                     .zip(p.rest.par_chunks(p.chunk * w)),
             )
             .enumerate()
+            .with_max_len(1)
             .map(|(c, (((slots, rests), fs), (pp, pr)))| {
                 s.vectorize(Chunk {
                     s,
@@ -512,6 +514,7 @@ impl BeadPass<'_> {
             .zip(self.measures.par_iter_mut())
             .zip(self.bounds.par_iter_mut())
             .enumerate()
+            .with_max_len(1)
             .for_each(|(c, (((xs, vs), measured), found))| {
                 let mut m = ChunkMeasure::default();
                 let mut b = ScaledBounds::default();

@@ -185,6 +185,14 @@ impl<S: Packed16> Slots<16, S> for PackedSlots<'_> {
     }
 }
 
+/// Where a slot's partners `j` are read in arrays of `n` beads, an empty slot's lane
+/// reading the bead itself (`own`). (A function, not a closure: a closure does not take
+/// the kernel's target features, and its lane operations would be left calls.)
+#[inline(always)]
+fn places<const N: usize, S: Simd<N>>(s: S, n: usize, j: S::I, own: S::I) -> S::At {
+    s.places(n, s.replace_idx(j, NO_PARTNER, own))
+}
+
 /// Spring forces on beads `i0..i0 + N` into `out[..N]`, cutting the over-strained and melted
 /// springs in `slots`; returns the slots cut. `ONE_MATERIAL`: every bead is material 0.
 #[inline(always)]
@@ -219,20 +227,33 @@ pub(super) fn springs<const N: usize, S: Simd<N>, T: Slots<N, S>, const ONE_MATE
     );
     let mut f = [s.splat(0.0); 3];
     let mut cuts = 0;
-    for slot in 0..slots.width() {
-        let j = slots.partners(s, slot);
+    let width = slots.width();
+    if width == 0 {
+        s.store3(&f, out);
+        return 0;
+    }
+    // A slot's partners and the places to read them are made a slot ahead: the way from a
+    // partner's index to its loads is the first link of a slot's chain of dependent
+    // operations, which is what the kernel waits on. An empty slot reads the bead itself
+    // (d = 0) and is masked out below: gathering every lane was faster than leaving the
+    // empty ones out.
+    let mut j_next = slots.partners(s, 0);
+    let mut at_next = places(s, n, j_next, own);
+    for slot in 0..width {
+        let (j, at) = (j_next, at_next);
+        if slot + 1 < width {
+            j_next = slots.partners(s, slot + 1);
+            at_next = places(s, n, j_next, own);
+        }
         let present = s.ne_bits(j, NO_PARTNER);
         if present == 0 {
             continue;
         }
-        // An empty slot reads the bead itself (d = 0) and is masked out below: gathering
-        // every lane was faster than leaving the empty ones out.
-        let jj = s.select_idx(present, j, own);
-        let xj = s.gather3(pos, jj);
-        let vj = s.gather3(vel, jj);
+        let xj = s.gather3_at(pos, at);
+        let vj = s.gather3_at(vel, at);
         let rest = slots.rests(s, slot);
         if !ONE_MATERIAL {
-            let jl = s.idx_array(jj);
+            let jl = s.idx_array(s.replace_idx(j, NO_PARTNER, own));
             let pair =
                 |l: usize| coef.pair[material[i0 + l] as usize][material[jl[l] as usize] as usize];
             let pc: [_; N] = std::array::from_fn(pair);

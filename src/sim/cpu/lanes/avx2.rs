@@ -1,7 +1,7 @@
 //! Eight lanes in AVX2 registers ([`Avx2`]), and sixteen as two of them ([`Avx2x2`]), which
 //! run the sixteen-lane kernels on CPUs without AVX-512. The partners' vectors are loads and
-//! transposes (AVX2's gather instructions were no faster); the indices stay in general
-//! registers.
+//! transposes (AVX2's gather instructions were no faster); the indices are vectors, checked
+//! and scaled to byte offsets there and read out as four 64-bit pairs for the loads.
 //!
 //! Every operation is a safe method that runs AVX2 instructions: a token is made only by
 //! `new`, after checking that the CPU has AVX2 (and F16C for the sixteen lanes).
@@ -48,9 +48,62 @@ fn rows8(v: &[Vec3A]) -> [__m256; 3] {
     unsafe { transpose([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]]) }
 }
 
+/// The byte offsets of `v[j[l]]` for a `v` of `len` elements of 16 bytes: lane l's in the low
+/// (l even) or high (l odd) half of word `l / 2`. Panics if a lane's index is not below
+/// `len` (or not below 2^28, where its offset would not fit 32 bits: no body has so many
+/// beads, `scene::MAX_BEADS`).
+#[inline(always)]
+fn byte_offsets(j: __m256i, len: usize) -> [u64; 4] {
+    let limit = len.min(1 << 28) as u32;
+    // SAFETY: the callers hold an `Avx2` token, made only where the CPU has AVX2.
+    unsafe {
+        let last = _mm256_set1_epi32(limit.wrapping_sub(1) as i32);
+        let inside = _mm256_cmpeq_epi32(_mm256_min_epu32(j, last), j);
+        if limit == 0 || _mm256_movemask_epi8(inside) != -1 {
+            index_past(len);
+        }
+        let o = _mm256_slli_epi32::<4>(j);
+        let (lo, hi) = (_mm256_castsi256_si128(o), _mm256_extracti128_si256::<1>(o));
+        [
+            _mm_cvtsi128_si64(lo) as u64,
+            _mm_extract_epi64::<1>(lo) as u64,
+            _mm_cvtsi128_si64(hi) as u64,
+            _mm_extract_epi64::<1>(hi) as u64,
+        ]
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn index_past(len: usize) -> ! {
+    panic!("a lane's index is past the {len} elements it reads")
+}
+
+/// `v[j[0..8]]`, from the byte offsets of [`byte_offsets`] made for at most `v.len()`
+/// elements.
+#[inline(always)]
+fn at_offsets(v: &[Vec3A], o: [u64; 4]) -> ([Vec3A; 4], [Vec3A; 4]) {
+    let p = v.as_ptr().cast::<u8>();
+    // SAFETY: `byte_offsets` checked that every lane's index is below a length of at most
+    // `v.len()` (the callers check), so each offset is that of an element of `v` (aligned:
+    // the elements are `Vec3A`s).
+    let at = |w: u64| unsafe { p.add(w as usize).cast::<Vec3A>().read() };
+    let pair = |w: u64| (at(w & 0xFFFF_FFFF), at(w >> 32));
+    let ((a, b), (c, d), (e, f), (g, h)) = (pair(o[0]), pair(o[1]), pair(o[2]), pair(o[3]));
+    ([a, b, c, d], [e, f, g, h])
+}
+
+/// Eight lanes' places in an array of at least `len` elements ([`byte_offsets`]).
+#[derive(Clone, Copy)]
+pub(crate) struct Places {
+    offsets: [u64; 4],
+    len: usize,
+}
+
 impl Simd<8> for Avx2 {
     type F = __m256;
-    type I = [u32; 8];
+    type I = __m256i;
+    type At = Places;
     type M = __m256;
 
     #[inline(always)]
@@ -181,72 +234,126 @@ impl Simd<8> for Avx2 {
     }
 
     #[inline(always)]
-    fn load_idx(self, j: &[u32; 8]) -> [u32; 8] {
-        *j
+    fn load_idx(self, j: &[u32; 8]) -> __m256i {
+        // SAFETY: see `splat`; `j` is 32 readable bytes.
+        unsafe { _mm256_loadu_si256(j.as_ptr().cast()) }
     }
     #[inline(always)]
-    fn idx_array(self, j: [u32; 8]) -> [u32; 8] {
-        j
-    }
-    #[inline(always)]
-    fn own(self, i0: usize) -> [u32; 8] {
-        let i = i0 as u32;
-        [i, i + 1, i + 2, i + 3, i + 4, i + 5, i + 6, i + 7]
-    }
-    #[inline(always)]
-    fn ne_bits(self, j: [u32; 8], x: u32) -> u32 {
-        (0..8).fold(0, |m, l| m | ((j[l] != x) as u32) << l)
-    }
-    #[inline(always)]
-    fn select_idx(self, bits: u32, a: [u32; 8], b: [u32; 8]) -> [u32; 8] {
-        // Written out, not `from_fn`: a call left in the loop spills every register.
-        let pick = |l: usize| if bits & (1 << l) != 0 { a[l] } else { b[l] };
-        [
-            pick(0),
-            pick(1),
-            pick(2),
-            pick(3),
-            pick(4),
-            pick(5),
-            pick(6),
-            pick(7),
-        ]
-    }
-    #[inline(always)]
-    fn to_idx(self, a: __m256) -> [u32; 8] {
+    fn idx_array(self, j: __m256i) -> [u32; 8] {
         let mut out = [0u32; 8];
         // SAFETY: see `splat`; `out` is 32 writable bytes.
-        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), _mm256_cvttps_epi32(a)) };
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), j) };
         out
     }
     #[inline(always)]
-    fn add_idx(self, a: [u32; 8], k: u32) -> [u32; 8] {
-        a.map(|x| x.wrapping_add(k))
-    }
-
-    #[inline(always)]
-    fn gather3(self, v: &[Vec3A], j: [u32; 8]) -> [__m256; 3] {
-        let at = |l: usize| v[j[l] as usize];
+    fn own(self, i0: usize) -> __m256i {
         // SAFETY: see `splat`.
-        unsafe { transpose([at(0), at(1), at(2), at(3)], [at(4), at(5), at(6), at(7)]) }
+        unsafe {
+            _mm256_add_epi32(
+                _mm256_set1_epi32(i0 as i32),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            )
+        }
     }
     #[inline(always)]
-    fn gather3_masked(self, v: &[Vec3A], j: [u32; 8], bits: u32) -> [__m256; 3] {
-        let at = |l: usize| {
-            if bits & (1 << l) != 0 {
-                v[j[l] as usize]
-            } else {
-                Vec3A::ZERO
-            }
+    fn ne_bits(self, j: __m256i, x: u32) -> u32 {
+        // SAFETY: see `splat`.
+        let eq = unsafe {
+            _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                j,
+                _mm256_set1_epi32(x as i32),
+            )))
         };
+        !(eq as u32) & all_lanes(8)
+    }
+    #[inline(always)]
+    fn select_idx(self, bits: u32, a: __m256i, b: __m256i) -> __m256i {
         // SAFETY: see `splat`.
-        unsafe { transpose([at(0), at(1), at(2), at(3)], [at(4), at(5), at(6), at(7)]) }
+        unsafe {
+            _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(b),
+                _mm256_castsi256_ps(a),
+                self.mask(bits),
+            ))
+        }
+    }
+    #[inline(always)]
+    fn replace_idx(self, j: __m256i, x: u32, by: __m256i) -> __m256i {
+        // One blend on the comparison's mask, not through `ne_bits`: this is on the way from
+        // a partner's index to its loads.
+        // SAFETY: see `splat`.
+        unsafe {
+            let is_x = _mm256_cmpeq_epi32(j, _mm256_set1_epi32(x as i32));
+            _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(j),
+                _mm256_castsi256_ps(by),
+                _mm256_castsi256_ps(is_x),
+            ))
+        }
+    }
+    #[inline(always)]
+    fn to_idx(self, a: __m256) -> __m256i {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_cvttps_epi32(a) }
+    }
+    #[inline(always)]
+    fn add_idx(self, a: __m256i, k: u32) -> __m256i {
+        // SAFETY: see `splat`.
+        unsafe { _mm256_add_epi32(a, _mm256_set1_epi32(k as i32)) }
     }
 
     #[inline(always)]
-    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> [u32; 8] {
+    fn places(self, len: usize, j: __m256i) -> Places {
+        // The indices are checked and scaled in the vector, then read as four pairs of byte
+        // offsets: fewer instructions than eight scalar indices, bounds checks and shifts.
+        Places {
+            offsets: byte_offsets(j, len),
+            len,
+        }
+    }
+    #[inline(always)]
+    fn gather3_at(self, v: &[Vec3A], places: Places) -> [__m256; 3] {
+        if v.len() < places.len {
+            index_past(v.len());
+        }
+        let (lo, hi) = at_offsets(v, places.offsets);
+        // SAFETY: see `splat`.
+        unsafe { transpose(lo, hi) }
+    }
+    #[inline(always)]
+    fn gather3(self, v: &[Vec3A], j: __m256i) -> [__m256; 3] {
+        self.gather3_at(v, self.places(v.len(), j))
+    }
+    #[inline(always)]
+    fn gather3_masked(self, v: &[Vec3A], j: __m256i, bits: u32) -> [__m256; 3] {
+        let bits = bits & all_lanes(8);
+        if bits == 0 {
+            return [self.splat(0.0); 3];
+        }
+        let m = self.mask(bits);
+        // SAFETY: see `splat`. The lanes outside `bits` read element 0 (there is one: a lane
+        // inside reads an element, checked) and are zeroed after.
+        unsafe {
+            let j = _mm256_and_si256(j, _mm256_castps_si256(m));
+            let [x, y, z] = self.gather3(v, j);
+            [
+                _mm256_and_ps(x, m),
+                _mm256_and_ps(y, m),
+                _mm256_and_ps(z, m),
+            ]
+        }
+    }
+
+    #[inline(always)]
+    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> __m256i {
         let (a, b) = (&rows[at..at + 4], &rows[g + at..g + at + 4]);
-        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+        // SAFETY: see `splat`; `a` and `b` are 16 readable bytes each.
+        unsafe {
+            _mm256_set_m128i(
+                _mm_loadu_si128(b.as_ptr().cast()),
+                _mm_loadu_si128(a.as_ptr().cast()),
+            )
+        }
     }
     #[inline(always)]
     fn slot_f32(self, rests: &[f32], g: usize, at: usize) -> __m256 {
@@ -283,7 +390,8 @@ type F2 = [__m256; 2];
 
 impl Simd<16> for Avx2x2 {
     type F = F2;
-    type I = [u32; 16];
+    type I = [__m256i; 2];
+    type At = [Places; 2];
     type M = F2;
 
     #[inline(always)]
@@ -394,61 +502,74 @@ impl Simd<16> for Avx2x2 {
     }
 
     #[inline(always)]
-    fn load_idx(self, j: &[u32; 16]) -> [u32; 16] {
-        *j
+    fn load_idx(self, j: &[u32; 16]) -> [__m256i; 2] {
+        let [lo, hi] = halves(j);
+        [self.0.load_idx(&lo), self.0.load_idx(&hi)]
     }
     #[inline(always)]
-    fn idx_array(self, j: [u32; 16]) -> [u32; 16] {
-        j
+    fn idx_array(self, j: [__m256i; 2]) -> [u32; 16] {
+        join([self.0.idx_array(j[0]), self.0.idx_array(j[1])])
     }
     #[inline(always)]
-    fn own(self, i0: usize) -> [u32; 16] {
-        join([self.0.own(i0), self.0.own(i0 + 8)])
+    fn own(self, i0: usize) -> [__m256i; 2] {
+        [self.0.own(i0), self.0.own(i0 + 8)]
     }
     #[inline(always)]
-    fn ne_bits(self, j: [u32; 16], x: u32) -> u32 {
-        let [lo, hi] = halves(&j);
-        self.0.ne_bits(lo, x) | self.0.ne_bits(hi, x) << 8
+    fn ne_bits(self, j: [__m256i; 2], x: u32) -> u32 {
+        self.0.ne_bits(j[0], x) | self.0.ne_bits(j[1], x) << 8
     }
     #[inline(always)]
-    fn select_idx(self, bits: u32, a: [u32; 16], b: [u32; 16]) -> [u32; 16] {
-        let ([alo, ahi], [blo, bhi]) = (halves(&a), halves(&b));
-        join([
-            self.0.select_idx(bits & 0xFF, alo, blo),
-            self.0.select_idx(bits >> 8, ahi, bhi),
-        ])
+    fn select_idx(self, bits: u32, a: [__m256i; 2], b: [__m256i; 2]) -> [__m256i; 2] {
+        [
+            self.0.select_idx(bits & 0xFF, a[0], b[0]),
+            self.0.select_idx(bits >> 8, a[1], b[1]),
+        ]
     }
     #[inline(always)]
-    fn to_idx(self, a: F2) -> [u32; 16] {
-        join([self.0.to_idx(a[0]), self.0.to_idx(a[1])])
+    fn replace_idx(self, j: [__m256i; 2], x: u32, by: [__m256i; 2]) -> [__m256i; 2] {
+        [
+            self.0.replace_idx(j[0], x, by[0]),
+            self.0.replace_idx(j[1], x, by[1]),
+        ]
     }
     #[inline(always)]
-    fn add_idx(self, a: [u32; 16], k: u32) -> [u32; 16] {
-        a.map(|x| x.wrapping_add(k))
+    fn to_idx(self, a: F2) -> [__m256i; 2] {
+        [self.0.to_idx(a[0]), self.0.to_idx(a[1])]
+    }
+    #[inline(always)]
+    fn add_idx(self, a: [__m256i; 2], k: u32) -> [__m256i; 2] {
+        [self.0.add_idx(a[0], k), self.0.add_idx(a[1], k)]
     }
 
     #[inline(always)]
-    fn gather3(self, v: &[Vec3A], j: [u32; 16]) -> [F2; 3] {
-        let [lo, hi] = halves(&j);
-        let (lo, hi) = (self.0.gather3(v, lo), self.0.gather3(v, hi));
+    fn places(self, len: usize, j: [__m256i; 2]) -> [Places; 2] {
+        [self.0.places(len, j[0]), self.0.places(len, j[1])]
+    }
+    #[inline(always)]
+    fn gather3_at(self, v: &[Vec3A], at: [Places; 2]) -> [F2; 3] {
+        let (lo, hi) = (self.0.gather3_at(v, at[0]), self.0.gather3_at(v, at[1]));
         [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
     }
     #[inline(always)]
-    fn gather3_masked(self, v: &[Vec3A], j: [u32; 16], bits: u32) -> [F2; 3] {
-        let [lo, hi] = halves(&j);
+    fn gather3(self, v: &[Vec3A], j: [__m256i; 2]) -> [F2; 3] {
+        let (lo, hi) = (self.0.gather3(v, j[0]), self.0.gather3(v, j[1]));
+        [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
+    }
+    #[inline(always)]
+    fn gather3_masked(self, v: &[Vec3A], j: [__m256i; 2], bits: u32) -> [F2; 3] {
         let (lo, hi) = (
-            self.0.gather3_masked(v, lo, bits & 0xFF),
-            self.0.gather3_masked(v, hi, bits >> 8),
+            self.0.gather3_masked(v, j[0], bits & 0xFF),
+            self.0.gather3_masked(v, j[1], bits >> 8),
         );
         [[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]]
     }
 
     #[inline(always)]
-    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> [u32; 16] {
-        join([
+    fn slot_idx(self, rows: &[u32], g: usize, at: usize) -> [__m256i; 2] {
+        [
             self.0.slot_idx(rows, g, at),
             self.0.slot_idx(&rows[2 * g..], g, at),
-        ])
+        ]
     }
     #[inline(always)]
     fn slot_f32(self, rests: &[f32], g: usize, at: usize) -> F2 {

@@ -59,6 +59,7 @@ const SPREAD: [u8; 64] = {
 impl Simd<16> for Avx512 {
     type F = __m512;
     type I = __m512i;
+    type At = __m512i;
     type M = u16;
 
     #[inline(always)]
@@ -231,6 +232,14 @@ impl Simd<16> for Avx512 {
         unsafe { _mm512_add_epi32(a, _mm512_set1_epi32(k as i32)) }
     }
 
+    #[inline(always)]
+    fn places(self, _len: usize, idx: __m512i) -> __m512i {
+        idx
+    }
+    #[inline(always)]
+    fn gather3_at(self, v: &[Vec3A], places: __m512i) -> [__m512; 3] {
+        self.gather3(v, places)
+    }
     #[inline(always)]
     fn gather3(self, v: &[Vec3A], idx: __m512i) -> [__m512; 3] {
         // SAFETY: see `splat` (`gather3` checks every index against `v`).

@@ -135,6 +135,8 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
     type F: Copy;
     type I: Copy;
     type M: Copy;
+    /// Checked places to gather from ([`Simd::places`]).
+    type At: Copy;
 
     /// Runs `kernel` compiled for this lane type's CPU features.
     fn vectorize<K: Kernel>(self, kernel: K) -> K::Out;
@@ -178,6 +180,11 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
     fn ne_bits(self, j: Self::I, x: u32) -> u32;
     /// `a` in the lanes of `bits`, `b` in the others.
     fn select_idx(self, bits: u32, a: Self::I, b: Self::I) -> Self::I;
+    /// `j` with the lanes that hold `x` replaced by `by`'s.
+    #[inline(always)]
+    fn replace_idx(self, j: Self::I, x: u32, by: Self::I) -> Self::I {
+        self.select_idx(self.ne_bits(j, x), j, by)
+    }
     /// The indices of floats that hold whole numbers in `0..2^24`.
     fn to_idx(self, a: Self::F) -> Self::I;
     /// `a + k` in every lane (no overflow).
@@ -185,6 +192,12 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
 
     /// x, y and z of `v[idx[l]]`; panics if an index is past `v`.
     fn gather3(self, v: &[Vec3A], idx: Self::I) -> [Self::F; 3];
+    /// Where [`Simd::gather3_at`] reads the elements `idx` of an array of `len` elements;
+    /// panics if an index is not below `len`. Made a slot ahead, it takes the index
+    /// arithmetic off the way to the loads.
+    fn places(self, len: usize, idx: Self::I) -> Self::At;
+    /// [`Simd::gather3`] at `places` made for an array as long as `v` or shorter.
+    fn gather3_at(self, v: &[Vec3A], places: Self::At) -> [Self::F; 3];
     /// [`Simd::gather3`] in the lanes of `bits`, zero in the others (which read nothing).
     fn gather3_masked(self, v: &[Vec3A], idx: Self::I, bits: u32) -> [Self::F; 3];
 
@@ -208,6 +221,7 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
 pub(crate) trait Packed16: Simd<16> {
     /// The sixteen three-byte partners of a slot (low byte first); `EMPTY` is
     /// [`crate::model::NO_PARTNER`].
+    #[inline(always)]
     fn unpack_partners(self, bytes: &[u8; 48]) -> Self::I {
         use super::packed_rows::EMPTY;
         let j = std::array::from_fn(|l| {
@@ -220,6 +234,7 @@ pub(crate) trait Packed16: Simd<16> {
         self.load_idx(&j)
     }
     /// Sixteen half floats as floats (exact).
+    #[inline(always)]
     fn halves(self, h: &[u16; 16]) -> Self::F {
         self.load(&std::array::from_fn(|l| {
             half::f16::from_bits(h[l]).to_f32()
@@ -387,6 +402,15 @@ mod tests {
                     100 + l as u32
                 })
             );
+            let holes: [u32; N] = std::array::from_fn(|l| if l % 3 == 1 { 2 } else { j[l] });
+            assert_eq!(
+                s.idx_array(s.replace_idx(s.load_idx(&holes), 2, own)),
+                p.idx_array(p.replace_idx(p.load_idx(&holes), 2, p.own(100)))
+            );
+            // Places made for a shorter array read the same elements of a longer one.
+            let g = s.gather3_at(&v, s.places(38, ji));
+            s.store3(&g, &mut out);
+            assert!((0..N).all(|l| out[l] == v[j[l] as usize]));
             let whole: [f32; N] = std::array::from_fn(|l| (l * 1000 + 3) as f32);
             assert_eq!(
                 s.idx_array(s.add_idx(s.to_idx(s.load(&whole)), 5)),
@@ -405,20 +429,51 @@ mod tests {
         }));
     }
 
+    /// A gather with an index past its array panics (and reads nothing), whichever lane it is
+    /// in, and so do places made for a longer array than the one read.
+    fn gathers_check_their_indices<const N: usize, S: Simd<N>>(s: S) {
+        use std::panic::{AssertUnwindSafe, catch_unwind};
+        let v = vec![Vec3A::ONE; 40];
+        for lane in 0..N {
+            let j: [u32; N] = std::array::from_fn(|l| if l == lane { 40 } else { l as u32 });
+            let past = catch_unwind(AssertUnwindSafe(|| {
+                s.vectorize(Closure(|| s.gather3(&v, s.load_idx(&j))))
+            }));
+            assert!(past.is_err(), "index 40 of 40 read in lane {lane}");
+            let masked = catch_unwind(AssertUnwindSafe(|| {
+                s.vectorize(Closure(|| s.gather3_masked(&v, s.load_idx(&j), 1 << lane)))
+            }));
+            assert!(masked.is_err(), "index 40 of 40 read in lane {lane}");
+        }
+        let j: [u32; N] = std::array::from_fn(|l| 20 + l as u32);
+        let longer = catch_unwind(AssertUnwindSafe(|| {
+            s.vectorize(Closure(|| {
+                s.gather3_at(&v[..20], s.places(40, s.load_idx(&j)))
+            }))
+        }));
+        assert!(longer.is_err(), "places for 40 read from 20");
+    }
+
+    /// [`same_as_portable`] and [`gathers_check_their_indices`].
+    fn lane_type_checks<const N: usize, S: Simd<N>>(s: S) {
+        same_as_portable(s);
+        gathers_check_their_indices(s);
+    }
+
     #[test]
     fn every_lane_type_this_cpu_runs_does_what_the_portable_lanes_do() {
-        same_as_portable(portable::Portable::<16>);
+        lane_type_checks(portable::Portable::<16>);
         #[cfg(target_arch = "x86_64")]
         {
-            same_as_portable(sse::Sse);
+            lane_type_checks(sse::Sse);
             if let Some(s) = avx2::Avx2::new() {
-                same_as_portable(s);
+                lane_type_checks(s);
             }
             if let Some(s) = avx2::Avx2x2::new() {
-                same_as_portable(s);
+                lane_type_checks(s);
             }
             if let Some(s) = avx512::Avx512::new() {
-                same_as_portable(s);
+                lane_type_checks(s);
             }
         }
     }

@@ -14,6 +14,7 @@ pub(crate) struct Portable<const N: usize>;
 impl<const N: usize> Simd<N> for Portable<N> {
     type F = [f32; N];
     type I = [u32; N];
+    type At = [u32; N];
     type M = u32;
 
     #[inline(always)]
@@ -145,6 +146,14 @@ impl<const N: usize> Simd<N> for Portable<N> {
         a.map(|x| x.wrapping_add(k))
     }
 
+    #[inline(always)]
+    fn places(self, _len: usize, idx: [u32; N]) -> [u32; N] {
+        idx
+    }
+    #[inline(always)]
+    fn gather3_at(self, v: &[Vec3A], places: [u32; N]) -> [[f32; N]; 3] {
+        self.gather3(v, places)
+    }
     #[inline(always)]
     fn gather3(self, v: &[Vec3A], idx: [u32; N]) -> [[f32; N]; 3] {
         let p: [Vec3A; N] = idx.map(|j| v[j as usize]);

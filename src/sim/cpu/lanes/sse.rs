@@ -42,6 +42,7 @@ fn transpose(a: Vec3A, b: Vec3A, c: Vec3A, d: Vec3A) -> [m128; 3] {
 impl Simd<4> for Sse {
     type F = m128;
     type I = [u32; 4];
+    type At = [u32; 4];
     type M = m128;
 
     #[inline(always)]
@@ -183,6 +184,14 @@ impl Simd<4> for Sse {
         a.map(|x| x.wrapping_add(k))
     }
 
+    #[inline(always)]
+    fn places(self, _len: usize, idx: [u32; 4]) -> [u32; 4] {
+        idx
+    }
+    #[inline(always)]
+    fn gather3_at(self, v: &[Vec3A], places: [u32; 4]) -> [m128; 3] {
+        self.gather3(v, places)
+    }
     #[inline(always)]
     fn gather3(self, v: &[Vec3A], j: [u32; 4]) -> [m128; 3] {
         let at = |l: usize| v[j[l] as usize];
