@@ -153,7 +153,7 @@ fn a_lone_bead_feels_no_pressure_force() {
 /// materials the forces sum to zero to their rounding.
 #[test]
 fn the_pair_pressure_is_equal_and_opposite_and_as_its_formula() {
-    use springbead::sim::cpu::liquid_pairs::{LiquidPairs, PairConstants};
+    use springbead::sim::cpu::test_knobs::{LiquidPairs, PairConstants};
     let c = PairConstants {
         pressure: [3.0, 0.5, 0.0, 0.0],
         near: [2.0, 4.0, 0.0, 0.0],

@@ -14,7 +14,7 @@ pub(crate) mod histogram_gradient;
 pub(crate) mod histogram_pressure;
 pub(crate) mod histogram_splat;
 pub(crate) mod lanes;
-pub mod liquid_pairs;
+pub(crate) mod liquid_pairs;
 pub(crate) mod obstacles;
 pub(crate) mod packed_rows;
 mod spring_lanes;
@@ -22,11 +22,13 @@ pub(crate) mod springs;
 
 /// What tests and benchmarks may pick of the fused step ([`fused_step`]): its kernel (see
 /// [`crate::sim::Simulation::fused_kernel`]), and whether the default kernel reads the
-/// packed table on this CPU; and the pressure's sample at a point. The kernels themselves
+/// packed table on this CPU; the pressure's sample at a point; and the liquid's pair stage
+/// on its own ([`liquid_pairs`]), to check its forces and binnings. The kernels themselves
 /// are the crate's own.
 pub mod test_knobs {
     pub use super::fused_step::{FusedKernel, packed_kernel_runs};
     pub use super::histogram_pressure::pressure_force;
+    pub use super::liquid_pairs::{LiquidPairs, PairConstants};
 }
 
 use glam::Vec3A;
