@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod body;
 pub mod cli;
+pub mod input_file;
 pub mod model;
 pub mod output;
 pub mod render;

@@ -9,18 +9,39 @@
 //! in which case the old folder is kept under a new name beside it, never deleted. A target
 //! that resolves to a folder holding the current directory (`.`, `..`, `x/..`) is refused.
 //! Single files ([`write_file`]) go through a uniquely named temporary file and a rename.
+//!
+//! A marker is read as an input is (a regular file of capped size) and must list plain file
+//! names only: a line with a separator, `.` or `..` makes the folder foreign, so a forged
+//! marker can never name a file outside its folder. A working folder holds a marker of its
+//! own ([`PARTIAL_MARKER`], with the process id); one left by a process that is gone (killed
+//! with SIGKILL, a power cut) is swept by the next run into the same target. SIGINT and
+//! SIGTERM are caught ([`interrupted`]): the frame loop stops, working folders are removed.
 
 use std::ffi::OsString;
 use std::fmt::Display;
 use std::io::Write as _;
 use std::path::{Component, Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+
+use crate::input_file;
 
 /// The marker file of a finished output folder: its first line is [`MARKER_HEADER`], the
 /// others name the files springbead wrote.
 pub const MARKER: &str = ".springbead-output";
 const MARKER_HEADER: &str = "springbead output: the files below were written by springbead";
+
+/// The marker of a working folder: its first line is [`PARTIAL_HEADER`], its second the id of
+/// the process writing it.
+pub const PARTIAL_MARKER: &str = ".springbead-partial";
+const PARTIAL_HEADER: &str = "springbead working folder: removed when its run ends";
+
+/// The largest marker read, bytes (a listing of some ten thousand files).
+const MAX_MARKER_BYTES: u64 = 1 << 20;
+
+/// The longest file name most file systems take, bytes.
+const MAX_NAME_BYTES: usize = 255;
 
 /// Why an output could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -31,36 +52,177 @@ pub enum OutputError {
         path: String,
         reason: String,
     },
-    #[error("{path}: {what}: {source}")]
+    // The OS error is part of the one line, not a `source`: a chain would print it twice.
+    #[error("{path}: {what}: {err}")]
     Io {
         path: String,
         what: &'static str,
-        source: std::io::Error,
+        err: std::io::Error,
     },
 }
 
 fn io<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(std::io::Error) -> OutputError + 'a {
-    move |source| OutputError::Io {
+    move |err| OutputError::Io {
         path: path.display().to_string(),
         what,
-        source,
+        err,
     }
 }
 
-/// A name beside `target` that nothing else uses: `.NAME.springbead-KIND-PID-N`.
+/// The signal (SIGINT 2, SIGTERM 15) that asked this process to stop, once one has.
+static INTERRUPTED: AtomicI32 = AtomicI32::new(0);
+
+/// The working folders of this process not yet finished or dropped.
+static WORKING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// A run stopped by a signal: its working folders are removed, and the process exits with
+/// 128 + the signal's number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("stopped by {} (signal {signal}); the unfinished output was removed", signal_name(*.signal))]
+pub struct Interrupted {
+    pub signal: i32,
+}
+
+impl Interrupted {
+    /// The exit code: 130 for SIGINT, 143 for SIGTERM.
+    pub fn exit_code(self) -> u8 {
+        (128 + self.signal).clamp(0, 255) as u8
+    }
+}
+
+fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        2 => "SIGINT",
+        15 => "SIGTERM",
+        _ => "a signal",
+    }
+}
+
+/// Records that `signal` asked the process to stop (the signal handler's thread).
+pub fn interrupt(signal: i32) {
+    INTERRUPTED.store(signal, Ordering::SeqCst);
+}
+
+/// Err once a signal asked the process to stop: long loops (the frame loop, `sim`) call this
+/// between frames and return the error, which unwinds their output folders.
+pub fn interrupted() -> Result<(), Interrupted> {
+    match INTERRUPTED.load(Ordering::SeqCst) {
+        0 => Ok(()),
+        signal => Err(Interrupted { signal }),
+    }
+}
+
+/// Removes every working folder of this process (the signal handler's last resort, when the
+/// run did not stop by itself in time).
+pub fn remove_working_folders() {
+    let folders = std::mem::take(&mut *WORKING.lock().unwrap_or_else(|e| e.into_inner()));
+    for dir in folders {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+fn register_working(dir: &Path) {
+    WORKING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(dir.to_path_buf());
+}
+
+fn unregister_working(dir: &Path) {
+    WORKING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .retain(|d| d != dir);
+}
+
+/// The start of the hidden names beside `target` of `kind`: `.NAME.springbead-KIND-`, with
+/// NAME cut (at a character) so that a whole sibling's name fits in 255 bytes.
+fn sibling_prefix(target: &Path, kind: &str) -> String {
+    let name = target
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    // Room for the pid, the counter and the nanoseconds: at most 10 + 20 + 8 and two dashes.
+    let tail = format!(".springbead-{kind}-");
+    let room = MAX_NAME_BYTES - 1 - tail.len() - 40;
+    let mut cut = name.len().min(room);
+    while !name.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    format!(".{}{tail}", &name[..cut])
+}
+
+/// A name beside `target` that nothing else uses: `.NAME.springbead-KIND-PID-N-NANOS`.
 fn sibling(target: &Path, kind: &str) -> PathBuf {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
-    let name = target
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
     target.with_file_name(format!(
-        ".{name}.springbead-{kind}-{}-{n}-{nanos:08x}",
+        "{}{}-{n}-{nanos:08x}",
+        sibling_prefix(target, kind),
         std::process::id()
     ))
+}
+
+/// Whether process `pid` is alive; `None` where this system cannot tell.
+fn process_alive(pid: u32) -> Option<bool> {
+    let proc = Path::new("/proc");
+    proc.join("self")
+        .exists()
+        .then(|| proc.join(pid.to_string()).exists())
+}
+
+/// Removes the working folders beside `target` that a process now gone left behind (see the
+/// module docs): only a folder whose own marker says it is one, and only its plain files.
+fn sweep_abandoned(target: &Path) {
+    let prefix = sibling_prefix(target, "partial");
+    let Some(parent) = target.parent() else {
+        return;
+    };
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = name.strip_prefix(&prefix) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid == std::process::id() || process_alive(pid) != Some(false) {
+            continue;
+        }
+        let dir = entry.path();
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        let marked = input_file::read_capped_text(&dir.join(PARTIAL_MARKER), 256, "marker")
+            .is_ok_and(|t| {
+                let mut lines = t.lines();
+                lines.next() == Some(PARTIAL_HEADER) && lines.next() == Some(&pid.to_string())
+            });
+        if !(is_dir && marked) {
+            continue;
+        }
+        let Ok(files) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for f in files.flatten() {
+            if f.file_type().is_ok_and(|t| t.is_file()) {
+                let _ = std::fs::remove_file(f.path());
+            }
+        }
+        match std::fs::remove_dir(&dir) {
+            Ok(()) => log::info!(
+                "{}: removed an unfinished output of a run that is gone (process {pid})",
+                dir.display()
+            ),
+            Err(_) => log::warn!(
+                "{}: an unfinished output of a run that is gone; kept (it holds folders)",
+                dir.display()
+            ),
+        }
+    }
 }
 
 /// The absolute form of `path` with its parent resolved (links and `..` followed) where the
@@ -73,14 +235,42 @@ fn resolved(path: &Path) -> std::io::Result<PathBuf> {
     }
 }
 
+/// Whether `name` is a plain file name: no separator, not `.` or `..`, not empty, and not
+/// the marker itself.
+fn plain_name(name: &str) -> bool {
+    let mut parts = Path::new(name).components();
+    matches!(
+        (parts.next(), parts.next()),
+        (Some(Component::Normal(n)), None) if n == name
+    ) && !name.contains(['/', '\\', '\0'])
+        && name != MARKER
+}
+
+/// The files a folder's marker lists, when the marker is a regular file of capped size
+/// with the header and nothing but plain file names; `None` otherwise (the folder is not
+/// springbead's, whatever the marker says).
+fn listed_files(dir: &Path) -> Option<Vec<OsString>> {
+    let path = dir.join(MARKER);
+    // The marker itself, not a link to one.
+    if !std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    let text = input_file::read_capped_text(&path, MAX_MARKER_BYTES, "marker").ok()?;
+    let mut lines = text.lines();
+    if lines.next() != Some(MARKER_HEADER) {
+        return None;
+    }
+    lines
+        .map(|l| plain_name(l).then(|| OsString::from(l)))
+        .collect()
+}
+
 /// What is in an existing folder that springbead did not write (by its marker); empty when
 /// every entry is listed.
 fn foreign_entries(dir: &Path) -> std::io::Result<Vec<OsString>> {
-    let (valid, listed): (bool, Vec<OsString>) = match std::fs::read_to_string(dir.join(MARKER)) {
-        Ok(text) if text.lines().next() == Some(MARKER_HEADER) => {
-            (true, text.lines().skip(1).map(OsString::from).collect())
-        }
-        _ => (false, Vec::new()),
+    let (valid, listed) = match listed_files(dir) {
+        Some(listed) => (true, listed),
+        None => (false, Vec::new()),
     };
     let mut foreign = Vec::new();
     for entry in std::fs::read_dir(dir)? {
@@ -100,12 +290,18 @@ fn foreign_entries(dir: &Path) -> std::io::Result<Vec<OsString>> {
 /// files, the marker, then the folder (left in place, with a warning, if anything else
 /// appeared in it meanwhile).
 fn remove_output(dir: &Path) {
-    let listed: Vec<String> = std::fs::read_to_string(dir.join(MARKER))
-        .map(|t| t.lines().skip(1).map(str::to_string).collect())
-        .unwrap_or_default();
-    for name in listed.iter().map(String::as_str).chain([MARKER]) {
+    let Some(listed) = listed_files(dir) else {
+        log::warn!("{}: kept (its marker is not springbead's)", dir.display());
+        return;
+    };
+    for name in listed
+        .iter()
+        .map(OsString::as_os_str)
+        .chain([MARKER.as_ref()])
+    {
         let p = dir.join(name);
-        if p.is_file() {
+        // Plain names only (checked above), and only regular files: never a link's target.
+        if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
             let _ = std::fs::remove_file(&p);
         }
     }
@@ -203,6 +399,7 @@ impl OutputDir {
             .parent()
             .ok_or_else(|| refuse("has no parent folder".into()))?;
         std::fs::create_dir_all(parent).map_err(io(parent, "cannot create the folder"))?;
+        sweep_abandoned(&abs);
         let mut work = sibling(&abs, "partial");
         let mut tries = 0;
         loop {
@@ -216,10 +413,21 @@ impl OutputDir {
                     return Err(OutputError::Io {
                         path: parent.display().to_string(),
                         what: "cannot write in this folder",
-                        source: e,
+                        err: e,
                     });
                 }
             }
+        }
+        register_working(&work);
+        let marked = write_lines(
+            &work,
+            PARTIAL_MARKER,
+            &[PARTIAL_HEADER.to_string(), std::process::id().to_string()],
+        );
+        if let Err(e) = marked {
+            let _ = std::fs::remove_dir_all(&work);
+            unregister_working(&work);
+            return Err(e);
         }
         Ok(Self {
             flag: flag.to_string(),
@@ -243,12 +451,13 @@ impl OutputDir {
     /// Writes the marker and puts the folder at the target: an existing output folder there
     /// is replaced (or, with `--force` and files springbead did not write, renamed aside).
     pub fn finish(mut self) -> Result<PathBuf, OutputError> {
+        let _ = std::fs::remove_file(self.work.join(PARTIAL_MARKER));
         let mut names: Vec<String> = std::fs::read_dir(&self.work)
             .map_err(io(&self.work, "cannot list"))?
             .filter_map(Result::ok)
             .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n != MARKER)
+            .filter(|n| n != MARKER && n != PARTIAL_MARKER)
             .collect();
         names.sort();
         let marker: Vec<String> = std::iter::once(MARKER_HEADER.to_string())
@@ -259,16 +468,31 @@ impl OutputDir {
         for _ in 0..8 {
             check_replaceable(&self.flag, &self.target, self.force)?;
             match std::fs::symlink_metadata(&self.target) {
-                Err(_) => {
-                    if std::fs::rename(&self.work, &self.target).is_ok() {
+                Err(_) => match std::fs::rename(&self.work, &self.target) {
+                    Ok(()) => {
                         self.done = true;
+                        unregister_working(&self.work);
                         return Ok(self.target.clone());
                     }
-                }
+                    // Another run put a folder there meanwhile: try again.
+                    Err(e) if raced(&e) => {}
+                    Err(e) => return Err(io(&self.target, "cannot put the output here")(e)),
+                },
                 Ok(_) => {
                     let aside = sibling(&self.target, "old");
-                    if std::fs::rename(&self.target, &aside).is_err() {
-                        continue;
+                    match std::fs::rename(&self.target, &aside) {
+                        Ok(()) => {}
+                        // Another run moved it meanwhile: try again.
+                        Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                        Err(e) => {
+                            return Err(OutputError::Refused {
+                                flag: self.flag.clone(),
+                                path: self.target.display().to_string(),
+                                reason: format!(
+                                    "the folder there cannot be moved aside ({e}); a mount point or a folder in use cannot be replaced: give a new folder's name, such as one inside it"
+                                ),
+                            });
+                        }
                     }
                     let renamed = std::fs::rename(&self.work, &self.target);
                     let ours = foreign_entries(&aside).is_ok_and(|f| f.is_empty());
@@ -285,6 +509,7 @@ impl OutputDir {
                     }
                     if renamed.is_ok() {
                         self.done = true;
+                        unregister_working(&self.work);
                         return Ok(self.target.clone());
                     }
                 }
@@ -296,6 +521,14 @@ impl OutputDir {
             reason: "another run keeps writing this folder; the output was not written".into(),
         })
     }
+}
+
+/// Whether a rename onto a target failed because something appeared there meanwhile.
+fn raced(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::DirectoryNotEmpty
+    )
 }
 
 /// Gives a folder moved aside by `--force` a visible name beside `target`: `NAME.old-N`,
@@ -318,6 +551,7 @@ impl Drop for OutputDir {
         if !self.done {
             // The working folder is springbead's own, named for this process alone.
             let _ = std::fs::remove_dir_all(&self.work);
+            unregister_working(&self.work);
         }
     }
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 /// The layers, lowest first. Modules of one layer do not import one another.
 const LAYERS: &[&[&str]] = &[
+    &["input_file"],
     &["model", "output"],
     &["scene"],
     &["body"],
@@ -189,4 +190,50 @@ fn the_checker_finds_an_upward_import() {
     assert!(violations("scene", &commented).is_empty());
     assert_eq!(violations("bench", "crate::viewer::x").len(), 1);
     assert!(violations("body", "crate::scene::Scene; crate::model::State").is_empty());
+}
+
+/// The one outer frame loop: outside `session`, frames are stepped only through
+/// `Session::run` (render, replay, export, the demo) and `Session::step_frame_of` (one frame
+/// of N steps: `sim`, `export --steps`), except by the viewer, which steps one frame per tick
+/// of its window (`Viewer::whole_frames`, the live thread). A command that loops over frames
+/// by itself again shows up here.
+#[test]
+fn frames_are_stepped_by_the_one_frame_driver() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let mut found = Vec::new();
+    for file in &files {
+        let rel = file.strip_prefix(&src).expect("under src");
+        if rel.starts_with("session") || rel.starts_with("viewer") {
+            continue;
+        }
+        let code = code_of(&std::fs::read_to_string(file).expect("read source"));
+        for call in [
+            ".step_frame(",
+            ".advance(Some",
+            ".advance(None",
+            ".begin_frame(",
+            ".end_frames(",
+        ] {
+            if code.contains(call) {
+                found.push(format!("{}: {call}", rel.display()));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "frame loops outside the driver:\n{}",
+        found.join("\n")
+    );
+    let viewer: Vec<String> = files
+        .iter()
+        .filter(|f| f.strip_prefix(&src).is_ok_and(|r| r.starts_with("viewer")))
+        .map(|f| code_of(&std::fs::read_to_string(f).expect("read source")))
+        .collect();
+    let advances: usize = viewer.iter().map(|c| c.matches(".advance(").count()).sum();
+    assert_eq!(
+        advances, 2,
+        "the viewer steps frames in two places only (whole frames, live)"
+    );
 }

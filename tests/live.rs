@@ -72,8 +72,11 @@ fn the_simulation_threads_frames_reach_the_window_in_order_and_never_ahead_of_re
         "frames out of order: {seen:?}"
     );
     assert!(ahead.is_empty(), "ahead of real time: {ahead:?}");
-    // Each frame shown is a whole frame of the session's: the steps a frame takes.
-    assert_eq!(v.shown.steps, v.shown.frame * v.shown.steps_per_frame);
+    // Each frame shown is a whole frame of the session's: frame k ends at the step nearest
+    // k frame times.
+    let frame_s = f64::from(v.session().setup.frame_time_s);
+    let want = (v.shown.frame as f64 * frame_s / f64::from(v.shown.params.dt_s)).round();
+    assert_eq!(v.shown.steps, want as u64);
     assert!(v.pace.is_some(), "no pace measured");
 }
 

@@ -28,8 +28,8 @@ const SLICES: u32 = 64;
 /// linear view (GL has no view formats) and the normals go through a buffer copied into
 /// their 3D texture (wgpu's GL binds one layer of a 3D storage texture): neither changes the
 /// arithmetic, and GL's rasteriser and filtering are llvmpipe's as on Vulkan, so the same
-/// tolerance holds (measured: 0.004 on both, the reference being a little older than the
-/// builder). Losing the normals' other layers on GL cost 2.3 levels (bunny) and drew the
+/// tolerance holds (measured: 0.000 on both, the references made on Vulkan with the floor's
+/// contact shadow). Losing the normals' other layers on GL cost 2.3 levels (bunny) and drew the
 /// GPU-made volume 5.1 levels away from the CPU's, both caught here.
 const TOLERANCE: f64 = 1.0;
 
@@ -179,6 +179,58 @@ fn the_gpu_made_volume_renders_like_the_cpu_one_on_the_same_grid() {
     assert!(
         blank > 0.5 && blank > 5.0 * err,
         "the GPU volume drew nothing ({blank:.3})"
+    );
+}
+
+/// The bunny without its sphere, lifted `lift_m` off the floor, with a contact shadow of
+/// `strength`: the picture's luminance.
+fn bunny_over_the_floor(ctx: &GpuContext, lift_m: f32, strength: f32) -> Vec<f32> {
+    let scene = registry::scene("bunny").expect("scene");
+    let mut b = body::build(&scene).expect("builds");
+    for x in &mut b.positions {
+        x.y += lift_m;
+    }
+    let mut p = springbead::sim::Params::from_scene(&scene, &b);
+    p.sphere = None;
+    let sim = Simulation::new(&b, p, IntegratorKind::ExplicitEuler).expect("valid");
+    let mut cap = Capture::new(ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    cap.settings.contact_shadow = strength;
+    luminance(&cap.frame(ctx, &sim, b.spacing_m).expect("frame").0)
+}
+
+#[test]
+fn the_floor_darkens_under_the_body_and_less_as_it_rises() {
+    let Some(ctx) = gpu() else { return };
+    // The luminance the shadow takes from each pixel: the most, the least (negative: a
+    // pixel got lighter), and how many pixels lost more than 4 levels.
+    let darkening = |lift_m: f32| {
+        let (without, with) = (
+            bunny_over_the_floor(&ctx, lift_m, 0.0),
+            bunny_over_the_floor(&ctx, lift_m, 0.6),
+        );
+        let lost: Vec<f32> = without.iter().zip(&with).map(|(a, b)| a - b).collect();
+        let most = lost.iter().fold(0.0f32, |m, &d| m.max(d));
+        let least = lost.iter().fold(0.0f32, |m, &d| m.min(d));
+        let dark = lost.iter().filter(|&&d| d > 4.0).count();
+        (most, least, dark)
+    };
+    let (resting, least, dark) = darkening(0.0);
+    let (lifted, _, lifted_dark) = darkening(0.5);
+    eprintln!(
+        "contact shadow: at rest at most {resting:.1} levels, {dark} pixels over 4; lifted 0.5 m {lifted:.1}, {lifted_dark} pixels"
+    );
+    // Nothing gets lighter (the body and the background stay as they were); at rest the
+    // shadow darkens a patch of the floor beside the body, by a third of its light or more.
+    assert!(least > -0.5, "a pixel got {least} levels lighter");
+    assert!(dark > 300, "the shadow darkens only {dark} pixels");
+    assert!(
+        resting > 40.0,
+        "the shadow takes at most {resting:.1} levels"
+    );
+    // Lifted half a metre (two and a half fade heights), the shadow is a faint one.
+    assert!(
+        lifted < 0.4 * resting,
+        "lifted, the shadow takes {lifted:.1} levels, at rest {resting:.1}"
     );
 }
 

@@ -103,7 +103,8 @@ fn a_replay_run_twice_on_the_cpu_is_identical() {
     play(&file, &b, &[]);
     let stats = |d: &Path| std::fs::read_to_string(d.join("stats.csv")).expect("stats.csv");
     let (sa, sb) = (sim_columns(&stats(&a)), sim_columns(&stats(&b)));
-    assert_eq!(sa.len(), 12);
+    // Frames 0 (the body as built) to 11: a row each.
+    assert_eq!(sa.len(), 13);
     assert_eq!(sa, sb, "simulation columns differ between two runs");
     let state = |d: &Path| std::fs::read(d.join("state.bin")).expect("state.bin");
     assert_eq!(state(&a), state(&b), "final states differ");
@@ -178,10 +179,11 @@ fn a_snapshot_at_the_last_frame_is_written_with_the_final_state() {
             "{key}: the end snapshot is not the final state"
         );
     }
-    // The earlier snapshot is of its own frame (after two frames' steps), as before.
+    // The earlier snapshot, at frame 1, is the state after one frame's steps (frame k is
+    // the state after k frames, events at k come before frame k's steps).
     let steps = summary["steps"].as_u64().expect("steps");
     assert!(steps > 0 && steps % 4 == 0, "{summary}");
-    assert_eq!(early["steps"].as_u64(), Some(steps / 2), "{early}");
+    assert_eq!(early["steps"].as_u64(), Some(steps / 4), "{early}");
 
     // With pictures: snapshot_end.png is the last frame's picture.
     if let Err(e) = springbead::sim::gpu::GpuContext::new() {
@@ -204,7 +206,7 @@ fn a_snapshot_at_the_last_frame_is_written_with_the_final_state() {
         "--slices",
         "16",
         "--every",
-        "3",
+        "2",
         "--out",
         pictures.to_str().expect("path"),
     ]);
@@ -215,7 +217,7 @@ fn a_snapshot_at_the_last_frame_is_written_with_the_final_state() {
             .to_rgba8()
     };
     assert!(
-        png("snapshot_end.png") == png("frame_00003.png"),
+        png("snapshot_end.png") == png("frame_00004.png"),
         "snapshot_end.png differs from the last frame's picture"
     );
     assert!(pictures.join("snapshot_early.png").exists());
@@ -486,6 +488,16 @@ fn bad_replay_files_name_file_line_and_field() {
         assert!(err.contains(line), "{name}: names {line}: {err}");
         assert!(err.contains(field), "{name}: names `{field}`: {err}");
     }
+    // A scene file given as a replay is named as one, with what to do instead.
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/bunny.toml");
+    let (code, _, err) = springbead(&["replay", scene.to_str().expect("path"), "--no-frames"]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("is a scene file") && err.contains("--scene"),
+        "{err}"
+    );
+    assert!(!err.contains("unknown field"), "{err}");
 }
 
 #[test]
@@ -595,4 +607,112 @@ resume = true
     assert_eq!(steps[9], 10 * per_frame);
     assert_eq!(steps[13], steps[9], "paused frames stepped");
     assert_eq!(steps[14], steps[9] + per_frame);
+}
+
+/// One frame numbering (doc/formats.md, "Frames and stats.csv"): a replay's picture k, its
+/// stats.csv row k, a snapshot at frame k and `export --replay`'s frame k are one state, the
+/// state after k frames.
+#[test]
+fn picture_row_snapshot_and_export_frame_k_are_one_state() {
+    let dir = temp_dir("numbering");
+    // The same events up to frame 3; the long one's sphere goes on moving after it.
+    let short_text = "scene = \"bunny\"\nbeads = 1500\nbackend = \"cpu\"\n\
+         [[event]]\nframe = 0\nsphere = { center_m = [0.45, 0.45, 0.0], radius_m = 0.2 }\n\
+         [[event]]\nframe = 3\nsnapshot = \"k\"\n\
+         sphere = { center_m = [0.3, 0.45, 0.0], radius_m = 0.2 }\n";
+    let (long, short) = (dir.join("long.toml"), dir.join("short.toml"));
+    std::fs::write(&short, format!("frames = 3\n{short_text}")).expect("short");
+    std::fs::write(
+        &long,
+        format!(
+            "frames = 6\n{short_text}[[event]]\nframe = 6\n\
+             sphere = {{ center_m = [0.2, 0.45, 0.0], radius_m = 0.2 }}\n"
+        ),
+    )
+    .expect("long");
+    let k = 3;
+    // Row k and the snapshot at k, and the state after k frames (the short replay's end).
+    play(&long, &dir.join("long"), &[]);
+    play(&short, &dir.join("short"), &[]);
+    let json = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&p).expect("json")).expect("parse")
+    };
+    let snapshot = json(dir.join("long/snapshot_k.json"));
+    let after_k = json(dir.join("short/summary.json"));
+    let stats = std::fs::read_to_string(dir.join("long/stats.csv")).expect("stats");
+    let header: Vec<&str> = stats.lines().next().expect("header").split(',').collect();
+    let row: Vec<&str> = stats
+        .lines()
+        .nth(k + 1)
+        .expect("row k")
+        .split(',')
+        .collect();
+    let col = |name: &str| row[header.iter().position(|h| *h == name).expect(name)];
+    assert_eq!(col("frame"), k.to_string());
+    for (key, want) in [("steps", &snapshot), ("steps", &after_k)] {
+        assert_eq!(
+            col(key).parse::<u64>().ok(),
+            want[key].as_u64(),
+            "row {k} against {want}"
+        );
+    }
+    for key in ["steps", "sim_time_s", "centroid", "kinetic_energy"] {
+        assert_eq!(
+            snapshot[key], after_k[key],
+            "{key}: the snapshot at frame {k}"
+        );
+    }
+    let t: f64 = col("sim_time_s").parse().expect("time");
+    assert!((t - k as f64 / 30.0).abs() < 1e-3, "frame {k} at {t} s");
+    // Export's frame k: the same meshes as the state after k frames.
+    let meshes = |replay: &Path, out: &str| {
+        let out = dir.join(out);
+        let (code, _, err) = springbead(&[
+            "export",
+            "--replay",
+            replay.to_str().expect("path"),
+            "--frames",
+            "3..3",
+            "--format",
+            "obj",
+            "--out",
+            out.to_str().expect("path"),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        std::fs::read(out.join("frame_00003_rubber.obj")).expect("frame 3's mesh")
+    };
+    assert!(meshes(&long, "mesh-long") == meshes(&short, "mesh-short"));
+    // With pictures: picture k is the snapshot's picture.
+    if let Err(e) = springbead::sim::gpu::GpuContext::new() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have a GPU adapter: {e}"
+        );
+        eprintln!("\n*** SKIPPED: no GPU adapter ({e}); picture k NOT tested ***\n");
+        return;
+    }
+    let pictures = dir.join("pictures");
+    let (code, _, err) = springbead(&[
+        "replay",
+        long.to_str().expect("path"),
+        "--width",
+        "48",
+        "--height",
+        "32",
+        "--slices",
+        "8",
+        "--out",
+        pictures.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let png = |name: &str| {
+        image::open(pictures.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .to_rgba8()
+    };
+    assert!(png("snapshot_k.png") == png("frame_00003.png"));
+    assert!(
+        png("frame_00003.png") != png("frame_00006.png"),
+        "the frames moved"
+    );
 }

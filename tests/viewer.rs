@@ -47,47 +47,57 @@ fn at(v: &Viewer) -> (u64, u64) {
     (s.frame, s.sim.steps)
 }
 
+/// The steps `frames` whole frames take: frame k ends at the step nearest k frame times.
+fn steps_of(v: &Viewer, frames: u64) -> u64 {
+    let s = v.session();
+    let (frame_s, dt) = (
+        f64::from(s.setup.frame_time_s),
+        f64::from(s.sim.params.dt_s),
+    );
+    (frames as f64 * frame_s / dt).round() as u64
+}
+
 #[test]
 fn in_whole_frame_mode_every_tick_is_one_whole_frame() {
     let mut h = harness(viewer(1500));
-    let spf = h.state().session().steps_per_frame();
+    let steps: Vec<u64> = (0..=4).map(|k| steps_of(h.state(), k)).collect();
     for k in 1..=3 {
         tick(&mut h, 1);
         assert!(
             !h.state().session().frame_open(),
             "tick {k} left a frame open"
         );
-        assert_eq!(at(h.state()), (k, k * spf), "after tick {k}");
+        assert_eq!(at(h.state()), (k, steps[k as usize]), "after tick {k}");
     }
     // Held: a tick does nothing, a step once does one whole frame.
     h.state_mut().act(Action::TogglePause);
     tick(&mut h, 2);
-    assert_eq!(at(h.state()), (3, 3 * spf));
+    assert_eq!(at(h.state()), (3, steps[3]));
     h.state_mut().act(Action::Step);
     tick(&mut h, 2);
-    assert_eq!(at(h.state()), (4, 4 * spf));
+    assert_eq!(at(h.state()), (4, steps[4]));
 }
 
 #[test]
 fn the_pause_button_stops_the_steps() {
     let mut h = harness(viewer(1500));
-    let spf = h.state().session().steps_per_frame();
+    let steps: Vec<u64> = (0..=3).map(|k| steps_of(h.state(), k)).collect();
     tick(&mut h, 2);
     assert_eq!(
         at(h.state()),
-        (2, 2 * spf),
+        (2, steps[2]),
         "the viewer steps when not paused"
     );
     h.get_by_label("Pause").click();
     h.run();
     assert!(h.state().held);
     tick(&mut h, 3);
-    assert_eq!(at(h.state()), (2, 2 * spf), "paused, yet it stepped");
+    assert_eq!(at(h.state()), (2, steps[2]), "paused, yet it stepped");
     h.get_by_label("Resume").click();
     h.run();
     assert!(!h.state().held);
     tick(&mut h, 1);
-    assert_eq!(at(h.state()), (3, 3 * spf));
+    assert_eq!(at(h.state()), (3, steps[3]));
 }
 
 #[test]
@@ -123,7 +133,7 @@ fn the_reset_button_restores_the_initial_state() {
     let s = &guard.sim;
     assert_eq!(guard.frame, 5, "the reset keeps the frame count");
     assert_eq!(s.steps, fresh.session().sim.steps);
-    assert_eq!(s.steps, fresh.session().steps_per_frame());
+    assert_eq!(s.steps, steps_of(&fresh, 1));
     // (`assert!`, not `assert_eq!`: a failure would print the whole state twice.)
     assert!(
         guard.state_bytes() == fresh.session().state_bytes(),
@@ -552,4 +562,105 @@ fn below_real_time_the_panel_says_so_and_offers_the_beads_that_fit() {
     assert_eq!(asked, vec![Some(500)]);
     // No hardware GPU under the window here: no GPU offer.
     assert!(h.query_by_label_contains("Simulate on the GPU").is_none());
+}
+
+/// A live viewer running below real time (as the offers' test has it), its panel in a
+/// window of `size` points; also the panel's width as `panel` returns it.
+fn behind_real_time(
+    size: egui::Vec2,
+) -> (Harness<'static, Viewer>, std::rc::Rc<std::cell::Cell<f32>>) {
+    use springbead::viewer::Pace;
+    let mut v = viewer(1500);
+    v.whole_frames = false;
+    v.pace = Some(Pace {
+        real_time_factor: 0.2,
+        steps_per_s: 400.0,
+        step_ms: 4.0,
+        steps_per_frame: 33,
+        frame_s: 0.033,
+        beads: 1500,
+    });
+    let width = std::rc::Rc::new(std::cell::Cell::new(0.0));
+    let w = width.clone();
+    let mut h = Harness::builder().with_size(size).build_ui_state(
+        move |ui, v: &mut Viewer| {
+            w.set(panel(ui, v));
+        },
+        v,
+    );
+    // The stats' foot takes the height it had the frame before: a few frames settle it.
+    for _ in 0..3 {
+        h.run();
+    }
+    (h, width)
+}
+
+/// The offer and the Pause button in view without scrolling (and the dt slider too where
+/// `solver_in_view`, else reachable by scrolling), and the last section (Record and replay)
+/// and the last stats line reachable by scrolling, in a panel no wider than `share` of a
+/// window of `size` points.
+fn check_panel_fits(size: egui::Vec2, share: f32, solver_in_view: bool) {
+    let screen = egui::Rect::from_min_size(egui::Pos2::ZERO, size);
+    let (mut h, width) = behind_real_time(size);
+    let w = width.get();
+    assert!(
+        w > 0.0 && w <= share * size.x,
+        "at {size:?} the panel is {w} points wide, more than {share} of the window"
+    );
+    let panel = egui::Rect::from_min_max(egui::pos2(size.x - w, 0.0), size.to_pos2());
+    let in_view = |r: egui::Rect| panel.expand(0.5).contains_rect(r) && screen.contains_rect(r);
+    let stats = h.get_by_label("Stats").rect();
+    let offer = h
+        .get_by_label("Rebuild with 500 beads (real time here)")
+        .rect();
+    assert!(
+        in_view(offer) && offer.min.y > stats.min.y,
+        "at {size:?} the offer is at {offer:?}, not in view under the Stats heading at {stats:?} (panel {panel:?})"
+    );
+    for label in ["Pause", "Stats"] {
+        let r = h.get_by_label(label).rect();
+        assert!(in_view(r), "at {size:?} {label:?} is at {r:?}, not in view");
+    }
+    let slider = |h: &Harness<'static, Viewer>| {
+        h.get_by_role_and_label(egui::accesskit::Role::Slider, "dt (s)")
+            .rect()
+    };
+    if !solver_in_view {
+        h.get_by_role_and_label(egui::accesskit::Role::Slider, "dt (s)")
+            .scroll_to_me();
+        h.run();
+    }
+    let dt = slider(&h);
+    assert!(
+        in_view(dt) && dt.max.y <= stats.min.y,
+        "at {size:?} the dt slider is at {dt:?}, not in view above the stats at {stats:?}"
+    );
+    // The last section: scrolled to, in view above the stats.
+    h.get_by_label("Record and replay").scroll_to_me();
+    h.run();
+    let last = h.get_by_label("Record and replay").rect();
+    let stats = h.get_by_label("Stats").rect();
+    assert!(
+        in_view(last) && last.max.y <= stats.min.y + 0.5,
+        "at {size:?} the last section is at {last:?}, not in view above the stats at {stats:?}"
+    );
+    // The last stats line: scrolled to, in view under the Stats heading.
+    h.get_by_label_contains("kinetic").scroll_to_me();
+    h.run();
+    let line = h.get_by_label_contains("kinetic").rect();
+    let stats = h.get_by_label("Stats").rect();
+    assert!(
+        in_view(line) && line.min.y > stats.min.y,
+        "at {size:?} the last stats line is at {line:?}, not in view under the Stats heading at {stats:?}"
+    );
+}
+
+#[test]
+fn the_whole_panel_is_reachable_and_the_offer_in_view_at_1280x720() {
+    check_panel_fits(egui::vec2(1280.0, 720.0), 0.25, true);
+}
+
+#[test]
+fn the_whole_panel_is_reachable_and_the_offer_in_view_at_640x360() {
+    check_panel_fits(egui::vec2(640.0, 360.0), 0.32, false);
 }

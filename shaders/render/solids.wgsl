@@ -1,24 +1,31 @@
-// The opaque sphere and floor, drawn first with depth.
+// The opaque sphere and floor, drawn first with depth; the floor darkened under the body by
+// its contact shadow (contact_shadow.wgsl's map).
 
 struct SolidUniforms {
     view_proj: mat4x4<f32>,
-    // xyz: direction towards the light.
+    // xyz: direction towards the light, w: the contact shadow's strength (0: none, 1: black).
     light: vec4<f32>,
+    // The floor the contact shadow's map covers: xy its lower corner (x, z in m), zw its
+    // upper corner.
+    map: vec4<f32>,
 }
 
 struct Instance {
     // xyz: translation, w: uniform scale.
     place: vec4<f32>,
+    // rgb: colour, w: 1 for the floor (the checker and the contact shadow), 0 otherwise.
     color: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> u: SolidUniforms;
 @group(0) @binding(1) var<storage, read> instances: array<Instance>;
+@group(0) @binding(2) var contact: texture_2d<f32>;
+@group(0) @binding(3) var linear: sampler;
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) normal: vec3<f32>,
-    @location(1) color: vec3<f32>,
+    @location(1) color: vec4<f32>,
     @location(2) world: vec3<f32>,
 }
 
@@ -29,7 +36,7 @@ fn vs_solid(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @b
     var out: VsOut;
     out.clip = u.view_proj * vec4<f32>(world, 1.0);
     out.normal = normal;
-    out.color = inst.color.rgb;
+    out.color = inst.color;
     out.world = world;
     return out;
 }
@@ -38,12 +45,18 @@ fn vs_solid(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @b
 fn fs_solid(in: VsOut) -> @location(0) vec4<f32> {
     let l = normalize(u.light.xyz);
     let diffuse = 0.3 + 0.7 * max(dot(normalize(in.normal), l), 0.0);
-    // A checker on the floor, so depth reads in still frames.
-    var c = in.color;
-    if in.normal.y > 0.99 && in.world.y < 1e-3 {
+    var c = in.color.rgb;
+    // Sampled by every fragment (uniform control flow), used by the floor's.
+    let uv = (in.world.xz - u.map.xy) / max(u.map.zw - u.map.xy, vec2<f32>(1e-6));
+    let shade = textureSample(contact, linear, uv).r;
+    if in.color.w > 0.5 {
+        // A checker on the floor, so depth reads in still frames.
         let cell = floor(in.world.xz * 4.0);
         if (i32(cell.x + cell.y) & 1) == 1 {
             c = c * 0.85;
+        }
+        if all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) {
+            c = c * (1.0 - u.light.w * shade);
         }
     }
     return vec4<f32>(c * diffuse, 1.0);

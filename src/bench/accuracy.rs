@@ -483,11 +483,14 @@ pub fn run(cfg: AccuracyConfig, mut progress: impl FnMut(&str)) -> Vec<AccuracyR
 
 /// The cheapest (integrator, dt) of a scene whose positions stay within `tolerance` (RMS
 /// over the body size) of a reference run over a short horizon, measured on the scene
-/// itself: its own front. Returns the choice and its measured error and cost.
+/// itself: its own front. Returns the choice and its measured error and cost. Only steps
+/// within `safety` of an integrator's predicted critical step are tried (a short horizon
+/// does not show a slow growth): the choice never needs the blow-up guard.
 pub fn choose_for_tolerance(
     body: &Body,
     params: Params,
     tolerance: f64,
+    safety: f32,
 ) -> Option<(IntegratorKind, f64, f64, f64)> {
     let mut probe = Simulation::new(body, params, IntegratorKind::Rk4).ok()?;
     let bound = probe.stability_bound(stability::AUTO_DT_ITERATIONS);
@@ -499,7 +502,11 @@ pub fn choose_for_tolerance(
     let size = bunny::size(body);
     let mut best: Option<(IntegratorKind, f64, f64, f64)> = None;
     for &kind in IntegratorKind::ALL {
+        let critical = bound.critical_dt(kind);
         for dt in ladder(kind, k, g, true) {
+            if critical.is_some_and(|c| dt > c * f64::from(safety)) {
+                continue;
+            }
             let (pos, ms, stable) = bunny::run(body, params, kind, dt, horizon);
             let error = bunny::relative_error(&pos, &reference, size);
             let cost = ms / horizon;

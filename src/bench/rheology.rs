@@ -384,6 +384,9 @@ pub fn run(quick: bool, mut progress: impl FnMut(&str)) -> anyhow::Result<Vec<Sa
             r.sweep_tau_s = tau;
         }
         progress(&summary_line(&r, t.elapsed().as_secs_f64()));
+        for w in fit_warnings(&r) {
+            log::warn!("{w}");
+        }
         out.push(r);
     }
     Ok(out)
@@ -408,6 +411,68 @@ pub fn summary_line(r: &SampleResult, seconds: f64) -> String {
         fmt_opt(r.creep_fit.as_ref().map(|f| f.params[3])),
         fmt_opt(mid.map(|o| o.tan_delta())),
     )
+}
+
+/// One line per fit of `r` that has a negative modulus, compliance or time (a
+/// plateau below zero within its scatter, a two-exponential fit whose terms cancel, a
+/// creep fit of a curve that does not settle): the sample, its connection count and
+/// each negative value. Such a fit is kept (see `fit::physical`), and its values go into
+/// the log line and the CSV, so they are not read as measured moduli unwarned.
+pub fn fit_warnings(r: &SampleResult) -> Vec<String> {
+    // A parameter a fit lacks reads NaN, never negative.
+    let at = |f: &Fit, k: usize| f.params.get(k).copied().unwrap_or(f64::NAN);
+    let relax1 = r.relaxation_fit.as_ref().map(|f| {
+        let p = |k| at(f, k);
+        vec![
+            ("G_e", p(0), "Pa"),
+            ("G_0 = G_e + G_1", p(0) + p(1), "Pa"),
+            ("tau_1", p(2), "s"),
+        ]
+    });
+    let relax2 = r.relaxation_fit2.as_ref().map(|f| {
+        let p = |k| at(f, k);
+        vec![
+            ("G_e", p(0), "Pa"),
+            ("G_1", p(1), "Pa"),
+            ("tau_1", p(2), "s"),
+            ("G_2", p(3), "Pa"),
+            ("tau_2", p(4), "s"),
+        ]
+    });
+    let creep = r.creep_fit.as_ref().map(|f| {
+        let p = |k| at(f, k);
+        vec![
+            ("J_0", p(0), "1/Pa"),
+            ("J_1", p(1), "1/Pa"),
+            ("tau_r", p(2), "s"),
+            ("1/eta", p(3), "1/(Pa s)"),
+        ]
+    });
+    [
+        (
+            "relaxation (plateau and one exponential on the envelope)",
+            relax1,
+        ),
+        ("relaxation (plateau and two exponentials)", relax2),
+        ("creep (Burgers)", creep),
+    ]
+    .into_iter()
+    .filter_map(|(fit, values)| {
+        let negative: Vec<String> = values?
+            .into_iter()
+            .filter(|(_, v, _)| *v < 0.0)
+            .map(|(name, v, unit)| format!("{name} = {v:.4e} {unit}"))
+            .collect();
+        (!negative.is_empty()).then(|| {
+            format!(
+                "{} ({} connections): the {fit} fit has negative {}: not a physical value",
+                r.spec.name,
+                r.spec.connections,
+                negative.join(", ")
+            )
+        })
+    })
+    .collect()
 }
 
 /// `name=value±error` for each fitted parameter, `;` separated.

@@ -44,8 +44,8 @@ impl Links {
     }
 }
 
-/// Adds beta springs until each bead has `target[i]` connections where it can.
-/// Returns the number of beta springs added.
+/// Adds beta springs until each bead has `target[i]` connections where it can; `progress`
+/// counts the beads of the first pass. Returns the number of beta springs added.
 pub fn add(
     points: &[Vec3A],
     grid: &BeadGrid,
@@ -53,13 +53,18 @@ pub fn add(
     target: &[u8],
     radius: f32,
     rng: &mut ChaCha8Rng,
+    progress: &mut super::Ticker,
 ) -> usize {
     let mut order: Vec<u32> = (0..points.len() as u32).collect();
     order.shuffle(rng);
     let mut added = 0;
     let mut candidates: Vec<u32> = Vec::new();
-    for pass_radius in [radius, radius * 1.6] {
+    for (pass, pass_radius) in [radius, radius * 1.6].into_iter().enumerate() {
         for &i in &order {
+            // The second pass visits the few beads left short: the first is the long one.
+            if pass == 0 {
+                progress.tick();
+            }
             let iu = i as usize;
             if links.degree[iu] >= target[iu] {
                 continue;

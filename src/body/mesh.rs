@@ -27,6 +27,59 @@ pub enum MeshError {
         "{file}: the mesh encloses (nearly) no volume: {fraction:.1e} of the cube of its largest extent (allowed: at least {MIN_VOLUME_FRACTION:e}); is a triangle listed twice, or the mesh flat?"
     )]
     NoVolume { file: String, fraction: f64 },
+    #[error(
+        "{file}: the mesh's faces make {triangles} triangles, too many for an OBJ file of {bytes} bytes (allowed: up to {allowed}: one triangle per {OBJ_BYTES_PER_TRIANGLE} bytes of the file, at least {MIN_TRIANGLE_ALLOWANCE} and at most {MAX_TRIANGLES})"
+    )]
+    TooManyTriangles {
+        file: String,
+        triangles: u64,
+        bytes: usize,
+        allowed: u64,
+    },
+}
+
+/// The most triangles a mesh may have (its faces triangulated): the loader holds some 80
+/// bytes a triangle, the inside test 72 (its corners in f64) and the closedness check its
+/// edges in hash maps, so this bounds the memory a mesh takes to a few GB.
+pub const MAX_TRIANGLES: u64 = 10_000_000;
+/// The fewest bytes of OBJ text per triangle that a mesh of more than
+/// [`MIN_TRIANGLE_ALLOWANCE`] triangles may have. Such a closed mesh has half a million
+/// vertices or more, so its indices have about six digits: a triangle's line takes some 23
+/// bytes, a quad's two triangles some 30. Only faces of many corners (a fan of triangles
+/// from one line) or triangles of a few small indices make a triangle in fewer bytes; as the
+/// loader holds some 100 bytes a triangle, this keeps a mesh's memory within about ten times
+/// its file's size.
+pub const OBJ_BYTES_PER_TRIANGLE: u64 = 16;
+/// The triangles any mesh file may have, however small (a small file of polygons makes more
+/// than one triangle per 16 bytes).
+pub const MIN_TRIANGLE_ALLOWANCE: u64 = 1_000_000;
+
+/// The triangles an OBJ file of `bytes` bytes may make.
+pub fn triangle_allowance(bytes: usize) -> u64 {
+    (bytes as u64 / OBJ_BYTES_PER_TRIANGLE).clamp(MIN_TRIANGLE_ALLOWANCE, MAX_TRIANGLES)
+}
+
+/// The triangles the faces of OBJ text make once triangulated as the loader (tobj) does: a
+/// face or line (`f`, `l`) of n corners makes n - 2, one of one or two corners a
+/// degenerate one. Counted line by line without allocating.
+pub fn count_obj_triangles(bytes: &[u8]) -> u64 {
+    bytes
+        .split(|&b| b == b'\n')
+        .map(|line| {
+            let mut words = line
+                .split(u8::is_ascii_whitespace)
+                .filter(|w| !w.is_empty())
+                .take_while(|w| !w.starts_with(b"#"));
+            match words.next() {
+                Some(b"f" | b"l") => match words.count() as u64 {
+                    0 => 0,
+                    1 | 2 => 1,
+                    n => n - 2,
+                },
+                _ => 0,
+            }
+        })
+        .sum()
 }
 
 /// The least volume a mesh may enclose, as a fraction of the cube of its largest extent (a
@@ -44,6 +97,18 @@ pub struct TriMesh {
 impl TriMesh {
     /// Loads every model of an OBJ file into one mesh; `file` names it in errors.
     pub fn from_obj_bytes(bytes: &[u8], file: &str) -> Result<Self, MeshError> {
+        // Counted first: the loader's own vectors take some 80 bytes a triangle, and a face
+        // line of many corners makes a triangle every two bytes.
+        let triangles = count_obj_triangles(bytes);
+        let allowed = triangle_allowance(bytes.len());
+        if triangles > allowed {
+            return Err(MeshError::TooManyTriangles {
+                file: file.to_string(),
+                triangles,
+                bytes: bytes.len(),
+                allowed,
+            });
+        }
         let mut reader = std::io::BufReader::new(bytes);
         let opts = tobj::LoadOptions {
             triangulate: true,
@@ -60,16 +125,20 @@ impl TriMesh {
             vertices: Vec::new(),
             triangles: Vec::new(),
         };
+        // Each model's vectors are freed as soon as they are copied.
         for model in models {
-            let m = model.mesh;
+            let tobj::Mesh {
+                positions, indices, ..
+            } = model.mesh;
             let base = mesh.vertices.len() as u32;
             mesh.vertices.extend(
-                m.positions
+                positions
                     .chunks_exact(3)
                     .map(|p| Vec3::new(p[0], p[1], p[2])),
             );
+            drop(positions);
             mesh.triangles.extend(
-                m.indices
+                indices
                     .chunks_exact(3)
                     .map(|t| [base + t[0], base + t[1], base + t[2]]),
             );
@@ -109,18 +178,20 @@ impl TriMesh {
                 extent,
             });
         }
-        let tris: Vec<[DVec3; 3]> = self
-            .triangles
-            .iter()
-            .map(|t| t.map(|i| (self.vertices[i as usize].as_dvec3() - lo) / extent))
-            .collect();
+        // Summed as they are made where the divergence theorem applies, not collected (72
+        // bytes a triangle) beside the mesh.
+        let tris = || {
+            self.triangles
+                .iter()
+                .map(|t| t.map(|i| (self.vertices[i as usize].as_dvec3() - lo) / extent))
+        };
         let fraction = if self.consistently_oriented() {
-            tris.iter()
-                .map(|[a, b, c]| a.dot(b.cross(*c)) / 6.0)
+            tris()
+                .map(|[a, b, c]| a.dot(b.cross(c)) / 6.0)
                 .sum::<f64>()
                 .abs()
         } else {
-            InsideTester::from_triangles(tris).ray_volume(VOLUME_RAYS)
+            InsideTester::from_triangles(tris().collect()).ray_volume(VOLUME_RAYS)
         };
         if fraction >= MIN_VOLUME_FRACTION {
             Ok(())
@@ -437,6 +508,31 @@ mod tests {
             vertices,
             triangles,
         }
+    }
+
+    /// The count matches what the loader makes of faces, lines and points, and ends at a
+    /// comment.
+    #[test]
+    fn triangles_are_counted_as_the_loader_triangulates() {
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 1 1\n\
+                    f 1 2 3\nf 1/1/1 2/2/2 3/3/3 4/4/4 # a quad\r\n  f 1 2 3 4 5\n\
+                    l 1 2\nf 5\nfoo 1 2 3\n# f 1 2 3\nf\n";
+        assert_eq!(count_obj_triangles(text.as_bytes()), 1 + 2 + 3 + 1 + 1);
+        let opts = tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        };
+        // Without what the loader refuses: a comment after a face, a face of no corners.
+        let clean = text.replace("\nf\n", "\n").replace(" # a quad", "");
+        let (models, _) = tobj::load_obj_buf(&mut clean.as_bytes(), &opts, |_| {
+            Err(tobj::LoadError::OpenFileFailed)
+        })
+        .expect("loads");
+        let made: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+        assert_eq!(made as u64, count_obj_triangles(clean.as_bytes()));
+        assert_eq!(triangle_allowance(0), MIN_TRIANGLE_ALLOWANCE);
+        assert_eq!(triangle_allowance(usize::MAX), MAX_TRIANGLES);
     }
 
     #[test]

@@ -94,6 +94,8 @@ pub fn solid(scene: &Scene, shape: &ShapeDesc, center: Vec3) -> Result<Option<So
         ShapeDesc::Mesh { path, size_m } => {
             let (file, bytes) = scene.mesh_source(path)?;
             let mut m = TriMesh::from_obj_bytes(&bytes, &file)?;
+            // The text is not needed beside the inside tester.
+            drop(bytes);
             // Loading refused meshes without extent or volume, so the fit is to `size_m`.
             m.fit(*size_m, center);
             let tester = InsideTester::new(&m);
@@ -118,10 +120,93 @@ pub fn solid(scene: &Scene, shape: &ShapeDesc, center: Vec3) -> Result<Option<So
 /// Radius (in spacings) within which the chain walk looks for its next bead.
 const CHAIN_STEP_SPACINGS: f32 = 1.75;
 
+/// Builds of this many beads or more take seconds, the largest minutes: they log each
+/// phase with its time at info level and show the progress of the long ones (a bar on a
+/// terminal, else a line every few seconds). Smaller builds log their phases at debug level.
+pub const REPORTED_BUILD_BEADS: usize = 100_000;
+
+/// The phases of one build: each logged with its time when it ends.
+struct Phases<'a> {
+    origin: &'a str,
+    reported: bool,
+    since: Instant,
+}
+
+impl Phases<'_> {
+    fn level(&self) -> log::Level {
+        if self.reported {
+            log::Level::Info
+        } else {
+            log::Level::Debug
+        }
+    }
+
+    /// Logs the phase that ends now, `what` saying what it made.
+    fn done(&mut self, what: std::fmt::Arguments<'_>) {
+        log::log!(
+            self.level(),
+            "{}: {what} in {:.2} s",
+            self.origin,
+            self.since.elapsed().as_secs_f64()
+        );
+        self.since = Instant::now();
+    }
+
+    /// The progress of a long phase of `total` beads (none for a small build).
+    fn progress(&self, what: &str, total: usize) -> Ticker {
+        Ticker {
+            progress: self
+                .reported
+                .then(|| crate::output::Progress::new(what, total as u64)),
+            pending: 0,
+        }
+    }
+}
+
+/// A phase's progress, counted one bead at a time and passed on in batches, so that
+/// counting costs nothing next to the work per bead.
+pub(crate) struct Ticker {
+    progress: Option<crate::output::Progress>,
+    pending: u64,
+}
+
+impl Ticker {
+    const BATCH: u64 = 4096;
+
+    pub(crate) fn tick(&mut self) {
+        self.pending += 1;
+        if self.pending == Self::BATCH {
+            if let Some(p) = &mut self.progress {
+                p.inc(Self::BATCH);
+            }
+            self.pending = 0;
+        }
+    }
+}
+
 /// Builds the bead body of a scene. The same scene and seed give the same body.
 pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let start = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
+    let has_volume = scene
+        .bodies
+        .iter()
+        .any(|b| !matches!(b.shape, ShapeDesc::Chain { .. }));
+    let chain_beads: usize = scene
+        .bodies
+        .iter()
+        .map(|b| match b.shape {
+            ShapeDesc::Chain { beads, .. } => beads as usize,
+            _ => 0,
+        })
+        .sum();
+    let asked = chain_beads + if has_volume { scene.beads as usize } else { 0 };
+    let mut phases = Phases {
+        origin: &scene.origin,
+        reported: asked >= REPORTED_BUILD_BEADS,
+        since: start,
+    };
+    log::log!(phases.level(), "{}: building {asked} beads", scene.origin);
 
     // Volumetric bodies share one lattice; the later body owns overlapping beads.
     let mut solids = Vec::new();
@@ -132,6 +217,13 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             solids.push(s);
             solid_material.push(scene.material_index(&b.material).unwrap_or(0) as u8);
         }
+    }
+    if scene
+        .bodies
+        .iter()
+        .any(|b| matches!(b.shape, ShapeDesc::Mesh { .. }))
+    {
+        phases.done(format_args!("loaded the meshes"));
     }
     let mut positions = Vec::new();
     let mut material = Vec::new();
@@ -152,6 +244,10 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             .map(|&o| solid_material[o as usize])
             .collect();
         spacing = placed.spacing_m;
+        phases.done(format_args!(
+            "placed {} beads {spacing:.3e} m apart",
+            positions.len()
+        ));
     }
     // The lattice's spacing sizes the neighbour searches among the lattice beads (a chain's
     // own spacing, which may be far smaller, would make their grid absurdly fine).
@@ -184,6 +280,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let grid = bead_grid::BeadGrid::new(&positions[..volumetric], lattice_spacing);
     let mut chains = straight_chains.len();
     let mut jumps = 0;
+    let mut ticker = phases.progress("chain walk (beads)", volumetric);
     for m in 0..scene.materials.len() {
         let members: Vec<u32> = (0..volumetric as u32)
             .filter(|&i| material[i as usize] == m as u8)
@@ -197,6 +294,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             &members,
             CHAIN_STEP_SPACINGS * lattice_spacing,
             &mut rng,
+            &mut ticker,
         );
         for w in chain.order.windows(2) {
             links.link(w[0], w[1]);
@@ -209,8 +307,12 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             links.link(i as u32, i as u32 + 1);
         }
     }
+    drop(ticker);
     let alpha_count = links.degree.clone();
     let alpha_springs = alpha_count.iter().map(|&a| a as usize).sum::<usize>() / 2;
+    phases.done(format_args!(
+        "walked {chains} chains ({jumps} jumps, {alpha_springs} alpha springs)"
+    ));
     // Straight chains keep only their alpha springs.
     let mut beta_target = target.clone();
     for range in &straight_chains {
@@ -225,7 +327,9 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         &beta_target[..volumetric],
         scene.link_radius_spacings * lattice_spacing,
         &mut rng,
+        &mut phases.progress("beta links (beads)", volumetric),
     );
+    phases.done(format_args!("linked {beta_springs} beta springs"));
 
     // Renumber along a Morton curve: order[new] = old.
     let order = morton_order::order(&positions);
@@ -258,6 +362,9 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     if straight_chains.is_empty() {
         table.round_rest_lengths();
     }
+    phases.done(format_args!(
+        "renumbered the beads along a Morton curve and made the spring table"
+    ));
     let degree: Vec<u8> = order.iter().map(|&o| links.degree[o as usize]).collect();
     let body_positions: Vec<Vec3A> = order.iter().map(|&o| positions[o as usize]).collect();
     let body_material: Vec<u8> = order.iter().map(|&o| material[o as usize]).collect();

@@ -85,8 +85,9 @@ impl std::fmt::Display for PlacementError {
 }
 
 /// Fills the union of `solids` with exactly `count` beads. The later solid owns a bead
-/// where solids overlap. The effort is bounded: at most [`TRIES`] lattices, each of at most
-/// `max(LATTICE_NODES_PER_BEAD * count, MIN_LATTICE_NODES)` nodes.
+/// where solids overlap. The effort is bounded: at most [`TRIES`] lattices (and the
+/// closest one above the count made again where none was within a few percent of it), each
+/// of at most `max(LATTICE_NODES_PER_BEAD * count, MIN_LATTICE_NODES)` nodes.
 pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, PlacementError> {
     if solids.is_empty() || count == 0 {
         return Err(PlacementError::Nothing);
@@ -102,7 +103,18 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
     let box_volume = (hi - lo).max(Vec3::splat(1e-9)).element_product();
     let mut h = (box_volume / count as f32).cbrt();
     let mut last_count = 0;
-    for _ in 0..TRIES {
+    // The lattice with the fewest beads above the count so far: the count of a lattice of
+    // a few beads jumps by several at a small change of spacing (the jitter moves nodes in
+    // and out of the shape), so the search may never land within the few percent of it.
+    let mut fewest_above: Option<(usize, f32)> = None;
+    // Each try of a large build takes seconds: it is reported as the build's phases are.
+    let level = if count >= super::REPORTED_BUILD_BEADS {
+        log::Level::Info
+    } else {
+        log::Level::Debug
+    };
+    let started = std::time::Instant::now();
+    for attempt in 1..=TRIES {
         let nodes = lattice_dims(lo, hi, h).iter().product::<f64>();
         // NaN (an absurd spacing) counts as too many.
         if nodes.is_nan() || nodes > limit {
@@ -111,6 +123,11 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
         let (positions, owner) = lattice(solids, lo, hi, h, seed);
         let n = positions.len();
         last_count = n;
+        log::log!(
+            level,
+            "placement, try {attempt}: {n} beads inside at spacing {h:.4e} m (asked {count}), {:.1} s so far",
+            started.elapsed().as_secs_f64()
+        );
         if n < count {
             let ratio = if n == 0 {
                 0.125
@@ -119,10 +136,21 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
             };
             h *= ratio.cbrt() * 0.995;
         } else if n as f32 > count as f32 * 1.04 {
+            if fewest_above.is_none_or(|(fewest, _)| n < fewest) {
+                fewest_above = Some((n, h));
+            }
             h *= (n as f32 / (count as f32 * 1.015)).cbrt();
         } else {
             return Ok(drop_surplus(positions, owner, count, h, seed));
         }
+    }
+    // That lattice again (the same spacing and seed make the same lattice), its surplus
+    // dropped at random as always; the spacing is the one its remaining beads have on
+    // average.
+    if let Some((n, h)) = fewest_above {
+        let (positions, owner) = lattice(solids, lo, hi, h, seed);
+        let thinned = (n as f32 / count as f32).cbrt();
+        return Ok(drop_surplus(positions, owner, count, h * thinned, seed));
     }
     Err(PlacementError::NoSpacing {
         tries: TRIES,
@@ -192,5 +220,32 @@ fn drop_surplus(
         positions: keep.iter().map(|&i| positions[i]).collect(),
         owner: keep.iter().map(|&i| owner[i]).collect(),
         spacing_m: h,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A few beads: a lattice's count jumps by several there, so the search seldom lands
+    /// within a few percent of it; the closest lattice above it gives the count exactly.
+    #[test]
+    fn small_counts_are_placed_exactly_inside_the_shape() {
+        let center = Vec3::new(0.0, 0.5, 0.0);
+        let solids = [Solid::Sphere {
+            center,
+            radius: 0.13,
+        }];
+        for seed in 1..=12 {
+            for count in 1..=40 {
+                let p = fill(&solids, count, seed)
+                    .unwrap_or_else(|e| panic!("{count} beads, seed {seed}: {e}"));
+                assert_eq!(p.positions.len(), count, "seed {seed}");
+                assert!(p.spacing_m.is_finite() && p.spacing_m > 0.0);
+                for q in &p.positions {
+                    assert!(solids[0].contains(Vec3::from(*q)), "{q} outside");
+                }
+            }
+        }
     }
 }

@@ -18,13 +18,15 @@ pub struct Chain {
     pub jumps: usize,
 }
 
-/// Walks one chain through the beads `members` (indices into `points`).
+/// Walks one chain through the beads `members` (indices into `points`); `progress` counts
+/// the beads as they join the chain.
 pub fn walk(
     points: &[Vec3A],
     grid: &BeadGrid,
     members: &[u32],
     radius: f32,
     rng: &mut ChaCha8Rng,
+    progress: &mut super::Ticker,
 ) -> Chain {
     let mut open = vec![false; points.len()];
     let mut open_in_cell = vec![0u32; grid.cell_count()];
@@ -43,6 +45,7 @@ pub fn walk(
         open[current as usize] = false;
         open_in_cell[grid.cell_index(points[current as usize])] -= 1;
         order.push(current);
+        progress.tick();
         if order.len() == members.len() {
             break;
         }

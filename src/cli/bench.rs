@@ -46,15 +46,19 @@ pub(super) enum BenchCommand {
     Interactive {
         #[command(flatten)]
         out: OutArgs,
+        /// A built-in scene name (see `springbead scenes`) or a scene file (.toml).
         #[arg(long, default_value = "bunny")]
         scene: String,
+        /// Beads to fill the bodies with (default: the scene's).
         #[arg(long, allow_negative_numbers = true)]
         beads: Option<u32>,
         /// Frames drawn in each phase.
         #[arg(long, allow_negative_numbers = true, default_value_t = 300)]
         frames: u64,
+        /// Window width, pixels.
         #[arg(long, allow_negative_numbers = true, default_value_t = 1280)]
         width: u32,
+        /// Window height, pixels.
         #[arg(long, allow_negative_numbers = true, default_value_t = 720)]
         height: u32,
         /// Only the phases with adaptive quality on.
@@ -70,8 +74,14 @@ pub(super) enum BenchCommand {
         #[command(flatten)]
         out: OutArgs,
         /// Bead counts, comma separated.
-        #[arg(long, allow_negative_numbers = true, value_delimiter = ',', default_values_t = [20_000u32, 100_000, 1_000_000])]
+        #[arg(
+            long,
+            allow_negative_numbers = true,
+            value_delimiter = ',',
+            default_value = "20000,100000,1000000"
+        )]
         sizes: Vec<u32>,
+        /// Connections per bead of the bodies timed.
         #[arg(long, allow_negative_numbers = true, default_value_t = 20)]
         connections: u32,
         /// Steps per timed run.
@@ -278,4 +288,35 @@ fn interactive(
         size.1
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser as _;
+
+    use super::super::{Cli, Command};
+    use super::BenchCommand;
+
+    fn sizes(args: &[&str]) -> Vec<u32> {
+        let cli = Cli::try_parse_from(
+            ["springbead", "bench", "speed", "--out", "x"]
+                .iter()
+                .chain(args),
+        )
+        .expect("parses");
+        match cli.command {
+            Some(Command::Bench {
+                which: BenchCommand::Speed { sizes, .. },
+            }) => sizes,
+            _ => panic!("not bench speed"),
+        }
+    }
+
+    #[test]
+    fn the_speed_sizes_default_is_the_comma_separated_form_it_shows() {
+        let default = sizes(&[]);
+        assert_eq!(default, [20_000, 100_000, 1_000_000]);
+        assert_eq!(sizes(&["--sizes", "20000,100000,1000000"]), default);
+        assert_eq!(sizes(&["--sizes", "500"]), [500]);
+    }
 }

@@ -13,6 +13,7 @@ use crate::sim::{IntegratorKind, Simulation};
 pub(super) struct BuildArgs {
     #[command(flatten)]
     body: BodyArgs,
+    /// Print the report as one JSON line.
     #[arg(long)]
     json: bool,
     /// Also write the built body as raw little-endian arrays (pos.f32, partner.u32,
@@ -36,7 +37,7 @@ pub(super) fn run(args: &BuildArgs) -> anyhow::Result<()> {
     let built = body::build(&scene)?;
     if let Some(dir) = dir {
         let sim = Simulation::for_scene(&scene, &built, IntegratorKind::ExplicitEuler)?;
-        crate::bench::raw_body::write(dir.path(), &sim)?;
+        crate::bench::raw_body::write(dir.path(), &sim, &scene)?;
         dir.finish()?;
     }
     let r = &built.report;

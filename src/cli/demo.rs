@@ -15,13 +15,13 @@ use crate::viewer::app::ViewOptions;
 const PUSH: f32 = 0.6;
 
 /// The bunny demo: in a window when there is a display; else (or when the window cannot
-/// open) 30 frames rendered headless into `springbead-demo/`; without a GPU that can draw
-/// them, the same run simulated alone and its summary printed.
+/// open) 30 frames rendered headless into `springbead-demo/`; without a GPU adapter, said
+/// first, the same run simulated alone and its summary printed.
 pub(super) fn run() -> anyhow::Result<()> {
     let display =
         std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
     let out = Path::new("springbead-demo");
-    if display {
+    let why_headless = if display {
         let opts = ViewOptions {
             setup: Setup {
                 backend: Backend::Auto,
@@ -37,28 +37,34 @@ pub(super) fn run() -> anyhow::Result<()> {
         };
         match open(opts) {
             Ok(()) => return Ok(()),
-            Err(e) => log::warn!(
-                "{e:#}: rendering the bunny demo headless into {}/ instead",
-                out.display()
-            ),
+            Err(e) => format!("{e:#}"),
         }
     } else {
-        log::info!(
-            "no display: rendering the bunny demo headless into {}/",
-            out.display()
-        );
-    }
-    let job = RenderJob {
-        frames: 30,
-        slices: 96,
-        sphere_push: Some(PUSH),
-        ..RenderJob::default()
+        "no display".to_string()
     };
-    // Pictures where the GPU can draw them; where it cannot (no adapter, or one that lacks
-    // what the renderer needs), one line and the simulation without them.
-    let drawn = match GpuContext::new() {
-        Ok(_) => render(registry::scene("bunny")?, &job, out, false),
-        Err(e) => Err(e.into()),
+    // The adapter first: without one there are no pictures, and that is said before anything
+    // else is.
+    let adapter = GpuContext::new().map(|ctx| ctx.adapter.name.clone());
+    let drawn = match adapter {
+        Ok(name) => {
+            log::info!(
+                "{why_headless}: rendering the bunny demo headless on {name} into {}/",
+                out.display()
+            );
+            let job = RenderJob {
+                frames: (0, 29),
+                slices: 96,
+                sphere_push: Some(PUSH),
+                ..RenderJob::default()
+            };
+            render(registry::scene("bunny")?, &job, out, false)
+        }
+        Err(e) => {
+            log::warn!(
+                "{why_headless}, and {e}: simulating the bunny demo without pictures (nothing is written)"
+            );
+            return simulate_alone();
+        }
     };
     match drawn {
         Ok(()) => {
@@ -69,14 +75,20 @@ pub(super) fn run() -> anyhow::Result<()> {
             Ok(())
         }
         Err(e) if e.downcast_ref::<OutputError>().is_some() => Err(e),
+        // An adapter that lacks what the renderer needs.
         Err(e) => {
             log::warn!("{e:#}: no pictures; simulating the bunny demo without them");
-            let sim = SimJob {
-                sphere_push: Some(PUSH),
-                ..SimJob::steps(2500)
-            };
-            let summary = simulate(registry::scene("bunny")?, &sim)?;
-            print_summary(&summary, true)
+            simulate_alone()
         }
     }
+}
+
+/// The demo's run without pictures: its summary on stdout.
+fn simulate_alone() -> anyhow::Result<()> {
+    let sim = SimJob {
+        sphere_push: Some(PUSH),
+        ..SimJob::steps(2500)
+    };
+    let summary = simulate(registry::scene("bunny")?, &sim)?;
+    print_summary(&summary, true)
 }

@@ -5,15 +5,17 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, bail};
 use clap::Args;
 
-use super::{BodyArgs, OutArgs, check_frame_time, load_scene};
-use crate::output::{OutputDir, Progress};
+use super::{BodyArgs, OutArgs, SolverArgs, check_frame_time, load_scene};
+use crate::output::OutputDir;
 use crate::scene::Scene;
-use crate::session::{Backend, Replay, Session, Setup};
+use crate::session::{Backend, FrameSink, Replay, Session, Setup};
 use crate::surface::{self, FieldSettings, MaterialSurface, MeshFormat};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum ExportFormat {
+    /// Text: `v`, `vn`, `f a//a b//b c//c`.
     Obj,
+    /// Binary little-endian: x y z nx ny nz per vertex, uchar-counted int faces.
     Ply,
 }
 
@@ -21,19 +23,21 @@ enum ExportFormat {
 pub(super) struct ExportArgs {
     #[command(flatten)]
     body: BodyArgs,
-    /// A replay file instead of a scene: its frames (with its own frame time) are exported.
-    #[arg(long, conflicts_with_all = ["scene", "mesh", "steps"])]
+    #[command(flatten)]
+    solver: SolverArgs,
+    /// A replay file instead of a scene: its frames (with its own frame time) are exported
+    /// (--beads, --connections, --seed, --integrator and --dt override the file's).
+    #[arg(long, conflicts_with_all = ["scene", "mesh", "steps", "frame_time"])]
     replay: Option<PathBuf>,
     /// Simulate this many steps and write the final surface (`step_N_MATERIAL.EXT`).
     #[arg(long, allow_negative_numbers = true, conflicts_with = "frames")]
     steps: Option<u64>,
-    /// Write frames A to B inclusive (`frame_0000A_MATERIAL.EXT`), frame f at f × frame time.
-    /// Without --steps or --frames: frame 0, the body as built.
-    #[arg(long, value_name = "A..B")]
+    #[arg(long, value_name = "N|A..B", help = FRAMES_HELP)]
     frames: Option<String>,
     /// Simulated seconds per frame.
     #[arg(long, allow_negative_numbers = true, default_value_t = 1.0 / 30.0)]
     frame_time: f32,
+    /// The mesh files' format.
     #[arg(long, value_enum)]
     format: ExportFormat,
     #[command(flatten)]
@@ -87,25 +91,33 @@ impl SurfaceArgs {
     }
 }
 
-/// Most frames one `export --frames` may write.
-const MAX_EXPORT_FRAME: u32 = 1_000_000;
+/// The last frame `render --frames` and `export --frames` may write.
+pub(super) const MAX_FRAME: u32 = 1_000_000;
 
-/// `--frames A..B` → (A, B), with 0 ≤ A ≤ B ≤ [`MAX_EXPORT_FRAME`].
-fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
-    let range = text.split_once("..").and_then(|(a, b)| {
-        let a: u32 = a.trim().parse().ok()?;
-        let b: u32 = b.trim().parse().ok()?;
-        (a <= b && b <= MAX_EXPORT_FRAME).then_some((a, b))
-    });
-    range.ok_or_else(|| {
-        anyhow::anyhow!(
-            "--frames {text}: expected A..B with 0 <= A <= B <= {MAX_EXPORT_FRAME} (frames A to B inclusive)"
-        )
-    })
+/// The one meaning of `--frames` in `render` and `export`.
+pub(super) const FRAMES_HELP: &str = "Frames to write: N is frames 0 to N - 1, A..B frames A to B inclusive (frame k is the state after k frames, at k × frame time; frame 0 the body as built)";
+
+/// `--frames N` → (0, N - 1) and `--frames A..B` → (A, B): the first and last frame, with
+/// 1 ≤ N, 0 ≤ A ≤ B ≤ [`MAX_FRAME`].
+pub(super) fn parse_frames(text: &str) -> anyhow::Result<(u32, u32)> {
+    let number = |t: &str| t.trim().parse::<u32>().ok();
+    let range = match text.split_once("..") {
+        Some((a, b)) => number(a).zip(number(b)),
+        None => number(text).and_then(|n| Some((0, n.checked_sub(1)?))),
+    };
+    range
+        .filter(|&(a, b)| a <= b && b <= MAX_FRAME)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--frames {text}: expected N (frames 0 to N - 1, 1 <= N <= {}) or A..B (frames A to B inclusive, 0 <= A <= B <= {MAX_FRAME})",
+                MAX_FRAME + 1
+            )
+        })
 }
 
 pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
     check_frame_time(args.frame_time)?;
+    args.solver.check()?;
     let surface_settings = args.surface.settings()?;
     let frames = args.frames.as_deref().map(parse_frames).transpose()?;
     let format = match args.format {
@@ -118,16 +130,14 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         Some(file) => {
             let mut replay = Replay::from_file(file)?;
             replay.setup.backend = Backend::Cpu;
-            let body = &args.body;
-            replay.setup.beads = body.beads.or(replay.setup.beads);
-            replay.setup.connections = body.connections.or(replay.setup.connections);
-            replay.setup.seed = body.seed.or(replay.setup.seed);
-            let last = replay.frames.min(u64::from(MAX_EXPORT_FRAME)) as u32;
-            if let Some((a, b)) = frames
+            args.body.apply_to_setup(&mut replay.setup);
+            args.solver.apply_to_setup(&mut replay.setup)?;
+            let last = replay.frames.min(u64::from(MAX_FRAME)) as u32;
+            if let (Some((_, b)), Some(text)) = (frames, &args.frames)
                 && u64::from(b) > replay.frames
             {
                 bail!(
-                    "--frames {a}..{b}: out of range (allowed: 0 to {}, the replay's frames)",
+                    "--frames {text}: out of range (allowed: frames 0 to {}, the replay's)",
                     replay.frames
                 );
             }
@@ -137,7 +147,8 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
             (session, (what, format!("{}: ", file.display())))
         }
         None => {
-            let scene = load_scene(&args.body)?;
+            let mut scene = load_scene(&args.body)?;
+            args.solver.apply(&mut scene)?;
             let setup = Setup {
                 frame_time_s: args.frame_time,
                 ..Setup::for_scene(&scene.name)
@@ -159,6 +170,7 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         format,
         files: 0,
         settings: surface_settings,
+        from: 0,
     };
     let halted = match what {
         What::Steps(n) => match session.step_frame_of(n) {
@@ -168,22 +180,10 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
             Err(e) => halt(&session, e, &format!("step_{n:07}"))?,
         },
         What::Frames((a, b)) => {
-            let mut progress = Progress::new("export: frames", u64::from(b) + 1);
-            let mut halted = None;
-            for f in 0..=b {
-                let stem = format!("frame_{f:05}");
-                if f > 0
-                    && let Err(e) = session.step_frame()
-                {
-                    halted = halt(&session, e, &stem)?;
-                    break;
-                }
-                progress.inc(1);
-                if f >= a {
-                    sink.write(&session, &stem)?;
-                }
-            }
-            halted
+            sink.from = u64::from(a);
+            session
+                .run(u64::from(b), &mut sink, "export: frames")?
+                .halted
         }
     };
     let files = sink.files;
@@ -215,24 +215,39 @@ fn halt(session: &Session, e: anyhow::Error, stem: &str) -> anyhow::Result<Optio
     }
 }
 
-/// The mesh files of a session's frames.
+/// The mesh files of a session's frames, from frame `from` on.
 struct MeshSink<'a> {
     dir: &'a OutputDir,
     format: MeshFormat,
     files: usize,
     settings: FieldSettings,
+    from: u64,
+}
+
+impl FrameSink for MeshSink<'_> {
+    fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
+        if session.frame < self.from {
+            return Ok(());
+        }
+        self.write(session, &format!("frame_{:05}", session.frame))
+    }
 }
 
 impl MeshSink<'_> {
     /// Each material's surface of the session's state now, as `STEM_MATERIAL.EXT`.
     fn write(&mut self, session: &Session, stem: &str) -> anyhow::Result<()> {
         let sim = &session.sim;
+        // Meshes stop at the floor (the beads' surface reaches a little below it).
+        let settings = FieldSettings {
+            floor_m: sim.params.floor.map(|f| f.height_m),
+            ..self.settings
+        };
         let made = surface::surfaces(
             &sim.state.pos,
             &sim.material,
             session.scene.materials.len(),
             session.body.spacing_m,
-            &self.settings,
+            &settings,
         );
         let t = std::time::Instant::now();
         self.files += write_surfaces(&made, &session.scene, self.dir.path(), stem, self.format)?;

@@ -1,9 +1,12 @@
 //! `springbead material`: connections, stiffness and damping for a target relaxation time
-//! (and modulus), from the rheometer's measured curves, then measured.
+//! (and modulus), from the rheometer's measured curves, then measured (and the damping
+//! corrected where it missed). Prints one answer, as a `[[materials]]` table to paste into a
+//! scene; the curves go to stderr.
 
 use clap::Args;
 
-use crate::bench::rheology::{CONNECTIONS, RheologyConfig, inverse};
+use crate::bench::rheology::{CONNECTIONS, MaterialSpec, RheologyConfig, inverse};
+use crate::scene::MaterialDesc;
 
 #[derive(Args)]
 pub(super) struct MaterialArgs {
@@ -38,37 +41,77 @@ pub(super) fn run(args: &MaterialArgs) -> anyhow::Result<()> {
         cfg.beads, cfg.hold_s
     );
     let curves = inverse::measure_curves(&CONNECTIONS, &cfg)?;
-    println!(
+    eprintln!(
         "measured (stiffness {} N/m, damping {} N s/m):",
         curves.stiffness_n_per_m, curves.damping_n_s_per_m
     );
     for p in &curves.points {
-        println!(
+        eprintln!(
             "  {:>2} connections: equilibrium modulus {:>9.1} Pa, relaxation time {:.4} s",
             p.connections, p.equilibrium_pa, p.relaxation_time_s
         );
     }
     let s = curves.suggest(args.relaxation_time, args.modulus)?;
-    println!(
-        "suggested: connections {}, stiffness {:.1} N/m, damping {:.4} N s/m",
-        s.spec.connections, s.spec.stiffness_n_per_m, s.spec.damping_n_s_per_m
-    );
-    println!(
-        "predicted: relaxation time {:.4} s, equilibrium modulus {:.1} Pa",
-        s.predicted_time_s, s.predicted_modulus_pa
-    );
-    for (spec, m) in inverse::measure_suggestion(&s, &curves, &cfg)? {
-        println!(
-            "measured with damping {:.4} N s/m: relaxation time {:.4} s ({:+.1} % of the target), equilibrium modulus {:.1} Pa{}",
+    let rounds = inverse::measure_suggestion(&s, &curves, &cfg)?;
+    for (spec, m) in &rounds {
+        log::debug!(
+            "damping {:.4} N s/m: relaxation time {:.4} s",
             spec.damping_n_s_per_m,
-            m.relaxation_time_s,
-            100.0 * (m.relaxation_time_s / args.relaxation_time - 1.0),
-            m.equilibrium_pa,
-            args.modulus.map_or(String::new(), |g| format!(
-                " ({:+.1} % of the target)",
-                100.0 * (m.equilibrium_pa / g - 1.0)
-            ))
+            m.relaxation_time_s
         );
     }
+    // The answer: the material measured nearest the target (the corrected one, where the
+    // first missed).
+    let miss = |m: &inverse::Measured| (m.relaxation_time_s / args.relaxation_time - 1.0).abs();
+    let (spec, m) = rounds
+        .iter()
+        .min_by(|a, b| miss(&a.1).total_cmp(&miss(&b.1)))
+        .ok_or_else(|| anyhow::anyhow!("no material measured"))?;
+    let egg = crate::scene::registry::scene("egg")?;
+    let yolk = egg
+        .materials
+        .get(1)
+        .ok_or_else(|| anyhow::anyhow!("the egg scene has no yolk"))?;
+    print!("{}", scene_lines(args, spec, m, yolk));
     Ok(())
+}
+
+/// The answer as scene lines to paste: comments saying what was measured, then one
+/// `[[materials]]` table (valid TOML as a whole) of the yolk (`yolk`: its mass and strain
+/// threshold, as the samples had) with the springs of `spec`.
+fn scene_lines(
+    args: &MaterialArgs,
+    spec: &MaterialSpec,
+    m: &inverse::Measured,
+    yolk: &MaterialDesc,
+) -> String {
+    let percent = |v: f64, target: f64| 100.0 * (v / target - 1.0);
+    let modulus = match args.modulus {
+        Some(g) => format!(
+            "{:.1} Pa ({:+.1} % of the target {g} Pa)",
+            m.equilibrium_pa,
+            percent(m.equilibrium_pa, g)
+        ),
+        None => format!("{:.1} Pa", m.equilibrium_pa),
+    };
+    format!(
+        "# measured: relaxation time {:.4} s ({:+.1} % of the target {} s), equilibrium modulus {modulus}\n\
+         # (the egg's yolk with these springs, in the egg scene's solver); paste into a scene:\n\
+         [[materials]]\n\
+         name = \"relaxes-in-{}s\"\n\
+         connections = {}\n\
+         stiffness_n_per_m = {:?}\n\
+         damping_n_s_per_m = {:?}\n\
+         strain_threshold = {:?}\n\
+         mass_kg = {:?}\n",
+        m.relaxation_time_s,
+        percent(m.relaxation_time_s, args.relaxation_time),
+        args.relaxation_time,
+        args.relaxation_time,
+        spec.connections,
+        spec.stiffness_n_per_m,
+        spec.damping_n_s_per_m,
+        yolk.strain_threshold,
+        yolk.mass_kg,
+    )
 }

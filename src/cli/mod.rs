@@ -24,7 +24,8 @@ use anyhow::{Context as _, bail};
 use clap::{Args, Parser, Subcommand};
 
 use crate::scene::{BodyDesc, Scene, ShapeDesc, registry};
-use crate::session::Backend;
+use crate::session::{Backend, Setup};
+use crate::sim::IntegratorKind;
 
 #[derive(Parser)]
 #[command(
@@ -84,6 +85,129 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// How long a run has, after SIGINT or SIGTERM, to stop by itself at its next frame (and
+/// remove its unfinished output as it unwinds) before the signal's thread removes it and
+/// ends the process; a second signal ends it at once.
+const STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Catches SIGINT and SIGTERM: the frame loops stop at their next frame and return
+/// [`crate::output::Interrupted`]; a run that does not stop within [`STOP_GRACE`] (a long
+/// build, a benchmark), or a second signal, has its working folders removed and the process
+/// ends with 128 + the signal. Call once, first.
+pub fn catch_signals() {
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
+            Ok(s) => s,
+            Err(e) => {
+                log::warn!(
+                    "signals are not caught ({e}): an interrupted run may leave its unfinished output"
+                );
+                return;
+            }
+        };
+        std::thread::spawn(move || {
+            let Some(signal) = signals.forever().next() else {
+                return;
+            };
+            crate::output::interrupt(signal);
+            let deadline = std::time::Instant::now() + STOP_GRACE;
+            while std::time::Instant::now() < deadline {
+                if signals.pending().next().is_some() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            crate::output::remove_working_folders();
+            remove_private_runtime_dir();
+            let stopped = crate::output::Interrupted { signal };
+            eprintln!("springbead: error: {stopped}");
+            std::process::exit(i32::from(stopped.exit_code()));
+        });
+    }
+}
+
+/// Removes the folder [`private_runtime_dir`] made, when it made one (the signal's thread
+/// ends the process without unwinding `main`).
+#[cfg(unix)]
+fn remove_private_runtime_dir() {
+    let ours = format!("{RUNTIME_PREFIX}{}-", std::process::id());
+    if let Some(dir) = std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from)
+        && dir.starts_with(std::env::temp_dir())
+        && dir
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with(&ours))
+    {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// The exit code of a failed run: 128 + the signal for one a signal stopped, else 2.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    e.chain()
+        .find_map(|c| c.downcast_ref::<crate::output::Interrupted>())
+        .map_or(2, |i| i.exit_code())
+}
+
+/// The private runtime folder [`private_runtime_dir`] made; removed when dropped.
+pub struct RuntimeDir(Option<PathBuf>);
+
+impl Drop for RuntimeDir {
+    fn drop(&mut self) {
+        if let Some(dir) = self.0.take() {
+            // Made empty by this process and private to it: whatever is in it, its
+            // libraries put there.
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+}
+
+/// The start of a private runtime folder's name: `springbead-runtime-PID-N`.
+const RUNTIME_PREFIX: &str = "springbead-runtime-";
+
+/// Where `XDG_RUNTIME_DIR` is unset (a service, a container, `env -i`), gives the process a
+/// private runtime folder (mode 0700, in the temporary folder) and points the variable at
+/// it, so that the graphics drivers, which look for a display there, do not print
+/// "XDG_RUNTIME_DIR is invalid" to stderr. The folder goes when the returned value is
+/// dropped, or by the signal's thread. Call in `main` while the process
+/// has one thread (before [`catch_signals`]).
+#[cfg_attr(
+    unix,
+    expect(
+        unsafe_code,
+        reason = "std::env::set_var is unsafe in edition 2024: sound here, with one thread"
+    )
+)]
+pub fn private_runtime_dir() -> RuntimeDir {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{DirBuilderExt as _, PermissionsExt as _};
+        if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|v| !v.is_empty()) {
+            return RuntimeDir(None);
+        }
+        let base = std::env::temp_dir();
+        let pid = std::process::id();
+        for n in 0..100u32 {
+            let dir = base.join(format!("{RUNTIME_PREFIX}{pid}-{n}"));
+            // `create` fails where the name exists: the folder is this process's own.
+            if std::fs::DirBuilder::new().mode(0o700).create(&dir).is_err() {
+                continue;
+            }
+            // The mode above is masked by the umask; the folder must be exactly 0700.
+            if std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).is_err() {
+                let _ = std::fs::remove_dir(&dir);
+                return RuntimeDir(None);
+            }
+            // SAFETY: called in `main` before any other thread exists, so nothing reads the
+            // environment while it changes.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+            return RuntimeDir(Some(dir));
+        }
+    }
+    RuntimeDir(None)
+}
+
 /// The one meaning of `--backend` (and of a replay's `backend`), shown in every command's
 /// help.
 const BACKEND_HELP: &str = "Where the model runs: `cpu`; `gpu`, any adapter (a software one such as lavapipe too); `auto`, the GPU when a hardware adapter with what the solver needs exists, else the CPU";
@@ -122,6 +246,60 @@ struct BodyArgs {
     /// Seed of the builder's random choices.
     #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
+}
+
+impl BodyArgs {
+    /// The body overrides onto a replay's (or the viewer's) setup: beads, connections, seed.
+    fn apply_to_setup(&self, setup: &mut Setup) {
+        setup.beads = self.beads.or(setup.beads);
+        setup.connections = self.connections.or(setup.connections);
+        setup.seed = self.seed.or(setup.seed);
+    }
+}
+
+/// The solver overrides of a command that simulates a scene or a replay (`sim` has its own,
+/// beside `--tolerance`).
+#[derive(Args, Clone, Default)]
+struct SolverArgs {
+    /// explicit-euler (the paper's), symplectic-euler, velocity-verlet, rk4,
+    /// implicit-euler or xpbd; default: the scene's (or the replay's).
+    #[arg(long)]
+    integrator: Option<IntegratorKind>,
+    /// Time step in seconds; default: the scene's (or the replay's), else automatic.
+    #[arg(long, allow_negative_numbers = true)]
+    dt: Option<f32>,
+}
+
+impl SolverArgs {
+    /// Checks `--dt` against the range of a scene's `dt_s`.
+    fn check(&self) -> anyhow::Result<()> {
+        if let Some(dt) = self.dt
+            && !(dt.is_finite() && (1e-7..=0.1).contains(&dt))
+        {
+            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
+        }
+        Ok(())
+    }
+
+    /// Onto a scene, before its body is built (the automatic step is the integrator's).
+    fn apply(&self, scene: &mut Scene) -> anyhow::Result<()> {
+        self.check()?;
+        if let Some(k) = self.integrator {
+            scene.solver.integrator = k;
+        }
+        if let Some(dt) = self.dt {
+            scene.solver.dt_s = Some(dt);
+        }
+        Ok(())
+    }
+
+    /// Onto a replay's (or the viewer's) setup: its integrator and its `[params]` time step.
+    fn apply_to_setup(&self, setup: &mut Setup) -> anyhow::Result<()> {
+        self.check()?;
+        setup.integrator = self.integrator.or(setup.integrator);
+        setup.params.dt_s = self.dt.or(setup.params.dt_s);
+        Ok(())
+    }
 }
 
 /// An output folder that a command writes whole or not at all.

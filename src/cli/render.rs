@@ -1,16 +1,20 @@
 //! `springbead render`: frames drawn headless, PNGs and stats.csv.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
+
+use crate::session::FrameSink;
 
 use anyhow::bail;
 use clap::Args;
 
+use super::export::{FRAMES_HELP, parse_frames};
 use super::{
-    BACKEND_HELP, BodyArgs, OutArgs, check_frame_time, check_ranges, check_sphere_push, load_scene,
+    BACKEND_HELP, BodyArgs, OutArgs, SolverArgs, check_frame_time, check_ranges, check_sphere_push,
+    load_scene,
 };
-use crate::output::{OutputDir, Progress};
+use crate::output::OutputDir;
 use crate::render::{Offscreen, RenderSettings, save_png};
 use crate::scene::Scene;
 use crate::session::{Backend, Picture, PictureKind, Session, Setup};
@@ -20,11 +24,14 @@ use crate::sim::gpu::GpuContext;
 pub(super) struct RenderArgs {
     #[command(flatten)]
     body: BodyArgs,
-    /// Frames to write (the first shows the body as built).
-    #[arg(long, allow_negative_numbers = true, default_value_t = RenderJob::default().frames)]
-    frames: u32,
+    #[command(flatten)]
+    solver: SolverArgs,
+    #[arg(long, value_name = "N|A..B", default_value = "1", help = FRAMES_HELP)]
+    frames: String,
+    /// Picture width, pixels.
     #[arg(long, allow_negative_numbers = true, default_value_t = RenderJob::default().width)]
     width: u32,
+    /// Picture height, pixels.
     #[arg(long, allow_negative_numbers = true, default_value_t = RenderJob::default().height)]
     height: u32,
     /// Slices through the volume.
@@ -54,7 +61,8 @@ pub(super) struct RenderArgs {
 /// What to render of a scene: the command's options.
 #[derive(Clone, Debug)]
 pub(super) struct RenderJob {
-    pub frames: u32,
+    /// The first and last frame written (see [`parse_frames`]).
+    pub frames: (u32, u32),
     pub width: u32,
     pub height: u32,
     pub slices: u32,
@@ -70,7 +78,7 @@ pub(super) struct RenderJob {
 impl Default for RenderJob {
     fn default() -> Self {
         Self {
-            frames: 1,
+            frames: (0, 0),
             width: 640,
             height: 360,
             slices: 128,
@@ -86,7 +94,7 @@ impl Default for RenderJob {
 
 pub(super) fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let job = RenderJob {
-        frames: args.frames,
+        frames: parse_frames(&args.frames)?,
         width: args.width,
         height: args.height,
         slices: args.slices,
@@ -98,7 +106,9 @@ pub(super) fn run(args: &RenderArgs) -> anyhow::Result<()> {
         surface: args.surface.settings()?,
     };
     job.check()?;
-    render(load_scene(&args.body)?, &job, &args.out.out, args.out.force)
+    let mut scene = load_scene(&args.body)?;
+    args.solver.apply(&mut scene)?;
+    render(scene, &job, &args.out.out, args.out.force)
 }
 
 impl RenderJob {
@@ -115,6 +125,10 @@ impl RenderJob {
             );
         }
         check_frame_time(self.frame_time_s)?;
+        let (first, last) = self.frames;
+        if first > last || last > super::export::MAX_FRAME {
+            bail!("frames {first} to {last}: out of range");
+        }
         if let Some(speed) = self.sphere_push {
             check_sphere_push(speed)?;
         }
@@ -143,9 +157,10 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
     };
     let gpu = job.backend.simulates_on(&ctx).then(|| ctx.clone());
     let mut session = Session::with_scene(&setup, None, scene, gpu)?;
+    let (first, last) = (u64::from(job.frames.0), u64::from(job.frames.1));
     if let Some(speed) = job.sphere_push {
         // The push lasts until the last frame written.
-        session.push_sphere(speed, u64::from(job.frames.saturating_sub(1)).max(1))?;
+        session.push_sphere(speed, last.max(1))?;
     }
     let kind = if job.offline {
         PictureKind::Meshes
@@ -161,69 +176,131 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
         opacity: job.opacity,
         ..RenderSettings::for_scene(&session.scene)
     };
-    let stages = session.picture().map_or([""; 4], Picture::stages);
-    let mut stats = vec![format!(
-        "frame,sim_time_s,beads,springs_cut,ms_sim,ms_render,{}",
-        stages.map(|s| format!("ms_{s}")).join(",")
-    )];
-    let mut progress = Progress::new("render: frames", job.frames as u64);
-    let mut totals = [0.0f64; 4];
-    let mut halted = None;
-    let mut written = 0;
-    for f in 0..job.frames {
-        let t = Instant::now();
-        if f > 0
-            && let Err(e) = session.step_frame()
-        {
-            match session.sim.halted() {
-                Some(why) => {
-                    halted = Some(format!("frame {f}: {why}"));
-                    break;
-                }
-                None => return Err(e),
-            }
-        }
-        let ms_sim = t.elapsed().as_secs_f64() * 1e3;
-        let (img, mut times) = session.draw_image(&target, &settings)?;
-        let t = Instant::now();
-        save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
-        written += 1;
-        times[3] += t.elapsed().as_secs_f64() * 1e3;
-        let ms_render: f64 = times.iter().sum();
-        let sim = &session.sim;
-        stats.push(format!(
-            "{f},{:.6},{},{},{ms_sim:.3},{ms_render:.3},{}",
-            sim.time_s,
-            sim.beads(),
-            sim.springs_cut,
-            times.map(|t| format!("{t:.3}")).join(",")
-        ));
-        for (total, t) in totals.iter_mut().zip(times) {
-            *total += t;
-        }
-        progress.inc(1);
-    }
-    drop(progress);
-    crate::output::write_lines(dir.path(), "stats.csv", &stats)?;
+    let mut files = FrameFiles::new(Some(dir.path()), Some((&target, settings)), 1);
+    // Frames 0 to `last` are simulated; `first` to `last` written.
+    let mut sink = FromFrame {
+        first,
+        sink: &mut files,
+    };
+    let end = session.run(last, &mut sink, "render: frames")?;
+    files.write_stats()?;
     dir.finish()?;
-    if let Some(why) = halted {
+    if let Some(why) = end.halted {
         bail!(
-            "{why} (wrote frames 0 to {} to {})",
-            written.max(1) - 1,
+            "{why} (wrote frames {first} to {} to {})",
+            end.last_frame,
             out.display()
         );
     }
-    let n = job.frames.max(1) as f64;
-    let per_stage: Vec<String> = stages
-        .iter()
-        .zip(totals)
-        .map(|(s, t)| format!("{s} {:.1} ms", t / n))
-        .collect();
     log::info!(
-        "wrote {} frames to {}: per frame {}",
-        job.frames,
+        "wrote {} frames to {}: {:.1} ms a frame to draw",
+        files.pictures,
         out.display(),
-        per_stage.join(", ")
+        files.render_ms / files.pictures.max(1) as f64
     );
     Ok(())
+}
+
+/// The frames of a run from `first` on, handed to `sink` (`render --frames A..B`).
+struct FromFrame<'s, S> {
+    first: u64,
+    sink: &'s mut S,
+}
+
+impl<S: FrameSink> FrameSink for FromFrame<'_, S> {
+    fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
+        if session.frame < self.first {
+            return Ok(());
+        }
+        self.sink.frame(session)
+    }
+
+    fn snapshot(&mut self, session: &mut Session, names: &[String]) -> anyhow::Result<()> {
+        if session.frame < self.first {
+            return Ok(());
+        }
+        self.sink.snapshot(session, names)
+    }
+}
+
+/// The files of a run's frames (`render`, `replay`): frame k's picture `frame_0000k.png`
+/// (every `every`-th frame), each snapshot's picture and summary, and a row of stats.csv
+/// for every frame, all of one state for one k.
+pub(super) struct FrameFiles<'a> {
+    dir: Option<PathBuf>,
+    picture: Option<(&'a Offscreen, RenderSettings)>,
+    every: u64,
+    stats: Vec<String>,
+    /// Frame pictures written.
+    pub pictures: u64,
+    /// Wall-clock ms spent drawing and writing them.
+    pub render_ms: f64,
+}
+
+impl<'a> FrameFiles<'a> {
+    /// Files into `dir` (none without it: the stats are kept for [`FrameFiles::write_stats`]
+    /// only), pictures drawn into `picture`'s target.
+    pub fn new(
+        dir: Option<&Path>,
+        picture: Option<(&'a Offscreen, RenderSettings)>,
+        every: u64,
+    ) -> Self {
+        Self {
+            dir: dir.map(Path::to_path_buf),
+            picture,
+            every: every.max(1),
+            stats: vec![format!("{},ms_render", Session::STATS_HEADER)],
+            pictures: 0,
+            render_ms: 0.0,
+        }
+    }
+
+    /// Writes stats.csv into the folder.
+    pub fn write_stats(&self) -> anyhow::Result<()> {
+        if let Some(dir) = &self.dir {
+            crate::output::write_lines(dir, "stats.csv", &self.stats)?;
+        }
+        Ok(())
+    }
+}
+
+impl FrameSink for FrameFiles<'_> {
+    fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
+        let k = session.frame;
+        let mut ms_render = 0.0;
+        if let (Some(dir), Some((target, settings)), true) =
+            (&self.dir, &self.picture, k.is_multiple_of(self.every))
+        {
+            let t = Instant::now();
+            let (img, _) = session.draw_image(target, settings)?;
+            save_png(&img, &dir.join(format!("frame_{k:05}.png")))?;
+            ms_render = t.elapsed().as_secs_f64() * 1e3;
+            self.pictures += 1;
+            self.render_ms += ms_render;
+        }
+        self.stats
+            .push(format!("{},{ms_render:.3}", session.stats_row()));
+        Ok(())
+    }
+
+    fn snapshot(&mut self, session: &mut Session, names: &[String]) -> anyhow::Result<()> {
+        let Some(dir) = &self.dir else {
+            return Ok(());
+        };
+        if let Some((target, settings)) = &self.picture {
+            let (img, _) = session.draw_image(target, settings)?;
+            for name in names {
+                save_png(&img, &dir.join(format!("snapshot_{name}.png")))?;
+            }
+        }
+        let summary = serde_json::to_string(&session.sim.summary())?;
+        for name in names {
+            crate::output::write_lines(
+                dir,
+                &format!("snapshot_{name}.json"),
+                std::slice::from_ref(&summary),
+            )?;
+        }
+        Ok(())
+    }
 }

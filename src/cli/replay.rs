@@ -1,14 +1,15 @@
 //! `springbead replay`: a replay file played headless.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context as _, bail};
 use clap::Args;
 
+use super::render::FrameFiles;
 use super::{BACKEND_HELP, check_ranges};
-use crate::output::{OutputDir, Progress};
-use crate::render::{Offscreen, RenderSettings, save_png};
+use crate::output::OutputDir;
+use crate::render::{Offscreen, RenderSettings};
 use crate::session::{Backend, Picture, PictureKind, Replay, Session, gpu_for};
 use crate::sim::gpu::GpuContext;
 
@@ -16,17 +17,19 @@ use crate::sim::gpu::GpuContext;
 pub(super) struct ReplayArgs {
     /// The replay file (.toml; see README, "Replays").
     file: PathBuf,
-    /// Output folder for frames, stats.csv, summary.json and state.bin (written beside it
-    /// under a temporary name, renamed to DIR when complete). Without it only the summary
-    /// is printed.
+    /// Output folder for frames, stats.csv, summary.json, state.bin and material.u8
+    /// (written beside it under a temporary name, renamed to DIR when complete). Without it
+    /// only the summary is printed.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Replace an existing output folder even when it holds files springbead did not
     /// write (that folder is kept beside it under another name, never deleted).
     #[arg(long)]
     force: bool,
+    /// Picture width, pixels.
     #[arg(long, allow_negative_numbers = true, default_value_t = 640)]
     width: u32,
+    /// Picture height, pixels.
     #[arg(long, allow_negative_numbers = true, default_value_t = 360)]
     height: u32,
     /// Slices through the volume.
@@ -50,18 +53,6 @@ pub(super) struct ReplayArgs {
     /// Print the summary as one JSON line.
     #[arg(long)]
     json: bool,
-}
-
-/// Writes `snapshot_NAME.json` (the summary of the state now) for each name.
-fn snapshot_summaries(dir: &Path, session: &Session, names: &[String]) -> anyhow::Result<()> {
-    for name in names {
-        crate::output::write_lines(
-            dir,
-            &format!("snapshot_{name}.json"),
-            &[serde_json::to_string(&session.sim.summary())?],
-        )?;
-    }
-    Ok(())
 }
 
 pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
@@ -114,70 +105,22 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         slices: args.slices,
         ..RenderSettings::for_scene(&session.scene)
     };
-    let mut stats = vec![format!("{},ms_render", Session::STATS_HEADER)];
-    let mut progress = Progress::new("replay: frames", replay.frames);
-    // A run the blow-up guard stopped keeps what it made up to its last good state.
-    let mut halted = None;
-    for _ in 0..replay.frames {
-        session.begin_frame()?;
-        let snapshots = session.snapshots.clone();
-        if let Err(e) = session.step_frame() {
-            if session.sim.halted().is_none() {
-                return Err(e.context(file));
-            }
-            halted = Some(e);
-            break;
-        }
-        let f = session.frame - 1;
-        let mut ms_render = 0.0;
-        if let (Some(target), Some(dir)) = (&target, &dir) {
-            let wanted = f % args.every == 0 || !snapshots.is_empty();
-            if wanted {
-                let t = std::time::Instant::now();
-                let (img, _) = session.draw_image(target, &settings)?;
-                if f % args.every == 0 {
-                    save_png(&img, &dir.path().join(format!("frame_{f:05}.png")))?;
-                }
-                for name in &snapshots {
-                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
-                }
-                ms_render = t.elapsed().as_secs_f64() * 1e3;
-            }
-        }
-        if let Some(dir) = &dir {
-            snapshot_summaries(dir.path(), &session, &snapshots)?;
-        }
-        stats.push(format!("{},{ms_render:.3}", session.stats_row()));
-        if !session.sim.finite() {
-            bail!("{file}: frame {f}: the simulation blew up (positions are not finite)");
-        }
-        progress.inc(1);
-    }
-    drop(progress);
-    // The events at frame = frames come once the last frame is complete: a snapshot there
-    // is of the final state.
-    if halted.is_none() {
-        session.end_frames().with_context(|| file.clone())?;
-        let snapshots = session.snapshots.clone();
-        if let (Some(dir), false) = (&dir, snapshots.is_empty()) {
-            if let Some(target) = &target {
-                let (img, _) = session.draw_image(target, &settings)?;
-                for name in &snapshots {
-                    save_png(&img, &dir.path().join(format!("snapshot_{name}.png")))?;
-                }
-            }
-            snapshot_summaries(dir.path(), &session, &snapshots)?;
-        }
-    }
+    let picture = target.as_ref().map(|t| (t, settings));
+    let mut files = FrameFiles::new(dir.as_ref().map(OutputDir::path), picture, args.every);
+    let end = session
+        .run(replay.frames, &mut files, "replay: frames")
+        .with_context(|| file.clone())?;
     let summary = session.summary();
     if let (Some(dir), Some(out)) = (dir, &args.out) {
-        crate::output::write_lines(dir.path(), "stats.csv", &stats)?;
+        files.write_stats()?;
         crate::output::write_lines(
             dir.path(),
             "summary.json",
             &[serde_json::to_string_pretty(&summary)?],
         )?;
         crate::output::write_file(&dir.path().join("state.bin"), &session.state_bytes())?;
+        // Which material each bead is, for reading state.bin with the summary's masses.
+        crate::output::write_file(&dir.path().join("material.u8"), &session.sim.material)?;
         dir.finish()?;
         log::info!(
             "played {} frames of {}: wrote {}",
@@ -191,8 +134,8 @@ pub(super) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     } else {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
-    match halted {
-        Some(e) => Err(e.context(file)),
+    match end.halted {
+        Some(why) => bail!("{file}: {why}"),
         None => Ok(()),
     }
 }

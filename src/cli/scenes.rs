@@ -6,6 +6,7 @@ use crate::scene::registry;
 
 #[derive(Args)]
 pub(super) struct ScenesArgs {
+    /// Print the list as one JSON line.
     #[arg(long)]
     json: bool,
 }

@@ -5,10 +5,8 @@ use clap::Args;
 
 use super::{BACKEND_HELP, BodyArgs, check_sphere_push, load_scene};
 use crate::body;
-use crate::output::Progress;
 use crate::scene::Scene;
-use crate::session::{Backend, build_logged, gpu_for, guard_gpu, push_velocity};
-use crate::sim::gpu::GpuSolver;
+use crate::session::{Backend, Session, Setup, gpu_for, push_velocity};
 use crate::sim::{IntegratorKind, Simulation, Summary};
 
 #[derive(Args)]
@@ -37,6 +35,7 @@ pub(super) struct SimArgs {
     /// error (RMS over the body size) of a reference run on this scene.
     #[arg(long, allow_negative_numbers = true)]
     tolerance: Option<f32>,
+    /// Print the summary as one JSON line.
     #[arg(long)]
     json: bool,
 }
@@ -95,7 +94,8 @@ pub(super) fn print_summary(summary: &Summary, json: bool) -> anyhow::Result<()>
     }
 }
 
-/// Simulates `job` on `scene` and returns the summary.
+/// Simulates `job` on `scene` and returns the summary: a session without a picture, whose
+/// one frame is the job's steps.
 pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary> {
     if let Some(dt) = job.dt {
         if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
@@ -104,9 +104,21 @@ pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary
         // The given step, not an automatic one (which some bodies cannot have).
         scene.solver.dt_s = Some(dt);
     }
-    let built = build_logged(&scene)?;
-    let kind = job.integrator.unwrap_or(scene.solver.integrator);
-    let mut sim = Simulation::for_scene(&scene, &built, kind)?;
+    if let Some(rate) = job.melt_rate
+        && !(rate.is_finite() && (0.0..=1e3).contains(&rate))
+    {
+        bail!("--melt-rate {rate}: out of range (allowed: 0 to 1000 per s)");
+    }
+    if let Some(speed) = job.sphere_push {
+        check_sphere_push(speed)?;
+    }
+    if let Some(k) = job.integrator {
+        // Before the build: the automatic step is the integrator's.
+        scene.solver.integrator = k;
+    }
+    let setup = Setup::for_scene(&scene.name);
+    let mut session = Session::with_scene(&setup, None, scene, None)?;
+    let sim = &mut session.sim;
     let mut params = sim.params;
     if let Some(dt) = job.dt {
         params.dt_s = dt;
@@ -116,26 +128,27 @@ pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary
         }
     }
     if let Some(rate) = job.melt_rate {
-        if !(rate.is_finite() && (0.0..=1e3).contains(&rate)) {
-            bail!("--melt-rate {rate}: out of range (allowed: 0 to 1000 per s)");
-        }
         params.melt_rate_per_s = rate;
     }
     if let Some(speed) = job.sphere_push {
-        check_sphere_push(speed)?;
         let Some(sphere) = params.sphere.as_mut() else {
-            bail!("--sphere-push: scene `{}` has no sphere", scene.name);
+            bail!(
+                "--sphere-push: scene `{}` has no sphere",
+                session.scene.name
+            );
         };
-        sphere.velocity_m_per_s = push_velocity(sphere.center_m, &built.positions, speed);
+        sphere.velocity_m_per_s = push_velocity(sphere.center_m, &sim.state.pos, speed);
     }
     sim.set_params(params)?;
-    if let Some(tol) = job.tolerance.or(scene.solver.tolerance) {
-        choose_for_tolerance(&mut sim, &built, tol)?;
+    sim.keep_params_on_reset();
+    if let Some(tol) = job.tolerance.or(session.scene.solver.tolerance) {
+        let safety = session.scene.solver.dt_safety;
+        choose_for_tolerance(&mut session.sim, &session.body, tol, safety)?;
     }
-    let kind = sim.integrator();
+    let sim = &session.sim;
     log::info!(
         "{}: dt = {:e} s ({}), predicted critical dt {}",
-        kind,
+        sim.integrator(),
         sim.params.dt_s,
         sim.dt_choice.map_or("given", |c| c.source),
         sim.dt_choice
@@ -144,39 +157,31 @@ pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary
                 "{c:e} s"
             ))
     );
-    let mut progress = Progress::new("sim: steps", job.steps);
-    let Some(ctx) = gpu_for(job.backend)? else {
-        sim.run_with(job.steps, |_, _| progress.inc(1));
-        return Ok(sim.summary_with_bound());
-    };
-    let mut solver = GpuSolver::new(ctx, &sim)?;
-    let t = std::time::Instant::now();
-    // Several steps per submission, then the CPU's blow-up guard on the state they made (as
-    // a replay does once a frame): a run that went wrong goes back to its last good state.
-    let per_check = 200;
-    while sim.steps < job.steps && sim.halted().is_none() {
-        let n = (job.steps - sim.steps).min(per_check);
-        let before = sim.steps;
-        solver.run(n)?;
-        guard_gpu(&mut solver, &mut sim)?;
-        progress.inc(sim.steps.saturating_sub(before));
+    if let Some(ctx) = gpu_for(job.backend)? {
+        session.attach_gpu(ctx)?;
     }
-    let ms = t.elapsed().as_secs_f64() * 1e3;
-    solver.download_into(&mut sim)?;
-    let mut summary = sim.summary_with_bound();
-    summary.backend = "gpu".into();
-    summary.ms_per_step = ms / sim.steps.max(1) as f64;
-    summary.adapter = Some(solver.adapter().clone());
-    Ok(summary)
+    session.show_step_progress("sim: steps", job.steps);
+    // The steps run as one frame; the frame ends with them, or where the guard gave up.
+    if let Err(e) = session.step_frame_of(job.steps)
+        && session.sim.halted().is_none()
+    {
+        return Err(e);
+    }
+    Ok(session.summary())
 }
 
 /// `--tolerance`: the cheapest integrator and time step within `tol` of a reference run.
-fn choose_for_tolerance(sim: &mut Simulation, built: &body::Body, tol: f32) -> anyhow::Result<()> {
+fn choose_for_tolerance(
+    sim: &mut Simulation,
+    built: &body::Body,
+    tol: f32,
+    safety: f32,
+) -> anyhow::Result<()> {
     if !(tol.is_finite() && (1e-6..=1.0).contains(&tol)) {
         bail!("--tolerance {tol}: out of range (allowed: 1e-6 to 1)");
     }
     let Some((kind, dt, error, cost)) =
-        crate::bench::accuracy::choose_for_tolerance(built, sim.params, tol as f64)
+        crate::bench::accuracy::choose_for_tolerance(built, sim.params, tol as f64, safety)
     else {
         bail!("--tolerance {tol}: no integrator and time step tried on this scene meets it");
     };

@@ -1,6 +1,7 @@
 //! The slice-based volume renderer (Tamura et al. 2006): the bead density in a 3D texture,
 //! axis-aligned slices drawn back to front with premultiplied alpha, shaded with the density
-//! gradient as the normal, over the opaque sphere and floor.
+//! gradient as the normal, over the opaque sphere and floor; the floor darkens under the
+//! body by the density above it (a soft contact shadow, from the same volume texture).
 //!
 //! Frame code renders into a `wgpu::TextureView` and never sees a window: the headless
 //! capture here and a window share it.
@@ -49,6 +50,9 @@ pub struct RenderSettings {
     pub colors: [Vec3; 2],
     /// Specular strength. Default 0.35.
     pub specular: f32,
+    /// How dark the contact shadow under the body makes the floor at most, 0 (none) to 1
+    /// (black). Default 0.7.
+    pub contact_shadow: f32,
     /// Background colour (linear RGB).
     pub background: Vec3,
     /// Horizontal shift of the picture in clip space (-1 moves the centre half a frame
@@ -70,6 +74,7 @@ impl Default for RenderSettings {
             light_dir: Vec3::new(0.4, 1.0, 0.3),
             colors: [Vec3::new(0.85, 0.62, 0.45), Vec3::new(0.95, 0.6, 0.1)],
             specular: 0.35,
+            contact_shadow: 0.7,
             background: Vec3::new(0.06, 0.07, 0.09),
             view_shift: 0.0,
             render_scale: 1.0,
@@ -143,6 +148,79 @@ struct SliceUniforms {
 struct SolidUniforms {
     view_proj: [[f32; 4]; 4],
     light: [f32; 4],
+    map: [f32; 4],
+}
+
+/// Keep in sync with `ContactUniforms` in shaders/render/contact_shadow.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+struct ContactUniforms {
+    map: [f32; 4],
+    box_min: [f32; 4],
+    box_max: [f32; 4],
+    column: [f32; 4],
+    shadow: [f32; 4],
+    spread: [f32; 4],
+}
+
+/// Texels a side of the contact shadow's map. The shadow is soft (blurred by a cell and a
+/// half at least), so a map this coarse over the floor around the body, filtered, shows no
+/// texels; and its cost is the same at any window size.
+const CONTACT_MAP_TEXELS: u32 = 64;
+/// The contact map's format: renderable and filterable everywhere (GL too).
+const CONTACT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// How far the contact shadow's taps spread sideways per metre of height (45 degrees): a
+/// wall of the body shades the floor beside it about as far out as it is high, as the sky
+/// it hides would.
+const CONTACT_CONE: f32 = 1.0;
+/// The share of the way the column above a floor point leans towards the light: mostly
+/// under the body (a contact shadow, not a cast one), yet more on the side away from it.
+const CONTACT_LEAN: f32 = 0.5;
+
+/// What the contact shadow's map is drawn from: the volume (its box, cells and surface
+/// level), the floor's height and the light and opacities of `settings`. The shadow fades
+/// to a half a fifth of the body's width above the floor and is blurred by a cell and a
+/// half at it: scaled to the body, it reads alike at any size. Past six fade heights
+/// (under 3 % left) the column is not followed, which keeps the map close round the body.
+fn contact_uniforms(
+    (box_min, box_max, solid_level): (Vec3, Vec3, f32),
+    dims: [u32; 3],
+    floor_m: f32,
+    settings: &RenderSettings,
+) -> ContactUniforms {
+    let size = box_max - box_min;
+    let cell_m = (0..3)
+        .map(|a| size[a] / dims[a].max(1) as f32)
+        .fold(0.0, f32::max);
+    let fade_m = (0.1 * (size.x + size.z)).max(2.0 * cell_m).max(1e-4);
+    let blur_m = 1.5 * cell_m;
+    let l = settings.light_dir.normalize_or(Vec3::Y);
+    // A low light leans the column no further than one at 45 degrees would.
+    let lean = CONTACT_LEAN * Vec3::new(l.x, 0.0, l.z) / l.y.max(std::f32::consts::FRAC_1_SQRT_2);
+    let column = lean + Vec3::Y;
+    let top_m = (box_max.y - floor_m).clamp(0.0, 6.0 * fade_m);
+    let bottom_m = (box_min.y - floor_m).clamp(0.0, top_m);
+    // The floor points whose column (and its spread) meets the volume.
+    let reach = blur_m + CONTACT_CONE * top_m;
+    let lo = Vec3::new(box_min.x, 0.0, box_min.z);
+    let hi = Vec3::new(box_max.x, 0.0, box_max.z);
+    let (a, b) = (lo - lean * bottom_m, lo - lean * top_m);
+    let (c, d) = (hi - lean * bottom_m, hi - lean * top_m);
+    let map_lo = a.min(b) - Vec3::splat(reach);
+    let map_hi = c.max(d) + Vec3::splat(reach);
+    ContactUniforms {
+        map: [map_lo.x, map_lo.z, map_hi.x, map_hi.z],
+        box_min: box_min.extend(solid_level.max(1e-3)).to_array(),
+        box_max: box_max.extend(floor_m).to_array(),
+        column: column.extend(top_m).to_array(),
+        shadow: [
+            settings.opacity * slice_absorption(settings.material_opacity[0]),
+            settings.opacity * slice_absorption(settings.material_opacity[1]),
+            fade_m,
+            blur_m,
+        ],
+        spread: [CONTACT_MAP_TEXELS as f32, CONTACT_CONE, 0.0, 0.0],
+    }
 }
 
 /// Keep in sync with `Instance` in shaders/render/solids.wgsl.
@@ -160,7 +238,12 @@ const SLICE_UNIFORMS: Mirror = mirror!(
         view_proj, box_min, box_max, eye, light, color0, color1, transfer
     ]
 );
-const SOLID_UNIFORMS: Mirror = mirror!("SolidUniforms", SolidUniforms, [view_proj, light]);
+const SOLID_UNIFORMS: Mirror = mirror!("SolidUniforms", SolidUniforms, [view_proj, light, map]);
+const CONTACT_UNIFORMS: Mirror = mirror!(
+    "ContactUniforms",
+    ContactUniforms,
+    [map, box_min, box_max, column, shadow, spread]
+);
 const SOLID_INSTANCE: Mirror = mirror!("Instance", SolidInstance, [place, color]);
 
 /// Keep in sync with `BlitUniforms` in shaders/render/blit.wgsl.
@@ -341,6 +424,17 @@ pub struct VolumeRenderer {
     volume: Option<VolumeTextures>,
     slice_layout: wgpu::BindGroupLayout,
     gradient_layout: wgpu::BindGroupLayout,
+    contact_layout: wgpu::BindGroupLayout,
+    contact_pipeline: wgpu::RenderPipeline,
+    contact_uniforms: wgpu::Buffer,
+    /// The contact shadow's map ([`CONTACT_MAP_TEXELS`] a side), which the floor reads.
+    contact_map: wgpu::TextureView,
+    /// What the map was last drawn from; `None`: the density changed since, or it was never
+    /// drawn. The next frame draws it again (a frame drawn again of the same state and
+    /// light does not).
+    contact_drawn: std::cell::Cell<Option<ContactUniforms>>,
+    /// What the next map is to be drawn from ([`Self::update_view`]).
+    contact_next: ContactUniforms,
     /// The gradient pass writes the normals through a buffer ([`staged_3d_writes`]).
     staged: bool,
     solid_bind: wgpu::BindGroup,
@@ -360,6 +454,8 @@ struct VolumeTextures {
     staged_normals: Option<wgpu::Buffer>,
     slice_bind: wgpu::BindGroup,
     gradient_bind: wgpu::BindGroup,
+    /// The contact shadow's bindings: it reads the density.
+    contact_bind: wgpu::BindGroup,
 }
 
 /// The density texture that a GPU pass writes, and its view.
@@ -436,12 +532,15 @@ impl VolumeRenderer {
             let slices = Stage::find(STAGES, "slices")?;
             let solids = Stage::find(STAGES, "solids")?;
             let gradient = Stage::find(STAGES, "volume_gradient")?;
+            let contact = Stage::find(STAGES, "contact_shadow")?;
             let slice_layout = slices.bind_group_layout(d, 0, staged)?;
             let gradient_layout = gradient.bind_group_layout(d, 0, staged)?;
             let solid_layout = solids.bind_group_layout(d, 0, staged)?;
+            let contact_layout = contact.bind_group_layout(d, 0, staged)?;
             let slices_src = slices.module(d);
             let solids_src = solids.module(d);
             let gradient_src = gradient.module(d);
+            let contact_src = contact.module(d);
             let slice_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("slices"),
                 layout: Some(&pipeline_layout(d, "slices", &[&slice_layout])),
@@ -508,6 +607,31 @@ impl VolumeRenderer {
                 multiview_mask: None,
                 cache: None,
             });
+            let contact_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("contact shadow"),
+                layout: Some(&pipeline_layout(d, "contact shadow", &[&contact_layout])),
+                vertex: wgpu::VertexState {
+                    module: &contact_src,
+                    entry_point: Some(contact.entry("vs_contact", staged)?),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &contact_src,
+                    entry_point: Some(contact.entry("fs_contact", staged)?),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: CONTACT_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: None,
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            });
             let gradient_pipeline = gradient.compute_pipeline(
                 d,
                 &pipeline_layout(d, "volume gradient", &[&gradient_layout]),
@@ -539,6 +663,23 @@ impl VolumeRenderer {
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
+            let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("volume"),
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                ..Default::default()
+            });
+            let contact_uniforms =
+                uniform_buffer("contact uniforms", std::mem::size_of::<ContactUniforms>());
+            let contact_map = texture_2d(
+                d,
+                "contact shadow",
+                (CONTACT_MAP_TEXELS, CONTACT_MAP_TEXELS),
+                CONTACT_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                &[],
+            )
+            .create_view(&Default::default());
             let solid_bind = solids.bind_group(
                 d,
                 0,
@@ -547,14 +688,10 @@ impl VolumeRenderer {
                 &[
                     ("u", solid_uniforms.as_entire_binding()),
                     ("instances", instances.as_entire_binding()),
+                    ("contact", wgpu::BindingResource::TextureView(&contact_map)),
+                    ("linear", wgpu::BindingResource::Sampler(&sampler)),
                 ],
             )?;
-            let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
-                label: Some("volume"),
-                mag_filter: wgpu::FilterMode::Linear,
-                min_filter: wgpu::FilterMode::Linear,
-                ..Default::default()
-            });
             Ok(Self {
                 width,
                 height,
@@ -573,6 +710,12 @@ impl VolumeRenderer {
                 volume: None,
                 slice_layout,
                 gradient_layout,
+                contact_layout,
+                contact_pipeline,
+                contact_uniforms,
+                contact_map,
+                contact_drawn: std::cell::Cell::new(None),
+                contact_next: bytemuck::Zeroable::zeroed(),
                 staged,
                 solid_bind,
                 draw_solids: [false; 2],
@@ -664,6 +807,17 @@ impl VolumeRenderer {
                     ("linear", wgpu::BindingResource::Sampler(&self.sampler)),
                 ],
             )?;
+            let contact_bind = Stage::find(STAGES, "contact_shadow")?.bind_group(
+                d,
+                0,
+                self.staged,
+                &self.contact_layout,
+                &[
+                    ("u", self.contact_uniforms.as_entire_binding()),
+                    ("density", wgpu::BindingResource::TextureView(&dv)),
+                    ("linear", wgpu::BindingResource::Sampler(&self.sampler)),
+                ],
+            )?;
             let gradient_out = match &staged_normals {
                 Some(buffer) => ("staged", buffer.as_entire_binding()),
                 None => ("normals", wgpu::BindingResource::TextureView(&nv)),
@@ -685,6 +839,7 @@ impl VolumeRenderer {
                 staged_normals,
                 slice_bind,
                 gradient_bind,
+                contact_bind,
             });
         }
         Ok(())
@@ -694,6 +849,7 @@ impl VolumeRenderer {
     pub fn upload_volume(&mut self, ctx: &GpuContext, volume: &Volume) -> Result<(), GpuError> {
         self.ensure_textures(ctx, volume.dims)?;
         self.normals_stale.set(true);
+        self.contact_drawn.set(None);
         self.volume_box = (volume.box_min, volume.box_max, volume.solid_level);
         if let Some(v) = &self.volume {
             write_texels(ctx, &v.density, volume.dims, &volume.texels);
@@ -741,6 +897,7 @@ impl VolumeRenderer {
     ) -> Result<Option<VolumeTarget>, GpuError> {
         self.ensure_textures(ctx, dims)?;
         self.normals_stale.set(true);
+        self.contact_drawn.set(None);
         self.volume_box = (box_min, box_max, solid_level);
         Ok(self.volume.as_ref().map(|v| VolumeTarget {
             texture: v.density.clone(),
@@ -814,9 +971,19 @@ impl VolumeRenderer {
         };
         ctx.queue
             .write_buffer(&self.slice_uniforms, 0, bytemuck::bytes_of(&su));
+        self.contact_next = contact_uniforms(
+            (box_min, box_max, solid_level),
+            self.volume.as_ref().map_or([1; 3], |v| v.dims),
+            solids.floor.unwrap_or(0.0),
+            settings,
+        );
         let sol = SolidUniforms {
             view_proj: view_proj.to_cols_array_2d(),
-            light: settings.light_dir.extend(0.0).to_array(),
+            light: settings
+                .light_dir
+                .extend(settings.contact_shadow.clamp(0.0, 1.0))
+                .to_array(),
+            map: self.contact_next.map,
         };
         ctx.queue
             .write_buffer(&self.solid_uniforms, 0, bytemuck::bytes_of(&sol));
@@ -827,13 +994,14 @@ impl VolumeRenderer {
             },
             |(c, r)| SolidInstance {
                 place: c.extend(r).to_array(),
-                color: [0.55, 0.6, 0.7, 1.0],
+                color: [0.55, 0.6, 0.7, 0.0],
             },
         );
         let floor = SolidInstance {
             place: Vec3::new(0.0, solids.floor.unwrap_or(0.0), 0.0)
                 .extend(6.0)
                 .to_array(),
+            // w: the floor (its checker and the contact shadow).
             color: [0.42, 0.44, 0.47, 1.0],
         };
         ctx.queue
@@ -882,7 +1050,40 @@ impl VolumeRenderer {
             return Ok(times);
         };
         let scale = settings.render_scale.clamp(MIN_RENDER_SCALE, 1.0);
+        // The contact shadow's map, when what it shows changed (the floor reads it).
+        let contact = self.draw_solids[1]
+            && settings.contact_shadow > 0.0
+            && self.contact_drawn.get() != Some(self.contact_next);
+        if contact {
+            ctx.queue.write_buffer(
+                &self.contact_uniforms,
+                0,
+                bytemuck::bytes_of(&self.contact_next),
+            );
+            self.contact_drawn.set(Some(self.contact_next));
+        }
         times.slices_ms = timed_submit(ctx, "drawing the slices", |enc| {
+            if contact {
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("contact shadow"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &self.contact_map,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&self.contact_pipeline);
+                pass.set_bind_group(0, &v.contact_bind, &[]);
+                pass.draw(0..3, 0..1);
+            }
             let mut pass = clear_pass(
                 enc,
                 "frame",

@@ -21,6 +21,7 @@ pub const MIRRORS: &[&Mirror] = &[
     &super::SLICE_UNIFORMS,
     &super::SOLID_UNIFORMS,
     &super::SOLID_INSTANCE,
+    &super::CONTACT_UNIFORMS,
     &super::mesh::MESH_UNIFORMS,
     &super::mesh::MESH_INSTANCE,
     &super::gpu_volume::VOLUME_UNIFORMS,
@@ -102,7 +103,7 @@ pub const STAGES: &[Stage] = &[
             Binding::new("linear", 3, BindingKind::Sampler, F),
         ]]
     ),
-    // The sphere and the floor under the slices.
+    // The sphere and the floor under the slices, the floor with the body's contact shadow.
     render!(
         "solids",
         common: false,
@@ -110,6 +111,36 @@ pub const STAGES: &[Stage] = &[
         [&[
             Binding::new("u", 0, Uniform, VF).mirrors(&super::SOLID_UNIFORMS),
             Binding::new("instances", 1, Read, V).mirrors(&super::SOLID_INSTANCE),
+            Binding::new(
+                "contact",
+                2,
+                BindingKind::Texture {
+                    filterable: true,
+                    dim: D2
+                },
+                F
+            ),
+            Binding::new("linear", 3, BindingKind::Sampler, F),
+        ]]
+    ),
+    // The floor's contact shadow: a map of what the density above each floor point hides
+    // of the light, read by the floor in `solids`.
+    render!(
+        "contact_shadow",
+        common: false,
+        [Entry::new("vs_contact"), Entry::new("fs_contact")],
+        [&[
+            Binding::new("u", 0, Uniform, F).mirrors(&super::CONTACT_UNIFORMS),
+            Binding::new(
+                "density",
+                1,
+                BindingKind::Texture {
+                    filterable: true,
+                    dim: D3
+                },
+                F
+            ),
+            Binding::new("linear", 2, BindingKind::Sampler, F),
         ]]
     ),
     // The viewer's one pass to the window: the drawn part of the frame stretched over it,

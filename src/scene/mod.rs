@@ -5,7 +5,7 @@
 //! every field against its allowed range, so the builder and the solver only ever see sane
 //! values; a bad file gives one [`SceneError`] naming the file, the field and the range.
 
-pub mod input_file;
+pub use crate::input_file;
 pub mod registry;
 
 use std::path::{Path, PathBuf};
@@ -254,11 +254,48 @@ impl Default for SolverDesc {
 
 /// A rest density: beads per histogram cell, or "body", the density of the body as built
 /// (or as it is when a replay's event sets it).
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+///
+/// Read by hand rather than as an untagged enum, whose error ("did not match any variant")
+/// says neither what was wrong nor what is allowed.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum RestDensity {
     Value(f32),
     Named(RestDensityName),
+}
+
+/// The largest rest density given as a number, beads per cell (or a kernel sum).
+pub const MAX_REST_DENSITY: f32 = 1e4;
+
+impl<'de> Deserialize<'de> for RestDensity {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = RestDensity;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(
+                    f,
+                    "a rest density: a number from 0 to {MAX_REST_DENSITY}, or \"body\" (the built body's own)"
+                )
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<RestDensity, E> {
+                Ok(RestDensity::Value(v as f32))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<RestDensity, E> {
+                Ok(RestDensity::Value(v as f32))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<RestDensity, E> {
+                Ok(RestDensity::Value(v as f32))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<RestDensity, E> {
+                match v {
+                    "body" => Ok(RestDensity::Named(RestDensityName::Body)),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
 }
 
 /// The one named rest density.
@@ -380,7 +417,7 @@ impl Scene {
                 v.range(&f("liquid_near_pressure_n"), near, 0.0, 1e6)?;
             }
             if let RestDensity::Value(r) = m.liquid_rest_density {
-                v.range(&f("liquid_rest_density"), r, 0.0, 1e4)?;
+                v.range(&f("liquid_rest_density"), r, 0.0, MAX_REST_DENSITY)?;
             }
             for (c, value) in m.color.iter().enumerate() {
                 v.range(&f(&format!("color[{c}]")), *value, 0.0, 1.0)?;
@@ -466,7 +503,7 @@ impl Scene {
         }
         v.range("solver.pressure_n_m", s.pressure_n_m, 0.0, 1e6)?;
         if let RestDensity::Value(r) = s.rest_density {
-            v.range("solver.rest_density", r, 0.0, 1e4)?;
+            v.range("solver.rest_density", r, 0.0, MAX_REST_DENSITY)?;
         }
         v.range("solver.cell_spacings", s.cell_spacings, 0.5, 16.0)?;
         v.range("solver.drag_n_s_per_m", s.drag_n_s_per_m, 0.0, 1e6)?;
@@ -537,16 +574,119 @@ impl Validator<'_> {
     }
 }
 
-/// Folds toml's multi-line error report into one line with its line and column.
+/// Folds toml's multi-line error report into one line with its line and column, and the
+/// field where the error is in a value (toml's message names the type, not the field).
 pub(crate) fn one_line_toml_error(text: &str, e: &toml::de::Error) -> String {
     let message = e.message().replace('\n', " ");
     match e.span() {
-        Some(span) => {
+        Some(span) if text.is_char_boundary(span.start.min(text.len())) => {
             let before = &text[..span.start.min(text.len())];
             let line = before.matches('\n').count() + 1;
             let col = before.len() - before.rfind('\n').map_or(0, |p| p + 1) + 1;
-            format!("line {line}, column {col}: {message}")
+            match field_at(text, before.len()) {
+                Some(field) => format!("line {line}, column {col}: field `{field}`: {message}"),
+                None => format!("line {line}, column {col}: {message}"),
+            }
         }
-        None => message,
+        _ => message,
+    }
+}
+
+/// The name of the field whose value starts at byte `offset` of `text`, as the scene checks
+/// name fields (`solver.rest_density`, `materials[1].liquid_rest_density`,
+/// `event[0].set.rest_density`): the table header above, the inline table around it and the
+/// bare key before `=`. `None` where `offset` is not at a value after a bare key.
+fn field_at(text: &str, offset: usize) -> Option<String> {
+    let line_start = text[..offset].rfind('\n').map_or(0, |p| p + 1);
+    let before = &text[line_start..offset];
+    let mut path = Vec::new();
+    if let Some(table) = header_above(&text[..line_start]) {
+        path.push(table);
+    }
+    // The keys of the inline tables the value is in (`set = { rest_density = ...`): the
+    // `{` left open before it, outside strings.
+    let mut open = Vec::new();
+    let mut chars = before.char_indices();
+    let mut quote = None;
+    while let Some((i, c)) = chars.next() {
+        match (quote, c) {
+            (Some('"'), '\\') => {
+                chars.next();
+            }
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), _) => {}
+            (None, '"' | '\'') => quote = Some(c),
+            (None, '{') => open.push(i),
+            (None, '}') => {
+                open.pop();
+            }
+            (None, '#') => return None,
+            (None, _) => {}
+        }
+    }
+    if quote.is_some() {
+        return None;
+    }
+    for &i in &open {
+        path.push(key_before(&before[..i])?.to_string());
+    }
+    path.push(key_before(before)?.to_string());
+    Some(path.join("."))
+}
+
+fn is_key_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')
+}
+
+/// The bare (or dotted) key of `text` ending in `key =`.
+fn key_before(text: &str) -> Option<&str> {
+    let text = text.trim_end().strip_suffix('=')?.trim_end();
+    let start = text.rfind(|c| !is_key_char(c)).map_or(0, |p| p + 1);
+    let key = &text[start..];
+    (!key.is_empty() && !key.starts_with('.') && !key.ends_with('.')).then_some(key)
+}
+
+/// The last table header of `text`: `solver` for `[solver]`, `materials[1]` for the second
+/// `[[materials]]`.
+fn header_above(text: &str) -> Option<String> {
+    let header = |line: &str| -> Option<(bool, String)> {
+        let line = line.trim();
+        let (array, rest) = match line.strip_prefix("[[") {
+            Some(rest) => (true, rest.split_once("]]")?.0),
+            None => (false, line.strip_prefix('[')?.split_once(']')?.0),
+        };
+        let name: String = rest.split('.').map(str::trim).collect::<Vec<_>>().join(".");
+        // A line of a multi-line array (`[1, 2],`) is no header.
+        (!name.is_empty() && name.chars().all(is_key_char)).then_some((array, name))
+    };
+    let (array, name) = text.lines().rev().find_map(header)?;
+    if !array {
+        return Some(name);
+    }
+    let index = text
+        .lines()
+        .filter_map(header)
+        .filter(|(a, n)| *a && *n == name)
+        .count()
+        - 1;
+    Some(format!("{name}[{index}]"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_toml_error_in_a_value_names_its_field() {
+        let text = "top = 1\n[solver]\nrest_density = 2\n[[m]]\na = 1\n[[m]]\n\
+                    s = { kind = \"x{\", r = 3 }\n";
+        let at = |needle: &str| field_at(text, text.find(needle).expect("in text"));
+        assert_eq!(at("1\n[solver]").as_deref(), Some("top"));
+        assert_eq!(at("2").as_deref(), Some("solver.rest_density"));
+        assert_eq!(at("1\n[[m]]\ns").as_deref(), Some("m[0].a"));
+        assert_eq!(at("3").as_deref(), Some("m[1].s.r"));
+        // A key itself, or inside a string, is no value after a key.
+        assert_eq!(at("rest_density"), None);
+        assert_eq!(at("x{"), None);
     }
 }

@@ -9,11 +9,20 @@
 //! viewer). The viewer's inputs become events of the same timeline ([`Session::input`]), so
 //! a recording of them replays the same simulation.
 //!
+//! The clock: frame k ends at k × `frame_time_s` of simulated time (within half a step), on
+//! every backend, whatever the blow-up guard did: a frame runs until the simulated time
+//! reaches its end, not for a count of steps, so a restore that goes back in time is made up
+//! within the frame. Pauses and `reset` events hold or restart the clock.
+//!
+//! [`Session::run`] (`driver.rs`) is the one outer frame loop: `render`, `replay`, `export`,
+//! `sim` and the demo hand it a [`FrameSink`] (PNGs, snapshots, meshes, stats).
+//!
 //! A session may own a [`Picture`] and draw each frame into a `wgpu::TextureView`
 //! ([`Session::draw`]): `render`, `replay`, `export`, the viewer and the demo are only event
 //! sources (a replay's timeline, a person's input, `--sphere-push`) and sinks (PNGs, mesh
 //! files, a window) around this one frame loop.
 
+mod driver;
 pub mod picture;
 pub mod replay;
 mod scene_setup;
@@ -31,12 +40,31 @@ use crate::scene::Scene;
 use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
+pub use driver::{FrameSink, RunEnd};
 pub use picture::{Picture, PictureKind, Snapshot, StageTimes};
 pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
 
 /// Fastest the viewer moves the sphere, m/s: at the bunny's time step a bead-spacing takes
 /// about 20 steps, so a drag cannot carry the sphere through the body between two steps.
 pub const MAX_SPHERE_SPEED: f32 = 2.0;
+
+/// Most steps the GPU runs before the CPU's blow-up guard checks its state (also at the end
+/// of every frame): a run that blows up on the GPU costs at most this many steps a halving.
+pub const GPU_GUARD_STEPS: u64 = 256;
+
+/// Most CPU steps run between two looks at the clock and at a signal to stop.
+const CPU_CHUNK: u64 = 64;
+
+/// What the open frame runs to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Goal {
+    /// No steps (paused).
+    Rest,
+    /// Until the simulated time is nearest this, s: the frame's end.
+    Time(f64),
+    /// Until this many steps in all (`export --steps`, `sim --steps`).
+    Steps(u64),
+}
 
 /// `cut = "sphere"` (the C key) cuts springs with an end within this many sphere radii of
 /// its centre: the sphere pushes beads out of itself, so the reach goes a little beyond it.
@@ -75,14 +103,18 @@ impl Backend {
 /// The GPU context a backend choice simulates on (see [`Backend::simulates_on`]): `None` for
 /// the CPU; `gpu` without any adapter is an error, `auto` the CPU with one line.
 pub fn gpu_for(backend: Backend) -> Result<Option<Arc<GpuContext>>, GpuError> {
+    // The CPU backend touches no GPU: making a context loads the drivers, which probe the
+    // display (and complain on stderr where there is none).
+    if backend == Backend::Cpu {
+        return Ok(None);
+    }
     let ctx = match (backend, GpuContext::new()) {
-        (Backend::Cpu, _) => return Ok(None),
         (_, Ok(ctx)) => ctx,
-        (Backend::Gpu, Err(e)) => return Err(e),
         (Backend::Auto, Err(e)) => {
             log::warn!("backend auto: {e}; simulating on the CPU");
             return Ok(None);
         }
+        (_, Err(e)) => return Err(e),
     };
     Ok(backend.simulates_on(&ctx).then(|| Arc::new(ctx)))
 }
@@ -146,7 +178,16 @@ pub struct Session {
     camera_keys: Vec<(u64, Camera)>,
     initial_sphere: Option<SphereObstacle>,
     steer: Option<Vec3A>,
-    steps_left: u64,
+    /// What the open frame runs to.
+    goal: Goal,
+    /// The simulated time at which the last completed frame ended, s.
+    clock_s: f64,
+    /// GPU steps since the blow-up guard last looked at the GPU's state.
+    gpu_unchecked: u64,
+    /// The sphere-faster-than-its-radius warning was given.
+    warned_fast_sphere: bool,
+    /// The step-longer-than-a-frame warning was given.
+    warned_long_step: bool,
     open: bool,
     /// Every input given to [`Session::input`] (with its frame), when recording.
     pub recording: Option<Vec<Event>>,
@@ -161,6 +202,7 @@ pub struct Session {
     /// buffers).
     gpu_generation: u64,
     picture: Option<Picture>,
+    step_progress: Option<crate::output::Progress>,
 }
 
 impl Session {
@@ -236,7 +278,11 @@ impl Session {
             sphere_keys: Vec::new(),
             camera_keys: Vec::new(),
             steer: None,
-            steps_left: 0,
+            goal: Goal::Rest,
+            clock_s: 0.0,
+            gpu_unchecked: 0,
+            warned_fast_sphere: false,
+            warned_long_step: false,
             open: false,
             recording: None,
             snapshots: Vec::new(),
@@ -246,6 +292,7 @@ impl Session {
             gpu_steps: 0,
             gpu_generation: 0,
             picture: None,
+            step_progress: None,
         })
     }
 
@@ -258,14 +305,45 @@ impl Session {
         Ok(s)
     }
 
+    /// Moves the model onto the GPU `ctx` from the state and parameters it has now (a
+    /// session made on the CPU and then set up, as `sim` does).
+    pub fn attach_gpu(&mut self, ctx: Arc<GpuContext>) -> anyhow::Result<()> {
+        self.gpu = Some(GpuSolver::new(ctx, &self.sim)?);
+        self.gpu_generation += 1;
+        self.gpu_unchecked = 0;
+        Ok(())
+    }
+
     /// The GPU solver, when the model runs on the GPU.
     pub fn gpu(&self) -> Option<&GpuSolver> {
         self.gpu.as_ref()
     }
 
-    /// Steps one frame takes at the current time step.
+    /// Steps one frame takes at the current time step (the most; a frame runs to its time).
     pub fn steps_per_frame(&self) -> u64 {
         self.sim.substeps_per_frame(self.setup.frame_time_s) as u64
+    }
+
+    /// The simulated time and the steps taken, s, on the backend that runs the model.
+    pub fn clock(&self) -> (f64, u64) {
+        match &self.gpu {
+            Some(g) => (g.time_s, g.steps),
+            None => (self.sim.time_s, self.sim.steps),
+        }
+    }
+
+    /// Steps the open frame still needs to reach its goal.
+    fn steps_left(&self) -> u64 {
+        let (time_s, steps) = self.clock();
+        match self.goal {
+            Goal::Rest => 0,
+            Goal::Time(end_s) => {
+                let dt = f64::from(self.sim.params.dt_s);
+                let left = ((end_s - time_s) / dt).round();
+                if left > 0.0 { left as u64 } else { 0 }
+            }
+            Goal::Steps(n) => n.saturating_sub(steps),
+        }
     }
 
     /// Whether a frame has begun and not finished.
@@ -405,9 +483,9 @@ impl Session {
         self.schedule(e);
     }
 
-    /// Simulated seconds one frame covers (whole steps).
+    /// Simulated seconds one frame covers.
     fn frame_sim_time(&self) -> f32 {
-        self.steps_per_frame() as f32 * self.sim.params.dt_s
+        self.setup.frame_time_s
     }
 
     /// The sphere's centre, radius and velocity at the start of `frame` from the keyframes.
@@ -487,14 +565,44 @@ impl Session {
             self.camera = c;
         }
         self.sync_gpu(rebuild_gpu, params_changed)?;
-        self.steps_left = if self.paused {
-            0
+        self.warn_once();
+        self.goal = if self.paused {
+            Goal::Rest
         } else {
-            self.steps_per_frame()
+            Goal::Time(self.clock_s + f64::from(self.setup.frame_time_s))
         };
         self.frame_sim_ms = 0.0;
         self.open = true;
         Ok(())
+    }
+
+    /// Says once when a step is longer than a frame (frames then repeat a state until a
+    /// step is due), and once when the sphere moves more than its radius in one step (it
+    /// can then pass through a thin body between two steps without touching it).
+    fn warn_once(&mut self) {
+        let dt = self.sim.params.dt_s;
+        if !self.warned_long_step && dt > self.setup.frame_time_s {
+            self.warned_long_step = true;
+            log::warn!(
+                "frame {}: the time step ({dt} s) is longer than a frame ({} s): a frame ends at the step nearest its time, so some frames show the same state",
+                self.frame,
+                self.setup.frame_time_s
+            );
+        }
+        let Some(s) = self.sim.params.sphere else {
+            return;
+        };
+        let per_step = s.velocity_m_per_s.length() * self.sim.params.dt_s;
+        if self.warned_fast_sphere || per_step <= s.radius_m || per_step.is_nan() {
+            return;
+        }
+        self.warned_fast_sphere = true;
+        log::warn!(
+            "frame {}: the sphere moves {per_step:.3} m a step ({:.1} m/s), more than its radius ({} m): it can pass through the body without pushing it; move it slower or lower dt_s",
+            self.frame,
+            s.velocity_m_per_s.length(),
+            s.radius_m
+        );
     }
 
     /// Applies the timeline's events up to the current frame; returns whether the GPU
@@ -559,6 +667,7 @@ impl Session {
         let names = material_names(&self.scene);
         if e.reset == Some(true) {
             self.sim.reset();
+            self.clock_s = 0.0;
             *rebuild_gpu = true;
         }
         if let Some(set) = &e.set {
@@ -614,53 +723,81 @@ impl Session {
     }
 
     /// Runs the open frame's steps: all of them, or as many as fit in `budget` (at least
-    /// one). Returns whether the frame is complete.
+    /// one). Returns whether the frame is complete: its simulated time reached, checked by
+    /// the blow-up guard. A signal to stop ends it with [`crate::output::Interrupted`].
     pub fn advance(&mut self, budget: Option<Duration>) -> Result<bool, anyhow::Error> {
         self.begin_frame()?;
         let t = Instant::now();
-        while self.steps_left > 0 {
-            let chunk = match (budget, self.gpu.is_some()) {
-                (None, _) => self.steps_left,
-                (Some(_), true) => self.steps_left.min(16),
-                (Some(_), false) => self.steps_left.min(2),
-            };
-            match &mut self.gpu {
-                Some(g) => {
-                    g.run(chunk)?;
-                    self.gpu_steps += chunk;
+        let stopped = loop {
+            if self.sim.halted().is_some() {
+                break None;
+            }
+            if let Err(e) = crate::output::interrupted() {
+                break Some(e);
+            }
+            let left = self.steps_left();
+            if left == 0 {
+                // The GPU's frame counts once the guard has seen it; a restore goes back in
+                // time, and the frame goes on from there.
+                if self.gpu.is_some() && self.gpu_unchecked > 0 {
+                    self.check_gpu()?;
+                    continue;
                 }
-                None => self.sim.run(chunk),
+                break None;
             }
-            self.steps_left -= chunk;
-            if self.sim.halted().is_some() || budget.is_some_and(|b| t.elapsed() >= b) {
-                break;
+            let unchecked = self.gpu_unchecked;
+            let chunk = match &mut self.gpu {
+                Some(g) => {
+                    let most = if budget.is_some() {
+                        16
+                    } else {
+                        GPU_GUARD_STEPS
+                    };
+                    let chunk = left.min(most).min(GPU_GUARD_STEPS - unchecked);
+                    g.run(chunk)?;
+                    chunk
+                }
+                None => {
+                    let chunk = left.min(if budget.is_some() { 2 } else { CPU_CHUNK });
+                    self.sim.run(chunk);
+                    chunk
+                }
+            };
+            if self.gpu.is_some() {
+                self.gpu_steps += chunk;
+                self.gpu_unchecked += chunk;
+                if self.gpu_unchecked >= GPU_GUARD_STEPS {
+                    self.check_gpu()?;
+                }
             }
-        }
-        self.picture_changed();
-        let complete = self.steps_left == 0 && self.sim.halted().is_none();
-        let restored = match &mut self.gpu {
-            Some(g) if complete => guard_gpu(g, &mut self.sim)?,
-            _ => false,
+            self.progress_steps(chunk);
+            if budget.is_some_and(|b| t.elapsed() >= b) {
+                break None;
+            }
         };
-        if restored {
-            self.gpu_generation += 1;
-        }
-        if restored && self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES {
-            log::warn!(
-                "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
-                self.frame,
-                self.sim.steps,
-                self.sim.params.dt_s
-            );
-        }
+        self.picture_changed();
         self.frame_sim_ms += t.elapsed().as_secs_f64() * 1e3;
+        if let Some(e) = stopped {
+            return Err(e.into());
+        }
         // The blow-up guard stopped the simulation: the frame stays open at the last good state.
         if let Some(why) = self.sim.halted() {
             anyhow::bail!("frame {}: {why}", self.frame);
         }
-        if self.steps_left > 0 {
+        if self.steps_left() > 0 || (self.gpu.is_some() && self.gpu_unchecked > 0) {
             return Ok(false);
         }
+        if !self.sim.finite() {
+            anyhow::bail!(
+                "frame {}: the simulation blew up (positions are not finite)",
+                self.frame
+            );
+        }
+        self.clock_s = match self.goal {
+            Goal::Time(end_s) => end_s,
+            Goal::Rest | Goal::Steps(_) => self.clock_s.max(self.clock().0),
+        };
+        self.goal = Goal::Rest;
         self.last_frame_sim_ms = self.frame_sim_ms;
         self.total_sim_ms += self.frame_sim_ms;
         self.frame += 1;
@@ -668,17 +805,51 @@ impl Session {
         Ok(true)
     }
 
+    /// The CPU's blow-up guard on the GPU's state (see [`guard_gpu`]).
+    fn check_gpu(&mut self) -> anyhow::Result<()> {
+        let Some(g) = &mut self.gpu else {
+            return Ok(());
+        };
+        self.gpu_unchecked = 0;
+        if !guard_gpu(g, &mut self.sim)? {
+            return Ok(());
+        }
+        self.gpu_generation += 1;
+        if self.sim.guard.restores <= crate::sim::blowup_guard::LOGGED_RESTORES {
+            log::warn!(
+                "frame {}: the GPU simulation blew up; back to step {} with dt = {:e} s",
+                self.frame,
+                self.sim.steps,
+                self.sim.params.dt_s
+            );
+        }
+        Ok(())
+    }
+
+    /// Counts `n` steps on the step progress, when one is shown ([`Session::show_step_progress`]).
+    fn progress_steps(&mut self, n: u64) {
+        if let Some(p) = &mut self.step_progress {
+            p.inc(n);
+        }
+    }
+
+    /// Shows progress in steps (`sim`: one long frame of many steps) on stderr.
+    pub fn show_step_progress(&mut self, what: &str, total: u64) {
+        self.step_progress = Some(crate::output::Progress::new(what, total));
+    }
+
     /// Runs one whole frame.
     pub fn step_frame(&mut self) -> anyhow::Result<()> {
         self.advance(None).map(|_| ())
     }
 
-    /// Runs one whole frame of exactly `steps` steps instead of the frame time's
-    /// (`export --steps`); none while paused.
+    /// Runs one whole frame of exactly `steps` more steps instead of the frame time's
+    /// (`export --steps`, `sim --steps`): a step the guard went back over is made again, so
+    /// the steps taken in all grow by `steps`. None while paused.
     pub fn step_frame_of(&mut self, steps: u64) -> anyhow::Result<()> {
         self.begin_frame()?;
         if !self.paused {
-            self.steps_left = steps;
+            self.goal = Goal::Steps(self.clock().1 + steps);
         }
         self.step_frame()
     }
@@ -721,6 +892,16 @@ impl Session {
     /// The JSON summary (the same fields as `springbead sim`).
     pub fn summary(&mut self) -> Summary {
         let mut s = self.sim.summary_with_bound();
+        s.materials = self
+            .scene
+            .materials
+            .iter()
+            .zip(&self.sim.params.materials)
+            .map(|(m, p)| crate::sim::MaterialSummary {
+                name: m.name.clone(),
+                mass_kg: f64::from(p.mass_kg),
+            })
+            .collect();
         if let Some(g) = &self.gpu {
             s.backend = "gpu".into();
             s.adapter = Some(g.adapter().clone());
@@ -729,17 +910,24 @@ impl Session {
         s
     }
 
-    /// The state as bytes (positions, velocities, spring partners; little-endian), for
-    /// byte-for-byte comparisons of runs.
+    /// The state as `state.bin` holds it (doc/formats.md), for byte-for-byte comparisons of
+    /// runs and for other tools: little-endian f32 positions (N x 3, m), f32 velocities
+    /// (N x 3, m/s), then u32 spring partners (N x K, bead by bead, slot by slot, K the
+    /// summary's `partner_slots`; an empty or cut slot is [`crate::model::NO_PARTNER`]).
     pub fn state_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        for v in self.sim.state.pos.iter().chain(&self.sim.state.vel) {
+        let (state, table) = (&self.sim.state, self.sim.table());
+        let n = state.pos.len();
+        let mut out = Vec::with_capacity(n * (6 + table.width) * 4);
+        for v in state.pos.iter().chain(&state.vel) {
             for c in v.to_array() {
                 out.extend_from_slice(&c.to_le_bytes());
             }
         }
-        for p in &self.sim.table().partner {
-            out.extend_from_slice(&p.to_le_bytes());
+        // The table keeps groups of beads interleaved (and padded); the file is row by row.
+        for i in 0..n {
+            for slot in table.row(i) {
+                out.extend_from_slice(&table.partner[slot].to_le_bytes());
+            }
         }
         out
     }
@@ -752,6 +940,8 @@ impl Session {
         let kind = self.sim.integrator();
         self.sim.reset();
         self.frame = 0;
+        self.clock_s = 0.0;
+        self.goal = Goal::Rest;
         self.open = false;
         self.paused = false;
         self.steer = None;

@@ -46,9 +46,10 @@ pub struct Picture {
 }
 
 enum Draw {
-    Slices(VolumeRenderer),
+    // Boxed: each renderer holds many pipelines and textures.
+    Slices(Box<VolumeRenderer>),
     Meshes {
-        renderer: MeshRenderer,
+        renderer: Box<MeshRenderer>,
         field: FieldSettings,
     },
 }
@@ -62,9 +63,11 @@ impl Picture {
         height: u32,
     ) -> Result<Self, GpuError> {
         let draw = match kind {
-            PictureKind::Slices => Draw::Slices(VolumeRenderer::new(&ctx, width, height)?),
+            PictureKind::Slices => {
+                Draw::Slices(Box::new(VolumeRenderer::new(&ctx, width, height)?))
+            }
             PictureKind::Meshes => Draw::Meshes {
-                renderer: MeshRenderer::new(&ctx, width, height)?,
+                renderer: Box::new(MeshRenderer::new(&ctx, width, height)?),
                 field: FieldSettings::default(),
             },
         };
@@ -150,12 +153,18 @@ impl Snapshot {
     /// Makes the slices' volume of the beads and its normals on the CPU (the gradient
     /// pass's twin), so that drawing the snapshot only uploads them.
     pub fn make_volume(&mut self) {
-        let cell = self.params.cell_m;
-        let per_cell = (cell / self.spacing_m.max(1e-9)).powi(3);
-        let volume = Volume::from_beads(&self.pos, &self.material, cell, per_cell);
+        let volume = bead_volume(&self.pos, &self.material, &self.params, self.spacing_m);
         let normals = crate::render::volume::volume_gradient(&volume);
         self.volume = Some((volume, normals));
     }
+}
+
+/// The slices' density volume of beads at `spacing_m` on the histogram's cells: each cell
+/// counts the beads in it over the beads a cell of the spacing holds.
+fn bead_volume(pos: &[Vec3A], material: &[u8], params: &Params, spacing_m: f32) -> Volume {
+    let cell = params.cell_m;
+    let per_cell = (cell / spacing_m.max(1e-9)).powi(3);
+    Volume::from_beads(pos, material, cell, per_cell)
 }
 
 /// Bead positions and what colours them, borrowed from a session.
@@ -193,9 +202,7 @@ impl Picture {
                 renderer.upload_volume_with_normals(&self.ctx, volume, normals)?;
             }
             None => {
-                let cell = snap.params.cell_m;
-                let per_cell = (cell / snap.spacing_m.max(1e-9)).powi(3);
-                let volume = Volume::from_beads(&snap.pos, &snap.material, cell, per_cell);
+                let volume = bead_volume(&snap.pos, &snap.material, &snap.params, snap.spacing_m);
                 renderer.upload_volume(&self.ctx, &volume)?;
             }
         }
@@ -249,9 +256,7 @@ impl Picture {
                         }
                     }
                     _ if self.stale => {
-                        let cell = beads.params.cell_m;
-                        let per_cell = (cell / spacing.max(1e-9)).powi(3);
-                        let volume = Volume::from_beads(beads.pos, beads.material, cell, per_cell);
+                        let volume = bead_volume(beads.pos, beads.material, beads.params, spacing);
                         renderer.upload_volume(ctx, &volume)?;
                     }
                     _ => {}
@@ -262,12 +267,17 @@ impl Picture {
                 [upload_ms, ft.gradient_ms, ft.slices_ms, 0.0]
             }
             Draw::Meshes { renderer, field } => {
+                // Clipped at the floor, as `export` writes them.
+                let field = FieldSettings {
+                    floor_m: beads.params.floor.map(|f| f.height_m),
+                    ..*field
+                };
                 let surfaces = crate::surface::surfaces(
                     beads.pos,
                     beads.material,
                     beads.looks.len(),
                     spacing,
-                    field,
+                    &field,
                 );
                 let surface_ms = t.elapsed().as_secs_f64() * 1e3;
                 let t = Instant::now();

@@ -404,7 +404,7 @@ impl Replay {
     }
 
     /// Parses and checks replay text; `file` names it in errors, `base` is the folder scene
-    /// files are relative to.
+    /// files are relative to. A scene file given as a replay is named as one.
     pub fn from_toml(text: &str, file: &str, base: Option<&Path>) -> Result<Self, ReplayError> {
         let err = |line: usize, message: String| ReplayError {
             file: file.to_string(),
@@ -412,7 +412,11 @@ impl Replay {
         };
         let raw: RawReplay = toml::from_str(text).map_err(|e| ReplayError {
             file: file.to_string(),
-            message: crate::scene::one_line_toml_error(text, &e),
+            message: if is_scene_file(text) {
+                "this is a scene file (it has [[bodies]] or [[materials]]), not a replay: give it as `--scene FILE` (render, sim, export, view), or play it from a replay whose `scene = \"FILE\"` names it".to_string()
+            } else {
+                crate::scene::one_line_toml_error(text, &e)
+            },
         })?;
         let frame_time_s = raw
             .frame_time_s
@@ -475,19 +479,40 @@ impl Replay {
         }
         let mut events = Vec::with_capacity(raw.events.len());
         let mut last = (0u64, 0usize);
+        // Each snapshot's name and the line it is on: a name names the snapshot's files.
+        let mut snapshots: std::collections::HashMap<String, usize> =
+            std::collections::HashMap::new();
+        // The replay's length in simulated seconds, the range of `time_s`.
+        let end_s = frames as f64 * frame_time_s as f64;
         for e in raw.events {
             let line = line_of(text, e.span().start);
             let mut ev = e.into_inner();
             let frame = match (ev.frame, ev.time_s) {
                 (Some(f), None) => f,
-                (None, Some(t)) if t.is_finite() && t >= 0.0 => {
-                    (t / frame_time_s as f64).round() as u64
-                }
                 (None, Some(t)) => {
-                    return Err(err(
-                        line,
-                        format!("field `time_s` = {t}: out of range (allowed: 0 or more)"),
-                    ));
+                    // A time plays at its nearest frame, so it may round down onto the last.
+                    let frame = (t / frame_time_s as f64).round();
+                    if !(t.is_finite() && t >= 0.0 && frame <= frames as f64) {
+                        let what = if t.is_finite() && t >= 0.0 {
+                            // Huge times as 3e301, not three hundred digits.
+                            let frame = if frame < 1e15 {
+                                format!("{frame}")
+                            } else {
+                                format!("{frame:e}")
+                            };
+                            format!("after the replay's end, at frame {frame}")
+                        } else {
+                            "out of range".into()
+                        };
+                        return Err(err(
+                            line,
+                            format!(
+                                "field `time_s` = {t}: {what} (allowed: 0 to {} s, the replay's {frames} frames of {frame_time_s} s)",
+                                end_s as f32
+                            ),
+                        ));
+                    }
+                    frame as u64
                 }
                 (Some(_), Some(_)) => {
                     return Err(err(line, "give `frame` or `time_s`, not both".into()));
@@ -500,7 +525,7 @@ impl Replay {
                 return Err(err(
                     line,
                     format!(
-                        "field `frame`: frame {frame} is after the replay's end (frames = {frames})"
+                        "field `frame` = {frame}: after the replay's end (allowed: 0 to {frames}, the replay's `frames`)"
                     ),
                 ));
             }
@@ -508,8 +533,14 @@ impl Replay {
                 return Err(err(
                     line,
                     format!(
-                        "field `frame`: time goes backwards (frame {frame} after frame {} at line {})",
-                        last.0, last.1
+                        "field `{}`: time goes backwards (frame {frame} after frame {} at line {})",
+                        if ev.time_s.is_some() {
+                            "time_s"
+                        } else {
+                            "frame"
+                        },
+                        last.0,
+                        last.1
                     ),
                 ));
             }
@@ -542,18 +573,16 @@ impl Replay {
             if let Some(c) = &ev.camera {
                 check_camera(c).map_err(|m| err(line, format!("field `camera`: {m}")))?;
             }
-            if let Some(name) = &ev.snapshot
-                && (name.is_empty()
-                    || !name
-                        .chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
-            {
-                return Err(err(
-                    line,
-                    format!(
-                        "field `snapshot` = {name:?}: a snapshot name is letters, digits, `_` and `-`"
-                    ),
-                ));
+            if let Some(name) = &ev.snapshot {
+                check_snapshot_name(name).map_err(|m| err(line, m))?;
+                if let Some(first) = snapshots.insert(name.clone(), line) {
+                    return Err(err(
+                        line,
+                        format!(
+                            "field `snapshot` = {name:?}: the snapshot at line {first} has this name already, and both would write snapshot_{name}.*: each snapshot needs its own name"
+                        ),
+                    ));
+                }
             }
             ev.frame = Some(frame);
             ev.time_s = None;
@@ -580,6 +609,31 @@ impl Replay {
     }
 }
 
+/// The longest snapshot name, in characters: the name is part of the snapshot's file names
+/// (`snapshot_NAME.png`), which the file system limits (255 bytes on most).
+pub const MAX_SNAPSHOT_NAME: usize = 64;
+
+/// A snapshot name is 1 to [`MAX_SNAPSHOT_NAME`] letters, digits, `_` and `-`, so its files
+/// can be written in any output folder.
+fn check_snapshot_name(name: &str) -> Result<(), String> {
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(format!(
+            "field `snapshot` = {name:?}: a snapshot name is letters, digits, `_` and `-`"
+        ));
+    }
+    if name.len() > MAX_SNAPSHOT_NAME {
+        return Err(format!(
+            "field `snapshot`: the name is {} characters long (allowed: 1 to {MAX_SNAPSHOT_NAME} letters, digits, `_` and `-`)",
+            name.len()
+        ));
+    }
+    Ok(())
+}
+
 fn check_camera(c: &CameraKey) -> Result<(), String> {
     let range = |name: &str, v: Option<f32>, lo: f32, hi: f32| match v {
         Some(v) if !(v.is_finite() && (lo..=hi).contains(&v)) => Err(format!(
@@ -594,6 +648,13 @@ fn check_camera(c: &CameraKey) -> Result<(), String> {
         range("target_m", Some(v), -1e4, 1e4)?;
     }
     Ok(())
+}
+
+/// Whether `text` is a scene file's TOML: a table with the scene's own `bodies` or
+/// `materials` arrays, which a replay never has.
+fn is_scene_file(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .is_ok_and(|t| t.contains_key("bodies") || t.contains_key("materials"))
 }
 
 #[cfg(test)]

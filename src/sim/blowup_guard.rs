@@ -8,7 +8,8 @@
 //! snapshotted every [`BlowupGuard::every`] steps.
 //!
 //! The halving has a floor: after [`MAX_HALVINGS`] halvings, or where the next dt would be
-//! under [`MIN_DT_S`], the guard gives up instead. It goes back to the last good state and
+//! under [`MIN_DT_S`] or under a [`BELOW_CRITICAL`]-th of the predicted critical step, the
+//! guard gives up instead. It goes back to the last good state and
 //! stops the simulation ([`BlowupGuard::halted`] says why), so a run that no time step can
 //! save ends with one clear line, not with billions of ever smaller steps.
 
@@ -40,6 +41,10 @@ pub const MAX_HALVINGS: u32 = 12;
 
 /// The smallest time step the guard halves to, s (the lowest dt a scene may ask for).
 pub const MIN_DT_S: f32 = 1e-7;
+
+/// The guard halves the step no further than this fraction of the predicted critical step
+/// (see `Simulation::guard_floor_dt_s`).
+pub const BELOW_CRITICAL: f64 = 64.0;
 
 /// Restores logged one by one; later ones are counted in [`BlowupGuard::restores`] only.
 pub const LOGGED_RESTORES: u32 = 3;

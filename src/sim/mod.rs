@@ -375,7 +375,8 @@ impl Simulation {
         if self.guard.is_bad(ke, vmax, finite, p.dt_s, p.cell_m) {
             let next_dt = p.dt_s * 0.5;
             let give_up = self.guard.halvings >= blowup_guard::MAX_HALVINGS
-                || next_dt < blowup_guard::MIN_DT_S;
+                || next_dt < blowup_guard::MIN_DT_S
+                || next_dt < self.guard_floor_dt_s();
             let why = give_up.then(|| self.halt_message(ke, vmax, finite));
             let restores = self.guard.restores + 1;
             let Some(mut snap) = self.guard.snapshot.take() else {
@@ -458,6 +459,17 @@ impl Simulation {
             snap.sphere = self.params.sphere;
             snap.kinetic_energy = ke;
         }
+    }
+
+    /// The smallest step the guard halves to on this scene, s: a
+    /// [`blowup_guard::BELOW_CRITICAL`]-th of the springs' predicted critical step (a step that
+    /// far under the bound cannot be what saves the run: a sphere too fast or a load too
+    /// strong is, and each halving doubles a frame's cost); 0 where the integrator has no
+    /// critical step.
+    fn guard_floor_dt_s(&self) -> f32 {
+        self.dt_choice
+            .and_then(|c| c.critical_dt_s)
+            .map_or(0.0, |c| (c / blowup_guard::BELOW_CRITICAL) as f32)
     }
 
     /// The blow-up guard's line when it gives up: what went wrong in the bad step (its
@@ -548,7 +560,7 @@ impl Simulation {
             p.dt_s,
             self.guard.halvings,
             blowup_guard::MAX_HALVINGS,
-            blowup_guard::MIN_DT_S,
+            blowup_guard::MIN_DT_S.max(self.guard_floor_dt_s()),
         )
     }
 
@@ -866,6 +878,8 @@ impl Simulation {
             omega_max_end: None,
             dt_critical_end: None,
             adapter: None,
+            partner_slots: self.table.width,
+            materials: Vec::new(),
         }
     }
 }
@@ -905,4 +919,19 @@ pub struct Summary {
     /// The GPU adapter that simulated (absent on the CPU).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub adapter: Option<gpu::AdapterDesc>,
+    /// K, the spring table's slots per bead: the width of `state.bin`'s partners (the
+    /// largest connection count over the materials).
+    pub partner_slots: usize,
+    /// Each material, in the order of its index in `material.u8` (filled by the session,
+    /// which knows the names; absent where empty).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub materials: Vec<MaterialSummary>,
+}
+
+/// One material of a [`Summary`]: what a reader of the state needs for its energies.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MaterialSummary {
+    pub name: String,
+    /// Mass of one of its beads now (a replay's `set` may have changed it), kg.
+    pub mass_kg: f64,
 }

@@ -28,6 +28,10 @@ pub struct FieldSettings {
     /// Rounds of volume-keeping Laplacian smoothing of the reconstructed mesh
     /// ([`super::splash`]). Default 30.
     pub smoothing_iterations: usize,
+    /// The scene's floor height, m: the surface is clipped there (its vertices below it
+    /// put onto it), since the kernel reaches a few spacings below the lowest beads, into
+    /// the floor. Default `None` (no floor). Not in bead spacings: a world height.
+    pub floor_m: Option<f32>,
 }
 
 impl Default for FieldSettings {
@@ -37,6 +41,7 @@ impl Default for FieldSettings {
             radius_spacings: 3.0,
             max_points: 16_000_000,
             smoothing_iterations: 30,
+            floor_m: None,
         }
     }
 }

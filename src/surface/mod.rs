@@ -62,6 +62,20 @@ impl SurfaceMesh {
         count.values().filter(|&&n| n != 2).count()
     }
 
+    /// Puts every vertex below the floor plane y = `floor_m` onto it, its normal the
+    /// floor's (down, out of the body). The triangles stay as they were, so a closed mesh
+    /// stays closed: the part of the surface below the floor becomes a flat patch on it
+    /// (where the body rests on the floor, its contact), and the volume below the floor is
+    /// cut off. A mesh wholly above the floor is left as it is, bit for bit.
+    pub fn clip_at_floor(&mut self, floor_m: f32) {
+        for (p, n) in self.positions.iter_mut().zip(&mut self.normals) {
+            if p.y < floor_m {
+                p.y = floor_m;
+                *n = Vec3::NEG_Y;
+            }
+        }
+    }
+
     /// Lower and upper corners of the vertices.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
         let first = *self.positions.first()?;
@@ -84,7 +98,8 @@ pub struct MaterialSurface {
     pub smooth_ms: f64,
 }
 
-/// The surface of the beads of one material (empty when it has no beads).
+/// The surface of the beads of one material (empty when it has no beads), clipped at
+/// `settings.floor_m` where there is a floor.
 pub fn material_surface(
     pos: &[Vec3A],
     material: &[u8],
@@ -125,9 +140,12 @@ pub fn own_material_surface(
     let field = Field::from_beads(pos, material, which, spacing_m, settings);
     let field_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let mesh = field
+    let mut mesh = field
         .map(|f| marching_cubes::extract(&f, ISO_LEVEL))
         .unwrap_or_default();
+    if let Some(floor) = settings.floor_m {
+        mesh.clip_at_floor(floor);
+    }
     MaterialSurface {
         material: which,
         mesh,

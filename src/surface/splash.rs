@@ -19,6 +19,9 @@
 //! body; the volume is then restored by moving every vertex along its normal by the same
 //! distance (the lost volume over the area), so the smoothed mesh holds the reconstructed
 //! volume.
+//!
+//! With a floor ([`FieldSettings::floor_m`]), the vertices below it are then put onto it
+//! (see [`super::SurfaceMesh::clip_at_floor`]).
 
 use glam::{Vec3, Vec3A};
 use splashsurf_lib::mesh::{Mesh3d as _, TriMesh3d};
@@ -85,6 +88,12 @@ pub fn reconstruct(
                     *v += n.into_inner() * d;
                 }
             }
+        }
+    }
+    if let Some(floor) = settings.floor_m {
+        // Onto the floor, before the normals: they then follow the flattened underside.
+        for v in &mut mesh.vertices {
+            v.y = v.y.max(floor);
         }
     }
     let normals = mesh.vertex_normals();

@@ -67,7 +67,20 @@ pub struct RunReport {
 /// Opens the window and runs until it closes.
 pub fn run(opts: ViewOptions) -> anyhow::Result<RunReport> {
     let event_loop = EventLoop::new().map_err(|e| {
-        anyhow::anyhow!("cannot open a window ({e}); without a display, use `springbead render` or `springbead replay`")
+        let headless = "or run headless with `springbead render` or `springbead replay`";
+        let no_display = ["DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"]
+            .iter()
+            .all(|v| std::env::var_os(v).is_none());
+        if no_display {
+            anyhow::anyhow!(
+                "cannot open a window: there is no display (DISPLAY and WAYLAND_DISPLAY are not set); start a virtual one with `Xvfb :99 -screen 0 1920x1080x24 &` and `export DISPLAY=:99` (Debian: apt-get install xvfb), {headless}"
+            )
+        } else {
+            // winit's OS errors begin with its own source path: keep only what went wrong.
+            let text = e.to_string();
+            let what = text.split_once(": ").map_or(text.as_str(), |(_, w)| w);
+            anyhow::anyhow!("cannot open a window ({what}), {headless}")
+        }
     })?;
     let mut app = App {
         opts,
@@ -883,7 +896,9 @@ impl Gfx {
         )?;
         let img = shot.read(&self.ctx)?;
         save_png(&img, path)?;
-        log::info!("saved {}", path.display());
+        // A script's frame goes to a temporary path that its command then moves: it says
+        // where the file ends up.
+        log::debug!("saved {}", path.display());
         Ok(())
     }
 }

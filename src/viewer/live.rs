@@ -200,7 +200,7 @@ fn steps(shared: &SharedSession, control: &Control, outbox: &Mutex<Outbox>) {
                 std::thread::park_timeout(NAP);
                 continue;
             }
-            let frame_s = s.steps_per_frame() as f64 * s.sim.params.dt_s as f64;
+            let frame_s = f64::from(s.setup.frame_time_s);
             let wait = pacer.wait_before(s.frame, frame_s, Instant::now());
             if !wait.is_zero() {
                 drop(s);

@@ -36,6 +36,40 @@ impl Edits {
     }
 }
 
+/// The panel's width in a large window, points.
+pub const PANEL_WIDTH: f32 = 300.0;
+/// The narrowest the panel gets (a small window), points.
+pub const PANEL_MIN_WIDTH: f32 = 180.0;
+/// The largest share of the window's width the panel takes, where that is more than its
+/// minimum: at 640 points it leaves the picture 70 % of the window, not half.
+pub const PANEL_SHARE: f32 = 0.3;
+/// The largest share of the panel's height the stats at its foot take; past it they scroll.
+const STATS_SHARE: f32 = 0.5;
+/// Narrower than this (points inside the panel) a slider's name goes above it, not beside it:
+/// the longer names ("connections per bead") would run off the panel's edge.
+const NAMES_BESIDE: f32 = 260.0;
+/// Room a slider's value takes beside it, points.
+const VALUE_WIDTH: f32 = 72.0;
+
+/// The panel's width in a window `window` points wide.
+pub fn panel_width(window: f32) -> f32 {
+    (PANEL_SHARE * window).clamp(PANEL_MIN_WIDTH, PANEL_WIDTH)
+}
+
+/// Adds `slider` named `name`: the name beside it where the panel is wide, above it (and the
+/// slider as wide as the panel) where it is narrow. Either way the name labels the slider.
+fn named(ui: &mut Ui, slider: egui::Slider<'_>, name: &str) -> egui::Response {
+    if ui.available_width() >= NAMES_BESIDE {
+        return ui.add(slider.text(name));
+    }
+    let label = ui.label(name);
+    ui.scope(|ui| {
+        ui.spacing_mut().slider_width = (ui.available_width() - VALUE_WIDTH).max(40.0);
+        ui.add(slider).labelled_by(label.id)
+    })
+    .inner
+}
+
 /// A slider that schedules a parameter change when moved.
 fn param_slider(
     ui: &mut Ui,
@@ -47,11 +81,7 @@ fn param_slider(
     set: impl FnOnce(&mut ParamSet, f32),
 ) {
     let mut x = value;
-    let r = ui.add(
-        egui::Slider::new(&mut x, range)
-            .text(label)
-            .logarithmic(log),
-    );
+    let r = named(ui, egui::Slider::new(&mut x, range).logarithmic(log), label);
     if r.changed() && x != value {
         let mut p = ParamSet::default();
         set(&mut p, x);
@@ -62,9 +92,11 @@ fn param_slider(
     }
 }
 
-/// The whole panel, on the right of `ui`; returns its width in points. The stats stay in
-/// view at its foot, and the controls above them scroll (at 1280x720 they are taller than
-/// the window).
+/// The whole panel, on the right of `ui`; returns its width in points: [`panel_width`] of
+/// the window's. The stats stay in view at its foot (the offers to reach real time first),
+/// scrolling past half its height, and the controls above them scroll; the sections
+/// collapse, the less used ones closed at first, so that in a 1280 × 720 window the buttons,
+/// the solver and the offer show without scrolling.
 pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
     let shared = v.session.clone();
     let mut guard = shared.lock();
@@ -73,9 +105,12 @@ pub fn panel(ui: &mut Ui, v: &mut Viewer) -> f32 {
 
 /// [`panel`] with the session already locked.
 pub fn panel_with(ui: &mut Ui, v: &mut Viewer, s: &mut Session) -> f32 {
+    let width = panel_width(ui.max_rect().width());
     egui::Panel::right("springbead-panel")
-        .default_size(300.0)
+        .exact_size(width)
+        .resizable(false)
         .show(ui, |ui| {
+            let stats_height = STATS_SHARE * ui.available_height();
             // A bottom panel takes the height its contents had in the frame before: when
             // that changes (a line more or less), one more frame settles it.
             let stats_panel = egui::Panel::bottom("springbead-stats")
@@ -84,7 +119,15 @@ pub fn panel_with(ui: &mut Ui, v: &mut Viewer, s: &mut Session) -> f32 {
                 .show(ui, |ui| {
                     egui::CollapsingHeader::new("Stats")
                         .default_open(true)
-                        .show(ui, |ui| stats(ui, v, s));
+                        .show(ui, |ui| {
+                            egui::ScrollArea::vertical()
+                                .id_salt("springbead-stats-lines")
+                                // As tall as the lines, up to the cap, whatever height
+                                // the foot had the frame before.
+                                .min_scrolled_height(stats_height)
+                                .max_height(stats_height)
+                                .show(ui, |ui| stats(ui, v, s));
+                        });
                 });
             let height = stats_panel.response.rect.height();
             let key = ui.scope_id().with("springbead-stats-height");
@@ -103,14 +146,19 @@ pub fn panel_with(ui: &mut Ui, v: &mut Viewer, s: &mut Session) -> f32 {
 }
 
 fn contents(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    // A combo box's name beside it fits a narrow panel too.
+    let combo = ui.spacing().combo_width;
+    ui.spacing_mut().combo_width = combo.min(ui.available_width() - 90.0).max(60.0);
     ui.heading("springbead");
     if let Some(m) = &v.message {
         ui.label(RichText::new(m).italics());
     }
     buttons(ui, v, s);
     ui.separator();
+    // Open at first: what changes the running simulation. Closed: choosing and rebuilding a
+    // scene, the picture, and the takes, each a click away.
     egui::CollapsingHeader::new("Scene")
-        .default_open(true)
+        .default_open(false)
         .show(ui, |ui| scene(ui, v, s));
     egui::CollapsingHeader::new("Solver")
         .default_open(true)
@@ -166,17 +214,17 @@ fn scene(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
                     .on_hover_text(e.summary);
             }
         });
-    ui.horizontal(|ui| {
-        let label = ui.label("file");
-        ui.text_edit_singleline(&mut v.edit.open_path)
-            .labelled_by(label.id);
-    });
-    ui.add(
-        egui::Slider::new(&mut v.edit.beads, 500..=200_000)
-            .logarithmic(true)
-            .text("beads"),
+    path_edit(ui, "file", &mut v.edit.open_path);
+    named(
+        ui,
+        egui::Slider::new(&mut v.edit.beads, 500..=200_000).logarithmic(true),
+        "beads",
     );
-    ui.add(egui::Slider::new(&mut v.edit.connections, 2..=40).text("connections per bead"));
+    named(
+        ui,
+        egui::Slider::new(&mut v.edit.connections, 2..=40),
+        "connections per bead",
+    );
     if ui.button("Rebuild").clicked() {
         let mut setup = s.setup.clone();
         setup.scene = if v.edit.open_path.trim().is_empty() {
@@ -197,6 +245,15 @@ fn scene(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
         None => "CPU".into(),
     };
     ui.label(format!("simulating on the {backend}"));
+}
+
+/// A one-line text field named `name`, as wide as the panel leaves it.
+fn path_edit(ui: &mut Ui, name: &str, text: &mut String) {
+    ui.horizontal(|ui| {
+        let label = ui.label(name);
+        ui.add(egui::TextEdit::singleline(text).desired_width(f32::INFINITY))
+            .labelled_by(label.id);
+    });
 }
 
 fn solver(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
@@ -228,13 +285,12 @@ fn solver(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     });
     let frame_time = s.setup.frame_time_s;
     let mut substeps = s.steps_per_frame() as u32;
-    if ui
-        .add(
-            egui::Slider::new(&mut substeps, 1..=2000)
-                .logarithmic(true)
-                .text("substeps per frame"),
-        )
-        .changed()
+    if named(
+        ui,
+        egui::Slider::new(&mut substeps, 1..=2000).logarithmic(true),
+        "substeps per frame",
+    )
+    .changed()
     {
         s.input(Event {
             set: Some(ParamSet {
@@ -366,16 +422,13 @@ fn material(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
 fn render(ui: &mut Ui, v: &mut Viewer, _s: &mut Session) {
     let rs = &mut v.settings;
     let mut changed = false;
-    changed |= ui
-        .add(egui::Slider::new(&mut rs.slices, 8..=512).text("slices"))
-        .changed();
-    changed |= ui
-        .add(
-            egui::Slider::new(&mut rs.opacity, 0.05..=10.0)
-                .logarithmic(true)
-                .text("opacity"),
-        )
-        .changed();
+    changed |= named(ui, egui::Slider::new(&mut rs.slices, 8..=512), "slices").changed();
+    changed |= named(
+        ui,
+        egui::Slider::new(&mut rs.opacity, 0.05..=10.0).logarithmic(true),
+        "opacity",
+    )
+    .changed();
     for (k, c) in rs.colors.iter_mut().enumerate() {
         ui.horizontal(|ui| {
             let mut rgb = c.to_array();
@@ -390,22 +443,44 @@ fn render(ui: &mut Ui, v: &mut Viewer, _s: &mut Session) {
         rs.light_dir.x.atan2(rs.light_dir.z).to_degrees(),
         rs.light_dir.y.clamp(-1.0, 1.0).asin().to_degrees(),
     );
-    let a = ui.add(egui::Slider::new(&mut yaw, -180.0..=180.0).text("light yaw (°)"));
-    let b = ui.add(egui::Slider::new(&mut pitch, 5.0..=90.0).text("light height (°)"));
+    let a = named(
+        ui,
+        egui::Slider::new(&mut yaw, -180.0..=180.0),
+        "light yaw (°)",
+    );
+    let b = named(
+        ui,
+        egui::Slider::new(&mut pitch, 5.0..=90.0),
+        "light height (°)",
+    );
     if a.changed() || b.changed() {
         let (y, p) = (yaw.to_radians(), pitch.to_radians());
         rs.light_dir = glam::Vec3::new(p.cos() * y.sin(), p.sin(), p.cos() * y.cos());
         changed = true;
     }
-    changed |= ui
-        .add(egui::Slider::new(&mut rs.specular, 0.0..=1.0).text("specular"))
-        .changed();
+    changed |= named(
+        ui,
+        egui::Slider::new(&mut rs.specular, 0.0..=1.0),
+        "specular",
+    )
+    .changed();
+    changed |= named(
+        ui,
+        egui::Slider::new(&mut rs.contact_shadow, 0.0..=1.0),
+        "contact shadow",
+    )
+    .on_hover_text("how dark the floor gets where the body touches it")
+    .changed();
     let q = &mut v.quality;
     ui.checkbox(&mut q.on, "adaptive quality").on_hover_text(
         "holds the frame time by drawing the slices smaller (stretched over the window) and fewer",
     );
     if q.on {
-        ui.add(egui::Slider::new(&mut q.target_ms, 10.0..=100.0).text("frame time target (ms)"));
+        named(
+            ui,
+            egui::Slider::new(&mut q.target_ms, 10.0..=100.0),
+            "frame time target (ms)",
+        );
     }
     ui.label(format!(
         "drawn at {:.0} % of the window's width and height, {} of {} slices",
@@ -419,11 +494,7 @@ fn render(ui: &mut Ui, v: &mut Viewer, _s: &mut Session) {
 }
 
 fn record(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
-    ui.horizontal(|ui| {
-        let label = ui.label("take");
-        ui.text_edit_singleline(&mut v.edit.record_path)
-            .labelled_by(label.id);
-    });
+    path_edit(ui, "take", &mut v.edit.record_path);
     if s.recording.is_some() {
         let n = s.recording.as_ref().map_or(0, Vec::len);
         ui.label(format!("REC: recording, frame {}, {n} events", s.frame));
@@ -439,11 +510,7 @@ fn record(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     {
         v.requests.push(Request::StartRecording);
     }
-    ui.horizontal(|ui| {
-        let label = ui.label("replay");
-        ui.text_edit_singleline(&mut v.edit.replay_path)
-            .labelled_by(label.id);
-    });
+    path_edit(ui, "replay", &mut v.edit.replay_path);
     if ui.button("Play replay").clicked() {
         v.requests
             .push(Request::Replay(PathBuf::from(v.edit.replay_path.trim())));
@@ -455,7 +522,6 @@ fn record(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
 pub enum LineStyle {
     Plain,
     Strong,
-    Warning,
 }
 
 /// Live, the stats are written again once a second, not at every frame: they stay readable,
@@ -471,18 +537,18 @@ fn stats(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
         let lines = stats_lines(v, s);
         v.stats_text = (Some(std::time::Instant::now()), lines);
     }
+    // What to do about it first, then the figures.
+    offers(ui, v, s);
     for (text, style) in &v.stats_text.1 {
         match style {
             LineStyle::Plain => ui.label(text),
             LineStyle::Strong => ui.label(RichText::new(text).strong()),
-            LineStyle::Warning => ui.colored_label(egui::Color32::from_rgb(255, 170, 60), text),
         };
     }
-    offers(ui, v, s);
 }
 
 fn stats_lines(v: &Viewer, s: &mut Session) -> Vec<(String, LineStyle)> {
-    use LineStyle::{Plain, Strong, Warning};
+    use LineStyle::{Plain, Strong};
     let st = v.stats;
     let mut out = vec![
         (
@@ -526,12 +592,6 @@ fn stats_lines(v: &Viewer, s: &mut Session) -> Vec<(String, LineStyle)> {
             ),
             Plain,
         ));
-        if behind(v, s) {
-            out.push((
-                "below real time: the body moves slower than it would".into(),
-                Warning,
-            ));
-        }
     }
     let gpu = s.gpu().is_some();
     let sim = &s.sim;
@@ -599,7 +659,8 @@ fn behind(v: &Viewer, s: &Session) -> bool {
     v.panel_pace.is_some_and(|p| p.behind()) && !v.held && !s.paused && !v.whole_frames
 }
 
-/// What would bring the simulation to real time here, as one-click rebuilds.
+/// Below real time, the warning and what would bring the simulation to real time here, as
+/// one-click rebuilds.
 fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     let Some(p) = v.panel_pace else {
         return;
@@ -607,12 +668,16 @@ fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     if !behind(v, s) {
         return;
     }
+    ui.colored_label(
+        egui::Color32::from_rgb(255, 170, 60),
+        "below real time: the body moves slower than it would",
+    );
     let on_cpu = s.gpu().is_none();
     if on_cpu
         && let Some(ctx) = &v.window_gpu
         && ctx.adapter.device_type != "Cpu"
         && ui
-            .button(format!("Simulate on the GPU ({})", ctx.adapter.name))
+            .add(egui::Button::new(format!("Simulate on the GPU ({})", ctx.adapter.name)).wrap())
             .on_hover_text("rebuilds the scene on the window's GPU")
             .clicked()
     {
@@ -623,7 +688,7 @@ fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
     if let Some(n) = p.beads_for_real_time()
         && n < s.scene.beads
         && ui
-            .button(format!("Rebuild with {n} beads (real time here)"))
+            .add(egui::Button::new(format!("Rebuild with {n} beads (real time here)")).wrap())
             .on_hover_text(
                 "the step cost scales with the beads: a fifth of the time is left for drawing",
             )
