@@ -121,6 +121,12 @@ pub fn remove_working_folders() {
     }
 }
 
+/// Has `dir`, a folder of this process's own, removed with the working folders when a
+/// signal ends the process ([`remove_working_folders`]).
+pub fn remove_at_signal(dir: &Path) {
+    register_working(dir);
+}
+
 fn register_working(dir: &Path) {
     WORKING
         .lock()

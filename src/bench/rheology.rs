@@ -423,20 +423,17 @@ pub fn fit_warnings(r: &SampleResult) -> Vec<String> {
     let at = |f: &Fit, k: usize| f.params.get(k).copied().unwrap_or(f64::NAN);
     let relax1 = r.relaxation_fit.as_ref().map(|f| {
         let p = |k| at(f, k);
-        vec![
-            ("G_e", p(0), "Pa"),
-            ("G_0 = G_e + G_1", p(0) + p(1), "Pa"),
-            ("tau_1", p(2), "s"),
-        ]
+        // G_0 = G_e + G_1 may be negative in a good fit (the amplitude's sign is the
+        // ringing's phase: `fit::physical_relaxation_envelope`), and the times are
+        // positive in every fit kept (`fit::physical`).
+        vec![("G_e", p(0), "Pa")]
     });
     let relax2 = r.relaxation_fit2.as_ref().map(|f| {
         let p = |k| at(f, k);
         vec![
             ("G_e", p(0), "Pa"),
             ("G_1", p(1), "Pa"),
-            ("tau_1", p(2), "s"),
             ("G_2", p(3), "Pa"),
-            ("tau_2", p(4), "s"),
         ]
     });
     let creep = r.creep_fit.as_ref().map(|f| {
@@ -444,7 +441,6 @@ pub fn fit_warnings(r: &SampleResult) -> Vec<String> {
         vec![
             ("J_0", p(0), "1/Pa"),
             ("J_1", p(1), "1/Pa"),
-            ("tau_r", p(2), "s"),
             ("1/eta", p(3), "1/(Pa s)"),
         ]
     });

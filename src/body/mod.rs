@@ -125,20 +125,26 @@ const CHAIN_STEP_SPACINGS: f32 = 1.75;
 /// terminal, else a line every few seconds). Smaller builds log their phases at debug level.
 pub const REPORTED_BUILD_BEADS: usize = 100_000;
 
+/// The level a build's (or a phase's) progress of `beads` beads is logged at: info from
+/// [`REPORTED_BUILD_BEADS`] on, else debug.
+fn report_level(beads: usize) -> log::Level {
+    if beads >= REPORTED_BUILD_BEADS {
+        log::Level::Info
+    } else {
+        log::Level::Debug
+    }
+}
+
 /// The phases of one build: each logged with its time when it ends.
 struct Phases<'a> {
     origin: &'a str,
-    reported: bool,
+    level: log::Level,
     since: Instant,
 }
 
 impl Phases<'_> {
     fn level(&self) -> log::Level {
-        if self.reported {
-            log::Level::Info
-        } else {
-            log::Level::Debug
-        }
+        self.level
     }
 
     /// Logs the phase that ends now, `what` saying what it made.
@@ -155,8 +161,7 @@ impl Phases<'_> {
     /// The progress of a long phase of `total` beads (none for a small build).
     fn progress(&self, what: &str, total: usize) -> Ticker {
         Ticker {
-            progress: self
-                .reported
+            progress: (self.level == log::Level::Info)
                 .then(|| crate::output::Progress::new(what, total as u64)),
             pending: 0,
         }
@@ -203,7 +208,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let asked = chain_beads + if has_volume { scene.beads as usize } else { 0 };
     let mut phases = Phases {
         origin: &scene.origin,
-        reported: asked >= REPORTED_BUILD_BEADS,
+        level: report_level(asked),
         since: start,
     };
     log::log!(phases.level(), "{}: building {asked} beads", scene.origin);

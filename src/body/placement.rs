@@ -108,16 +108,16 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
     // and out of the shape), so the search may never land within the few percent of it.
     let mut fewest_above: Option<(usize, f32)> = None;
     // Each try of a large build takes seconds: it is reported as the build's phases are.
-    let level = if count >= super::REPORTED_BUILD_BEADS {
-        log::Level::Info
-    } else {
-        log::Level::Debug
-    };
+    let level = super::report_level(count);
     let started = std::time::Instant::now();
     for attempt in 1..=TRIES {
         let nodes = lattice_dims(lo, hi, h).iter().product::<f64>();
         // NaN (an absurd spacing) counts as too many.
         if nodes.is_nan() || nodes > limit {
+            // A lattice above the count was found already: thin that one instead.
+            if fewest_above.is_some() {
+                break;
+            }
             return Err(PlacementError::LatticeTooLarge { nodes, limit });
         }
         let (positions, owner) = lattice(solids, lo, hi, h, seed);

@@ -8,7 +8,7 @@ use clap::Args;
 use super::{BodyArgs, OutArgs, SolverArgs, check_frame_time, load_scene};
 use crate::output::OutputDir;
 use crate::scene::Scene;
-use crate::session::{Backend, FrameSink, Replay, Session, Setup};
+use crate::session::{Backend, FrameSink, FromFrame, Replay, Session, Setup};
 use crate::surface::{self, FieldSettings, MaterialSurface, MeshFormat};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -170,7 +170,6 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
         format,
         files: 0,
         settings: surface_settings,
-        from: 0,
     };
     let halted = match what {
         What::Steps(n) => match session.step_frame_of(n) {
@@ -180,9 +179,9 @@ pub(super) fn run(args: &ExportArgs) -> anyhow::Result<()> {
             Err(e) => halt(&session, e, &format!("step_{n:07}"))?,
         },
         What::Frames((a, b)) => {
-            sink.from = u64::from(a);
+            let mut from = FromFrame::new(u64::from(a), &mut sink);
             session
-                .run(u64::from(b), &mut sink, "export: frames")?
+                .run(u64::from(b), &mut from, "export: frames")?
                 .halted
         }
     };
@@ -215,20 +214,16 @@ fn halt(session: &Session, e: anyhow::Error, stem: &str) -> anyhow::Result<Optio
     }
 }
 
-/// The mesh files of a session's frames, from frame `from` on.
+/// The mesh files of a session's frames.
 struct MeshSink<'a> {
     dir: &'a OutputDir,
     format: MeshFormat,
     files: usize,
     settings: FieldSettings,
-    from: u64,
 }
 
 impl FrameSink for MeshSink<'_> {
     fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
-        if session.frame < self.from {
-            return Ok(());
-        }
         self.write(session, &format!("frame_{:05}", session.frame))
     }
 }

@@ -120,26 +120,10 @@ pub fn catch_signals() {
                 std::thread::sleep(std::time::Duration::from_millis(20));
             }
             crate::output::remove_working_folders();
-            remove_private_runtime_dir();
             let stopped = crate::output::Interrupted { signal };
             eprintln!("springbead: error: {stopped}");
             std::process::exit(i32::from(stopped.exit_code()));
         });
-    }
-}
-
-/// Removes the folder [`private_runtime_dir`] made, when it made one (the signal's thread
-/// ends the process without unwinding `main`).
-#[cfg(unix)]
-fn remove_private_runtime_dir() {
-    let ours = format!("{RUNTIME_PREFIX}{}-", std::process::id());
-    if let Some(dir) = std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from)
-        && dir.starts_with(std::env::temp_dir())
-        && dir
-            .file_name()
-            .is_some_and(|n| n.to_string_lossy().starts_with(&ours))
-    {
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -162,9 +146,6 @@ impl Drop for RuntimeDir {
         }
     }
 }
-
-/// The start of a private runtime folder's name: `springbead-runtime-PID-N`.
-const RUNTIME_PREFIX: &str = "springbead-runtime-";
 
 /// Where `XDG_RUNTIME_DIR` is unset (a service, a container, `env -i`), gives the process a
 /// private runtime folder (mode 0700, in the temporary folder) and points the variable at
@@ -189,7 +170,7 @@ pub fn private_runtime_dir() -> RuntimeDir {
         let base = std::env::temp_dir();
         let pid = std::process::id();
         for n in 0..100u32 {
-            let dir = base.join(format!("{RUNTIME_PREFIX}{pid}-{n}"));
+            let dir = base.join(format!("springbead-runtime-{pid}-{n}"));
             // `create` fails where the name exists: the folder is this process's own.
             if std::fs::DirBuilder::new().mode(0o700).create(&dir).is_err() {
                 continue;
@@ -202,6 +183,9 @@ pub fn private_runtime_dir() -> RuntimeDir {
             // SAFETY: called in `main` before any other thread exists, so nothing reads the
             // environment while it changes.
             unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+            // The signal's thread ends the process without unwinding `main`: it removes
+            // the folder with the working folders.
+            crate::output::remove_at_signal(&dir);
             return RuntimeDir(Some(dir));
         }
     }
@@ -273,12 +257,7 @@ struct SolverArgs {
 impl SolverArgs {
     /// Checks `--dt` against the range of a scene's `dt_s`.
     fn check(&self) -> anyhow::Result<()> {
-        if let Some(dt) = self.dt
-            && !(dt.is_finite() && (1e-7..=0.1).contains(&dt))
-        {
-            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
-        }
-        Ok(())
+        self.dt.map_or(Ok(()), check_dt)
     }
 
     /// Onto a scene, before its body is built (the automatic step is the integrator's).
@@ -373,6 +352,14 @@ fn check_ranges(flags: &[(&str, u32, u32, u32)]) -> anyhow::Result<()> {
         if !(lo..=hi).contains(&v) {
             bail!("{name} {v}: out of range (allowed: {lo} to {hi})");
         }
+    }
+    Ok(())
+}
+
+/// Checks `--dt` against the range of a scene's `dt_s`.
+fn check_dt(dt: f32) -> anyhow::Result<()> {
+    if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
+        bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
     }
     Ok(())
 }

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::session::FrameSink;
+use crate::session::{FrameSink, FromFrame};
 
 use anyhow::bail;
 use clap::Args;
@@ -178,10 +178,7 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
     };
     let mut files = FrameFiles::new(Some(dir.path()), Some((&target, settings)), 1);
     // Frames 0 to `last` are simulated; `first` to `last` written.
-    let mut sink = FromFrame {
-        first,
-        sink: &mut files,
-    };
+    let mut sink = FromFrame::new(first, &mut files);
     let end = session.run(last, &mut sink, "render: frames")?;
     files.write_stats()?;
     dir.finish()?;
@@ -201,28 +198,6 @@ pub(super) fn render(scene: Scene, job: &RenderJob, out: &Path, force: bool) -> 
     Ok(())
 }
 
-/// The frames of a run from `first` on, handed to `sink` (`render --frames A..B`).
-struct FromFrame<'s, S> {
-    first: u64,
-    sink: &'s mut S,
-}
-
-impl<S: FrameSink> FrameSink for FromFrame<'_, S> {
-    fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
-        if session.frame < self.first {
-            return Ok(());
-        }
-        self.sink.frame(session)
-    }
-
-    fn snapshot(&mut self, session: &mut Session, names: &[String]) -> anyhow::Result<()> {
-        if session.frame < self.first {
-            return Ok(());
-        }
-        self.sink.snapshot(session, names)
-    }
-}
-
 /// The files of a run's frames (`render`, `replay`): frame k's picture `frame_0000k.png`
 /// (every `every`-th frame), each snapshot's picture and summary, and a row of stats.csv
 /// for every frame, all of one state for one k.
@@ -231,6 +206,8 @@ pub(super) struct FrameFiles<'a> {
     picture: Option<(&'a Offscreen, RenderSettings)>,
     every: u64,
     stats: Vec<String>,
+    /// The picture a snapshot drew, of frame `.0`: that frame's own picture is the same.
+    drawn: Option<(u64, image::RgbaImage)>,
     /// Frame pictures written.
     pub pictures: u64,
     /// Wall-clock ms spent drawing and writing them.
@@ -250,6 +227,7 @@ impl<'a> FrameFiles<'a> {
             picture,
             every: every.max(1),
             stats: vec![format!("{},ms_render", Session::STATS_HEADER)],
+            drawn: None,
             pictures: 0,
             render_ms: 0.0,
         }
@@ -272,7 +250,10 @@ impl FrameSink for FrameFiles<'_> {
             (&self.dir, &self.picture, k.is_multiple_of(self.every))
         {
             let t = Instant::now();
-            let (img, _) = session.draw_image(target, settings)?;
+            let img = match self.drawn.take() {
+                Some((f, img)) if f == k => img,
+                _ => session.draw_image(target, settings)?.0,
+            };
             save_png(&img, &dir.join(format!("frame_{k:05}.png")))?;
             ms_render = t.elapsed().as_secs_f64() * 1e3;
             self.pictures += 1;
@@ -292,6 +273,7 @@ impl FrameSink for FrameFiles<'_> {
             for name in names {
                 save_png(&img, &dir.join(format!("snapshot_{name}.png")))?;
             }
+            self.drawn = Some((session.frame, img));
         }
         let summary = serde_json::to_string(&session.sim.summary())?;
         for name in names {

@@ -98,9 +98,7 @@ pub(super) fn print_summary(summary: &Summary, json: bool) -> anyhow::Result<()>
 /// one frame is the job's steps.
 pub(super) fn simulate(mut scene: Scene, job: &SimJob) -> anyhow::Result<Summary> {
     if let Some(dt) = job.dt {
-        if !(dt.is_finite() && (1e-7..=0.1).contains(&dt)) {
-            bail!("--dt {dt}: out of range (allowed: 1e-7 to 0.1 s)");
-        }
+        super::check_dt(dt)?;
         // The given step, not an automatic one (which some bodies cannot have).
         scene.solver.dt_s = Some(dt);
     }

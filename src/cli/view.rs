@@ -61,29 +61,24 @@ impl ViewArgs {
         if self.exit_after_frames == Some(0) {
             bail!("--exit-after-frames 0: out of range (allowed: 1 or more)");
         }
-        let mut setup = Setup {
-            backend: self.backend.unwrap_or(Backend::Auto),
-            seed: self.seed,
-            beads: self.beads,
-            connections: self.connections,
-            ..Setup::for_scene(self.scene.as_deref().unwrap_or("bunny"))
+        // The replay's setup or the scene's, then the overrides onto it (the scene checked
+        // before the window opens is the one played).
+        let mut replay = self.replay.as_deref().map(Replay::from_file).transpose()?;
+        let mut setup = match &replay {
+            Some(r) => r.setup.clone(),
+            None => Setup {
+                backend: Backend::Auto,
+                ..Setup::for_scene(self.scene.as_deref().unwrap_or("bunny"))
+            },
         };
+        setup.backend = self.backend.unwrap_or(setup.backend);
+        setup.beads = self.beads.or(setup.beads);
+        setup.connections = self.connections.or(setup.connections);
+        setup.seed = self.seed.or(setup.seed);
         self.solver.apply_to_setup(&mut setup)?;
-        let replay = match &self.replay {
-            Some(f) => {
-                let mut r = Replay::from_file(f)?;
-                let s = &mut r.setup;
-                s.backend = self.backend.unwrap_or(s.backend);
-                s.beads = self.beads.or(s.beads);
-                s.connections = self.connections.or(s.connections);
-                s.seed = self.seed.or(s.seed);
-                self.solver.apply_to_setup(s)?;
-                // The scene checked is the replay's, with the overrides.
-                setup = r.setup.clone();
-                Some(r)
-            }
-            None => None,
-        };
+        if let Some(r) = &mut replay {
+            r.setup = setup.clone();
+        }
         let base = replay.as_ref().and_then(|r| r.base_dir.clone());
         Ok(ViewOptions {
             setup,

@@ -22,6 +22,35 @@ pub trait FrameSink {
     }
 }
 
+/// The frames of a run from `first` on, handed to `sink` (`render` and `export`'s
+/// `--frames A..B`: frames 0 to B are simulated, A to B written).
+pub struct FromFrame<'s, S> {
+    first: u64,
+    sink: &'s mut S,
+}
+
+impl<'s, S: FrameSink> FromFrame<'s, S> {
+    pub fn new(first: u64, sink: &'s mut S) -> Self {
+        Self { first, sink }
+    }
+}
+
+impl<S: FrameSink> FrameSink for FromFrame<'_, S> {
+    fn frame(&mut self, session: &mut Session) -> anyhow::Result<()> {
+        if session.frame < self.first {
+            return Ok(());
+        }
+        self.sink.frame(session)
+    }
+
+    fn snapshot(&mut self, session: &mut Session, names: &[String]) -> anyhow::Result<()> {
+        if session.frame < self.first {
+            return Ok(());
+        }
+        self.sink.snapshot(session, names)
+    }
+}
+
 /// How a run of frames ended.
 #[derive(Clone, Debug, Default)]
 pub struct RunEnd {

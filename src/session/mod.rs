@@ -40,7 +40,7 @@ use crate::scene::Scene;
 use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
-pub use driver::{FrameSink, RunEnd};
+pub use driver::{FrameSink, FromFrame, RunEnd};
 pub use picture::{Picture, PictureKind, Snapshot, StageTimes};
 pub use replay::{Backend, CameraKey, CutWhat, Event, ParamSet, Replay, Setup, SphereKey};
 
@@ -142,7 +142,7 @@ pub fn push_velocity(center_m: Vec3A, positions: &[Vec3A], speed_m_per_s: f32) -
 /// The CPU's blow-up guard on the state the GPU made: the state comes down into `sim`; one
 /// that went wrong is replaced by the last good one (dt halved, or the run stopped where the
 /// guard gives up) and the GPU starts again from it. Returns whether it went back.
-pub fn guard_gpu(gpu: &mut GpuSolver, sim: &mut Simulation) -> anyhow::Result<bool> {
+fn guard_gpu(gpu: &mut GpuSolver, sim: &mut Simulation) -> anyhow::Result<bool> {
     gpu.download_into(sim).context("reading the GPU's state")?;
     if !(sim.guard.enabled && sim.guard_check()) {
         return Ok(false);
@@ -787,7 +787,8 @@ impl Session {
         if self.steps_left() > 0 || (self.gpu.is_some() && self.gpu_unchecked > 0) {
             return Ok(false);
         }
-        if !self.sim.finite() {
+        // The guard checks every state it sees; without it, a last look per frame.
+        if !self.sim.guard.enabled && !self.sim.finite() {
             anyhow::bail!(
                 "frame {}: the simulation blew up (positions are not finite)",
                 self.frame
