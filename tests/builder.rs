@@ -434,7 +434,7 @@ fn bodies_without_a_spring_mode_ask_for_the_time_step() {
     // Springs of zero stiffness.
     let mut soft = one.clone();
     soft.beads = 500;
-    soft.materials[0].stiffness_n_per_m = 0.0;
+    soft.materials[0].shear_modulus_pa = Some(0.0);
     for scene in [one, soft] {
         let b = body::build(&scene).expect("builds");
         let err = Simulation::for_scene(&scene, &b, IntegratorKind::ExplicitEuler)
@@ -455,7 +455,8 @@ fn bodies_without_a_spring_mode_ask_for_the_time_step() {
     // Heavy beads: a slow mode, but explicit Euler's step is c/k = 0.8 ms whatever the mass.
     let mut heavy = registry::scene("bunny").expect("bunny");
     heavy.beads = 500;
-    heavy.materials[0].mass_kg = 1e6;
+    // A hundred times the scene's density.
+    heavy.materials[0].density_kg_m3 = Some(1e5);
     let b = body::build(&heavy).expect("builds");
     let sim = Simulation::for_scene(&heavy, &b, IntegratorKind::ExplicitEuler)
         .expect("heavy beads get a step");

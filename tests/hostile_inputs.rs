@@ -231,7 +231,7 @@ fn a_rest_density_that_is_no_number_nor_name_says_what_is_allowed() {
     for (name, after, extra, field) in [
         (
             "solver.toml",
-            "pressure_n_m",
+            "bulk_modulus_pa",
             "rest_density = \"foo\"",
             "solver.rest_density",
         ),
@@ -288,7 +288,7 @@ fn a_rest_density_that_is_no_number_nor_name_says_what_is_allowed() {
         ("number.toml", "rest_density = 3"),
         ("body.toml", "rest_density = \"body\""),
     ] {
-        let (file, _) = egg_with(&dir, name, "pressure_n_m", extra);
+        let (file, _) = egg_with(&dir, name, "bulk_modulus_pa", extra);
         let r = springbead_in(&dir, &["build", "--scene", &file, "--beads", "2000"]);
         assert_eq!(r.code, 0, "{name}: {}", r.stderr);
     }

@@ -297,8 +297,11 @@ fn demo(name: &str, beads: u32) -> (springbead::session::Session, springbead::se
 }
 
 /// Beads of the demo tests: `LIQUID_BEADS` (the note measures 20k), else a size CI affords.
+/// 8000: with the melt in physical units (#37) the puddle settles more slowly the coarser it
+/// is (p90 speed at 3 s: 0.236 m/s at 4000 beads, 0.178 at 8000, 0.137 at 20k), and at 4000
+/// it is still spreading at the end of the demo.
 fn demo_beads() -> u32 {
-    std::env::var("LIQUID_BEADS").map_or(4000, |v| v.parse().expect("a bead count"))
+    std::env::var("LIQUID_BEADS").map_or(8000, |v| v.parse().expect("a bead count"))
 }
 
 /// The bunny melts into a puddle, not a gas: under 5 % of the beads in near-empty

@@ -134,8 +134,12 @@ fn state_bin_read_as_documented_gives_the_summary_s_centroid_and_energy() {
         .iter()
         .map(|m| m["mass_kg"].as_f64().expect("mass"))
         .collect();
+    // The white's bead: the egg's density (1030 kg/m³ in egg.toml) times a 2000th of the
+    // white's ellipsoid (radii 0.32, 0.24, 0.28 m), within the 2 % of the lattice's surface;
+    // the yolk's as the event set it.
+    let bead_volume = 4.0 / 3.0 * std::f64::consts::PI * 0.32 * 0.24 * 0.28 / 2000.0;
     assert!(
-        (mass[0] - 0.01).abs() < 1e-9 && (mass[1] - 0.04).abs() < 1e-9,
+        (mass[0] / (1030.0 * bead_volume) - 1.0).abs() < 0.02 && (mass[1] - 0.04).abs() < 1e-9,
         "{mass:?}"
     );
 
@@ -238,11 +242,34 @@ fn body_json_gives_each_material_of_the_egg_its_own_connections_and_constants() 
     let materials = body["materials"].as_array().expect("materials");
     assert_eq!(materials.len(), 2, "{body}");
     let num = |m: &serde_json::Value, f: &str| m[f].as_f64().unwrap_or_else(|| panic!("{f}: {m}"));
-    // (name, connections, stiffness, damping, strain threshold, mass): assets/scenes/egg.toml.
+    // (name, connections, stiffness, damping, strain threshold, mass): the scene's, in
+    // physical units, as `build --json` converts them for this body.
+    let r = springbead(&["build", "--scene", "egg", "--beads", "2000", "--json"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let built: serde_json::Value = serde_json::from_str(&r.stdout).expect("--json");
+    let units = built["units"].as_array().expect("units");
+    let f = |i: usize, k: &str| units[i][k].as_f64().unwrap_or_else(|| panic!("{k}"));
     let want = [
-        ("white", 4.0, 200.0, 0.4, 1.5, 0.01),
-        ("yolk", 20.0, 400.0, 0.6, 1.0, 0.01),
+        (
+            "white",
+            4.0,
+            f(0, "stiffness_n_per_m"),
+            f(0, "damping_n_s_per_m"),
+            1.5,
+            f(0, "mass_kg"),
+        ),
+        (
+            "yolk",
+            20.0,
+            f(1, "stiffness_n_per_m"),
+            f(1, "damping_n_s_per_m"),
+            1.0,
+            f(1, "mass_kg"),
+        ),
     ];
+    // And those are the scene's: a 0.002 s and 0.0015 s retardation time.
+    assert!((want[0].3 / want[0].2 - 0.002).abs() < 1e-6, "{want:?}");
+    assert!((want[1].3 / want[1].2 - 0.0015).abs() < 1e-6, "{want:?}");
     let material = std::fs::read(out.join("material.u8")).expect("material.u8");
     for (i, (m, w)) in materials.iter().zip(want).enumerate() {
         assert_eq!(m["index"], i);
@@ -260,7 +287,8 @@ fn body_json_gives_each_material_of_the_egg_its_own_connections_and_constants() 
         assert_eq!(num(m, "beads") as usize, beads, "{}", w.0);
     }
     // The top-level constants stay material 0's, for the one-material peer benchmarks.
-    assert!((num(&body, "stiffness_n_per_m") - 200.0).abs() < 1e-3);
+    let white = want[0].2;
+    assert!((num(&body, "stiffness_n_per_m") - white).abs() <= 1e-6 * white);
 }
 
 /// Min y over the `v` lines of an OBJ file.

@@ -91,9 +91,9 @@ fn a_single_damped_spring_follows_its_closed_form() {
     };
     *beads = 2;
     let (k, c, m) = (100.0f64, 0.05f64, 0.01f64);
-    scene.materials[0].stiffness_n_per_m = k as f32;
-    scene.materials[0].damping_n_s_per_m = c as f32;
-    scene.materials[0].mass_kg = m as f32;
+    scene.materials[0].stiffness_n_per_m = Some(k as f32);
+    scene.materials[0].damping_n_s_per_m = Some(c as f32);
+    scene.materials[0].mass_kg = Some(m as f32);
     let b = body::build(&scene).expect("builds");
     let rest = b.table.rest_m[0] as f64;
     let u0 = 0.01f64;

@@ -514,11 +514,16 @@ fn check_yolk_shows(ctx: &std::sync::Arc<GpuContext>, beads: u32, width: u32, he
             100.0 * share
         );
     }
+    // The yolk's share of the egg's pixels: 10 % was the bound while the 20k-bead egg was
+    // a heavier, stiffer material than its 2000-bead preview; in physical units (#37) the
+    // 20k egg is the preview's material, its white spreads wider around the yolk (the yolk
+    // 7.4 % of 3405 pixels in the meshes at 320x180, 24 % in the slices), so the bound is
+    // 5 % and at least 150 yolk pixels: a yolk of about 14 pixels across.
     for (&(share, egg), kind) in shares.iter().zip(kinds) {
         assert!(egg > 500, "{kind:?}: the egg has only {egg} pixels");
         assert!(
-            share >= 0.10,
-            "{kind:?}: the yolk is {:.1} % of the egg's pixels",
+            share >= 0.05 && share * egg as f64 >= 150.0,
+            "{kind:?}: the yolk is {:.1} % of the egg's {egg} pixels",
             100.0 * share
         );
     }

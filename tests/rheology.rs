@@ -236,7 +236,7 @@ fn a_sample_with_no_relaxation_fit_writes_no_fit_in_the_csv() {
         .expect("the fit line");
     assert_eq!(
         fit_line,
-        &format!("c4,4,relaxation,fit_envelope_one_exponential,,,{NO_FIT}")
+        &format!("c4,4,relaxation,fit_envelope_one_exponential,,,,{NO_FIT}")
     );
     assert!(
         lines.iter().skip(1).all(|l| l.ends_with(NO_FIT)),
@@ -270,4 +270,205 @@ fn material_from_a_target_relaxation_time_measures_within_ten_percent() {
         err.to_string().contains("outside the measured range"),
         "{err}"
     );
+}
+
+#[test]
+fn no_measured_oscillation_point_is_negative_or_unmarked() {
+    use springbead::bench::rheology::rheometer::MAX_GAP_WAVE_NUMBER;
+    use springbead::bench::rheology::{
+        MaterialSpec, RheologyConfig, SampleResult, csv_lines, measure_transients, settled_sample,
+        sweep,
+    };
+    // A small quick sample: 400 beads, three frequencies from quasi-static to well past
+    // the inertia limit (at 200 rad/s the shear wavelength of either sample is under a
+    // gap), at 4 connections (floppy) and 20.
+    let cfg = RheologyConfig {
+        beads: 400,
+        settle_s: 0.3,
+        hold_s: 0.5,
+        frequencies: 3,
+        periods: 4,
+    };
+    let omegas = [2.0, 20.0, 200.0];
+    let mut lowest = Vec::new();
+    let mut results: Vec<SampleResult> = Vec::new();
+    for z in [4, 20] {
+        let spec = MaterialSpec::yolk_with(z).expect("the yolk");
+        let mut sample = settled_sample(&spec, &cfg, 1).expect("a sample");
+        let mut r = measure_transients(&spec, &mut sample, &cfg);
+        r.sweep = sweep(&mut sample, &omegas, 0.05, &cfg);
+        for o in &r.sweep {
+            if o.measurable {
+                assert!(
+                    o.storage_pa > 0.0 && o.loss_pa > 0.0,
+                    "{z} connections: a measurable point with a negative modulus: {o:?}"
+                );
+                assert!(o.gap_wave_number <= MAX_GAP_WAVE_NUMBER, "{o:?}");
+            } else {
+                assert!(
+                    o.gap_wave_number.is_nan()
+                        || o.gap_wave_number > MAX_GAP_WAVE_NUMBER
+                        || o.storage_pa.is_nan()
+                        || o.storage_pa <= 0.0
+                        || o.loss_pa.is_nan()
+                        || o.loss_pa <= 0.0,
+                    "{z} connections: a point within the limit, both moduli positive, marked not measurable: {o:?}"
+                );
+            }
+        }
+        let top = r.sweep.last().expect("three points");
+        assert!(
+            !top.measurable,
+            "{z} connections: 200 rad/s is past the inertia limit: {top:?}"
+        );
+        let first = r
+            .sweep
+            .iter()
+            .find(|o| o.measurable)
+            .unwrap_or_else(|| panic!("{z} connections: no measurable point: {:?}", r.sweep));
+        lowest.push(first.storage_pa);
+        results.push(r);
+    }
+    assert!(
+        lowest[1] > 5.0 * lowest[0],
+        "G' rises with the connections: {lowest:?}"
+    );
+    // The CSV: every oscillation modulus at or below zero (or not finite) says `false`.
+    for line in csv_lines(&results)
+        .iter()
+        .filter(|l| l.contains(",oscillation,"))
+    {
+        let f: Vec<&str> = line.split(',').collect();
+        let value: f64 = f[5].parse().expect("a number");
+        if f[3] == "G_storage_pa" || f[3] == "G_loss_pa" {
+            assert!(value > 0.0 || f[6] == "false", "{line}");
+        }
+        assert!(f[6] == "true" || f[6] == "false", "{line}");
+    }
+}
+
+#[test]
+fn a_cubic_lattice_measures_its_closed_form_affine_modulus() {
+    use springbead::bench::rheology::rheometer::affine_shear_modulus_pa;
+    use springbead::bench::rheology::{RheologyConfig, ramped_relaxation, tail_mean};
+    // A simple cubic lattice of pitch a, nx x ny x nz beads, with springs to its nearest
+    // neighbours (length a) and its face diagonals (a sqrt 2), all of stiffness k.
+    let (k, a) = (400.0f32, 0.02f32);
+    let (nx, ny, nz) = (24usize, 5usize, 6usize);
+    let id = |x: usize, y: usize, z: usize| (y * nz + z) * nx + x;
+    let mut pos = vec![Vec3A::ZERO; nx * ny * nz];
+    for y in 0..ny {
+        for z in 0..nz {
+            for x in 0..nx {
+                pos[id(x, y, z)] = Vec3A::new(x as f32, y as f32, z as f32) * a;
+            }
+        }
+    }
+    let mut springs = Vec::new();
+    let (mut nn, mut diag) = (0usize, 0usize);
+    for y in 0..ny as i64 {
+        for z in 0..nz as i64 {
+            for x in 0..nx as i64 {
+                let offsets: [(i64, i64, i64); 9] = [
+                    (1, 0, 0),
+                    (0, 1, 0),
+                    (0, 0, 1),
+                    (1, 1, 0),
+                    (1, -1, 0),
+                    (1, 0, 1),
+                    (1, 0, -1),
+                    (0, 1, 1),
+                    (0, 1, -1),
+                ];
+                for (n, (dx, dy, dz)) in offsets.into_iter().enumerate() {
+                    let (u, v, w) = (x + dx, y + dy, z + dz);
+                    if u < 0 || v < 0 || w < 0 || u >= nx as i64 || v >= ny as i64 || w >= nz as i64
+                    {
+                        continue;
+                    }
+                    springs.push((
+                        id(x as usize, y as usize, z as usize),
+                        id(u as usize, v as usize, w as usize),
+                    ));
+                    if n < 3 {
+                        nn += 1;
+                    } else {
+                        diag += 1;
+                    }
+                }
+            }
+        }
+    }
+    let beads = nx * ny * nz;
+    let body = body_from_springs(pos, vec![0; beads], &springs);
+    let volume = beads as f64 * (a as f64).powi(3);
+    let affine = affine_shear_modulus_pa(&body.table, |_, _| k as f64, volume);
+    // By hand: Σ k L0² = k a² (nn + 2 diag) over 15 V; in the bulk (3 neighbours and 6
+    // diagonals a bead) that is k (3 + 12) a² / (15 a³) = k / a.
+    let (kf, af) = (k as f64, a as f64);
+    let hand = kf * af * af * (nn + 2 * diag) as f64 / (15.0 * volume);
+    // 1e-6: f32 rest lengths (a sqrt 2 to 6e-8 of itself), summed in f64.
+    assert!(
+        (affine / hand - 1.0).abs() < 1e-6,
+        "affine {affine} Pa against {hand} Pa by hand"
+    );
+    let bulk = kf / af;
+    // The finite lattice's beads on its faces lack some springs: its affine sum is below
+    // the bulk's.
+    assert!(
+        affine < bulk && affine > 0.5 * bulk,
+        "{affine} against {bulk}"
+    );
+
+    // The rheometer: bottom layer held, top layer sheared along x, no pressure. A Bravais
+    // lattice deforms affinely in its bulk (every bead a centre of symmetry), where simple
+    // shear in xy stretches only the xy diagonals: G_xy = k / a exactly, which is also
+    // the isotropic affine formula's value k / a (above) — the closed-form ratio is 1.
+    let mut p = plain_params(&[(k, 0.05, 0.01)]);
+    p.dt_s = 1e-3;
+    let mut sim = Simulation::new(&body, p, IntegratorKind::ExplicitEuler).expect("valid");
+    sim.choose_dt(None, 0.5, "lattice").expect("a step");
+    sim.guard.enabled = false;
+    let bottom: Vec<usize> = (0..beads).filter(|&i| i / (nx * nz) == 0).collect();
+    let top: Vec<usize> = (0..beads).filter(|&i| i / (nx * nz) == ny - 1).collect();
+    // The plates' area: the xy diagonals from the top layer reach (nx - 1) columns of
+    // width a across nz rows of width a.
+    let area = ((nx - 1) * nz) as f64 * af * af;
+    let gap = (ny - 1) as f64 * af;
+    let mut sample = Sample::new(sim, bottom, top, Vec3A::X, gap, area);
+    let cfg = RheologyConfig {
+        beads: beads as u32,
+        settle_s: 0.0,
+        hold_s: 0.5,
+        frequencies: 1,
+        periods: 2,
+    };
+    let (curve, _) = ramped_relaxation(&mut sample, &cfg, affine);
+    let measured = tail_mean(&curve.v);
+    let o = sample.oscillation(0.02, 2.0, 1, 2);
+    println!(
+        "lattice: affine {affine:.1} Pa (bulk k/a {bulk:.1}), relaxation plateau {measured:.1} Pa, G' at {:.2} rad/s {:.1} Pa",
+        o.omega_rad_s, o.storage_pa
+    );
+    // 5 %: the sample's x faces are free, so they carry none of the shear traction the
+    // affine field needs there and the beads near them relax (the rheometer's edge
+    // effect): measured 3.5 % below k / a at 24 beads across, 1.7 % at 48 (0.8 / (nx - 1),
+    // one over the width); the step's ramp and the oscillation's inertia add under 0.1 %.
+    for (what, g) in [
+        ("relaxation plateau", measured),
+        ("G' at 2 rad/s", o.storage_pa),
+    ] {
+        assert!(
+            (g / bulk - 1.0).abs() < 0.05,
+            "{what} {g} Pa against k / a = {bulk} Pa"
+        );
+        // The calibration's ratio against its closed form (k / a over the affine sum).
+        let ratio = g / affine;
+        assert!(
+            (ratio / (bulk / hand) - 1.0).abs() < 0.05,
+            "{what}: ratio {ratio} against {}",
+            bulk / hand
+        );
+    }
+    assert!(o.measurable, "{o:?}");
 }

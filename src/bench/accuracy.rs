@@ -81,9 +81,9 @@ pub fn chain_body(n: u32, spacing_m: f32, material: MaterialParams) -> (Body, Pa
         *s = spacing_m;
     }
     let m = &mut scene.materials[0];
-    m.stiffness_n_per_m = material.stiffness_n_per_m;
-    m.damping_n_s_per_m = material.damping_n_s_per_m;
-    m.mass_kg = material.mass_kg;
+    m.stiffness_n_per_m = Some(material.stiffness_n_per_m);
+    m.damping_n_s_per_m = Some(material.damping_n_s_per_m);
+    m.mass_kg = Some(material.mass_kg);
     m.strain_threshold = material.strain_threshold;
     let body = body::build(&scene).expect("a chain always builds");
     let mut p = springs_only(Params::from_scene(&scene, &body));

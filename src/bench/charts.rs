@@ -104,6 +104,23 @@ pub fn draw(path: &Path, size: (u32, u32), columns: usize, panels: &[Panel]) -> 
     Ok(())
 }
 
+/// [`draw`] with given axis ranges: `axes[i]`, where given, is panel i's (see [`render`]).
+pub fn draw_with_axes(
+    path: &Path,
+    size: (u32, u32),
+    columns: usize,
+    panels: &[Panel],
+    axes: &[Option<Axes>],
+) -> anyhow::Result<()> {
+    let (img, _) = render(size, columns, panels, axes)?;
+    crate::output::write_with(path, |w| {
+        img.write_to(w, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
 /// Draws panels side by side (`columns` per row) into a picture of `size` pixels; returns
 /// it with each panel's plot area. `axes[i]`, where given, is panel i's axis ranges;
 /// otherwise they span the panel's points (decade to decade).
@@ -358,4 +375,21 @@ impl LogBox {
         let at = |t: f64| (a.0 + dx * t, a.1 + dy * t);
         Some((at(t0), at(t1), t1 < 1.0))
     }
+}
+
+/// A reference line y = anchor.y (x / anchor.x)^p through `anchor`, at the smallest and the
+/// largest of `xs` (a power law is straight on the log-log axes).
+pub fn power_law(xs: &[f64], anchor: (f64, f64), p: f64) -> Vec<(f64, f64)> {
+    let finite = || xs.iter().copied().filter(|x| x.is_finite() && *x > 0.0);
+    let (lo, hi) = (
+        finite().fold(f64::INFINITY, f64::min),
+        finite().fold(0.0, f64::max),
+    );
+    if !(lo.is_finite() && hi > 0.0) {
+        return Vec::new();
+    }
+    [lo, hi]
+        .iter()
+        .map(|&x| (x, anchor.1 * (x / anchor.0).powf(p)))
+        .collect()
 }

@@ -2,6 +2,8 @@
 
 pub mod accuracy;
 pub mod charts;
+pub mod convergence;
+pub mod events;
 pub mod raw_body;
 pub mod rheology;
 pub mod speed;

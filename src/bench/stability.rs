@@ -92,12 +92,16 @@ pub fn measure_critical_dt(
     (lo * hi).sqrt()
 }
 
-/// The bunny with `beads` beads, `connections` per bead and springs of `stiffness` N/m.
+/// The bunny with `beads` beads, `connections` per bead and springs of `stiffness` N/m, in
+/// the per-bead form (the bench is about a spring's stiffness): beads of 0.01 kg, dashpots
+/// of 1.2 N s/m (the scene's 20k-bead values).
 pub fn bunny(beads: u32, connections: u32, stiffness: f32) -> (Body, Params) {
     let mut scene = registry::scene("bunny").expect("the bunny scene is built in");
     scene.beads = beads;
     scene.materials[0].connections = connections;
-    scene.materials[0].stiffness_n_per_m = stiffness;
+    scene.materials[0].set_per_bead(0.01, stiffness, 1.2);
+    scene.solver.pressure_n_m = Some(0.002);
+    scene.solver.bulk_modulus_pa = None;
     let body = body::build(&scene).expect("the bunny builds");
     let p = Params::from_scene(&scene, &body);
     (body, p)

@@ -9,6 +9,7 @@ pub mod mesh;
 pub(crate) mod morton_order;
 pub mod placement;
 pub(crate) mod random_chain;
+pub mod units;
 
 use std::time::Instant;
 
@@ -85,6 +86,9 @@ pub struct Body {
     pub materials: Vec<MaterialDesc>,
     /// Mean distance between neighbouring beads, m.
     pub spacing_m: f32,
+    /// The volume each bead stands for, m³ (materials in physical units scale with it:
+    /// [`units`]). A body of chains only has none of its own: its spacing cubed.
+    pub bead_volume_m3: f64,
     pub report: BuildReport,
 }
 
@@ -233,6 +237,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
     let mut positions = Vec::new();
     let mut material = Vec::new();
     let mut spacing = f32::INFINITY;
+    let mut bead_volume = f64::NAN;
     if !solids.is_empty() {
         let placed =
             placement::fill(&solids, scene.beads as usize, scene.seed).map_err(|reason| {
@@ -249,6 +254,7 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
             .map(|&o| solid_material[o as usize])
             .collect();
         spacing = placed.spacing_m;
+        bead_volume = placed.bead_volume_m3;
         phases.done(format_args!(
             "placed {} beads {spacing:.3e} m apart",
             positions.len()
@@ -424,6 +430,11 @@ pub fn build(scene: &Scene) -> Result<Body, BuildError> {
         original_id: order,
         materials: scene.materials.clone(),
         spacing_m: spacing,
+        bead_volume_m3: if bead_volume.is_finite() {
+            bead_volume
+        } else {
+            (spacing as f64).powi(3)
+        },
         report,
     })
 }

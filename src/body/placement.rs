@@ -45,6 +45,9 @@ pub struct Placement {
     pub positions: Vec<Vec3A>,
     pub owner: Vec<u16>,
     pub spacing_m: f32,
+    /// The volume each bead stands for, m³: the lattice cell, times the lattice's beads
+    /// inside the shapes over the beads kept.
+    pub bead_volume_m3: f64,
 }
 
 const JITTER: f32 = 0.4;
@@ -141,7 +144,7 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
             }
             h *= (n as f32 / (count as f32 * 1.015)).cbrt();
         } else {
-            return Ok(drop_surplus(positions, owner, count, h, seed));
+            return Ok(drop_surplus(positions, owner, count, h, h, seed));
         }
     }
     // That lattice again (the same spacing and seed make the same lattice), its surplus
@@ -150,7 +153,7 @@ pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, Plac
     if let Some((n, h)) = fewest_above {
         let (positions, owner) = lattice(solids, lo, hi, h, seed);
         let thinned = (n as f32 / count as f32).cbrt();
-        return Ok(drop_surplus(positions, owner, count, h * thinned, seed));
+        return Ok(drop_surplus(positions, owner, count, h, h * thinned, seed));
     }
     Err(PlacementError::NoSpacing {
         tries: TRIES,
@@ -210,9 +213,11 @@ fn drop_surplus(
     positions: Vec<Vec3A>,
     owner: Vec<u16>,
     count: usize,
+    lattice_h: f32,
     h: f32,
     seed: u64,
 ) -> Placement {
+    let bead_volume_m3 = (lattice_h as f64).powi(3) * positions.len() as f64 / count as f64;
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0xD1B5_4A32_D192_ED03));
     let mut keep = rand::seq::index::sample(&mut rng, positions.len(), count).into_vec();
     keep.sort_unstable();
@@ -220,6 +225,7 @@ fn drop_surplus(
         positions: keep.iter().map(|&i| positions[i]).collect(),
         owner: keep.iter().map(|&i| owner[i]).collect(),
         spacing_m: h,
+        bead_volume_m3,
     }
 }
 

@@ -19,6 +19,25 @@ pub(super) enum BenchCommand {
         #[arg(long)]
         quick: bool,
     },
+    /// Convergence in space: the bunny (physical units) at 2500 to 40,000 beads, three
+    /// seeds each, its sag at rest, lowest frequency, poke travel and peak force on the
+    /// sphere against the finest size, with observed orders and cost (convergence.csv,
+    /// convergence_seeds.csv, convergence_orders.csv, convergence_series.csv,
+    /// convergence.png).
+    Convergence {
+        #[command(flatten)]
+        out: OutArgs,
+        /// 1500 to 12,000 beads (for CI).
+        #[arg(long)]
+        quick: bool,
+        /// Bead counts, comma separated, coarsest first (default: the ladder above).
+        #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
+        sizes: Vec<u32>,
+        /// An accuracy.csv (`bench accuracy`) whose bunny rows the chart's cost panel adds:
+        /// error against cost over the time step too.
+        #[arg(long)]
+        accuracy: Option<std::path::PathBuf>,
+    },
     /// Measured against predicted critical time step over stiffness and connections
     /// (stability.csv, stability.png).
     Stability {
@@ -36,6 +55,18 @@ pub(super) enum BenchCommand {
         /// Smaller samples, shorter tests, three frequencies (for CI).
         #[arg(long)]
         quick: bool,
+        /// Also write the calibration: per connection count the measured equilibrium shear
+        /// modulus over the affine modulus of the sample's springs (`--out-file`).
+        #[arg(long)]
+        calibrate: bool,
+        /// Where `--calibrate` writes the calibration (TOML, written through a temporary
+        /// file and renamed).
+        #[arg(
+            long,
+            default_value = "assets/calibration.toml",
+            requires = "calibrate"
+        )]
+        out_file: std::path::PathBuf,
     },
     /// The live viewer in a window (under Xvfb where there is no display): the sphere
     /// driven into the bunny while it draws `--frames` frames with adaptive quality on,
@@ -108,6 +139,12 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             dir.finish()?;
             log::info!("wrote {}/accuracy.csv and accuracy.png", out.out.display());
         }
+        BenchCommand::Convergence {
+            out,
+            quick,
+            sizes,
+            accuracy,
+        } => convergence(&out, quick, sizes, accuracy.as_deref())?,
         BenchCommand::Stability { out, quick } => {
             let dir = out.create()?;
             let rows = stability::run(quick, |l| log::info!("{l}"));
@@ -118,10 +155,24 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
                 out.out.display()
             );
         }
-        BenchCommand::Rheology { out, quick } => {
+        BenchCommand::Rheology {
+            out,
+            quick,
+            calibrate,
+            out_file,
+        } => {
             let dir = out.create()?;
             let start = std::time::Instant::now();
-            let results = rheology::run(quick, |l| log::info!("{l}"))?;
+            let cfg = rheology::RheologyConfig::new(quick);
+            let runs = rheology::run_with_affine(&cfg, |l| log::info!("{l}"))?;
+            // Checked before anything is written: a calibration that cannot be made fails
+            // the command whole.
+            let points = if calibrate {
+                Some(rheology::calibration_points(&runs)?)
+            } else {
+                None
+            };
+            let results: Vec<_> = runs.into_iter().map(|(r, _)| r).collect();
             rheology::write_outputs(&results, dir.path())?;
             dir.finish()?;
             log::info!(
@@ -129,6 +180,31 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
                 out.out.display(),
                 start.elapsed().as_secs_f64()
             );
+            if let Some(points) = points {
+                let command = format!(
+                    "springbead bench rheology --calibrate{} ({} beads per sample, the step held {} s, {} frequencies)",
+                    if quick { " --quick" } else { "" },
+                    cfg.beads,
+                    cfg.hold_s,
+                    cfg.frequencies
+                );
+                rheology::write_calibration(&out_file, &points, &command, &cfg)?;
+                for p in &points {
+                    log::info!(
+                        "{} connections: G {:.4e} Pa{}, affine {:.4e} Pa, ratio {:.4}",
+                        p.count,
+                        p.g_measured_pa,
+                        if p.floored {
+                            " (floor: G' at the lowest frequency)"
+                        } else {
+                            ""
+                        },
+                        p.g_affine_pa,
+                        p.ratio
+                    );
+                }
+                log::info!("wrote {}", out_file.display());
+            }
         }
         BenchCommand::Interactive {
             out,
@@ -188,6 +264,50 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             log::info!("wrote {}/speed.csv and speed.png", out.out.display());
         }
     }
+    Ok(())
+}
+
+/// `bench convergence`: the ladder, its CSV files and chart.
+fn convergence(
+    out: &OutArgs,
+    quick: bool,
+    sizes: Vec<u32>,
+    accuracy: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use crate::bench::convergence::{self, ConvergenceConfig};
+    let mut cfg = if quick {
+        ConvergenceConfig::quick()
+    } else {
+        ConvergenceConfig::full()
+    };
+    if !sizes.is_empty() {
+        if sizes.len() < 2 || sizes.iter().any(|&n| !(100..=2_000_000).contains(&n)) {
+            bail!(
+                "--sizes {sizes:?}: out of range (allowed: two or more counts, 100 to 2000000 each)"
+            );
+        }
+        cfg.sizes = sizes;
+    }
+    // Read first: a bad file fails before the runs.
+    let accuracy = accuracy.map(convergence::read_accuracy_bunny).transpose()?;
+    let dir = out.create()?;
+    let start = std::time::Instant::now();
+    log::info!(
+        "bench convergence over {:?} beads on {} threads",
+        cfg.sizes,
+        rayon::current_num_threads()
+    );
+    let (result, series) = convergence::run(&cfg, |l| log::info!("{l}"))?;
+    for line in result.order_lines() {
+        log::info!("order: {line}");
+    }
+    convergence::write_outputs(&result, &series, accuracy.as_deref(), dir.path())?;
+    dir.finish()?;
+    log::info!(
+        "wrote {}/convergence.csv and convergence.png ({:.0} s)",
+        out.out.display(),
+        start.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 

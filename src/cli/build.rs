@@ -41,8 +41,30 @@ pub(super) fn run(args: &BuildArgs) -> anyhow::Result<()> {
         dir.finish()?;
     }
     let r = &built.report;
+    // Each material in both forms: as the solver takes it, per bead and per spring, and
+    // in physical units for the beads and springs this body has.
+    let params = crate::sim::Params::from_scene(&scene, &built);
+    let res = crate::session::resolution(&scene, &built);
+    let cal = crate::body::units::Calibration::shipped();
+    let units: Vec<_> = scene
+        .materials
+        .iter()
+        .enumerate()
+        .map(|(i, d)| res.report(i, d, &params.materials[i], cal))
+        .collect();
     if args.json {
-        println!("{}", serde_json::to_string(r)?);
+        let mut v = serde_json::to_value(r)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("bead_volume_m3".into(), built.bead_volume_m3.into());
+            o.insert("cell_m".into(), f64::from(params.cell_m).into());
+            o.insert("pressure_n_m".into(), f64::from(params.pressure_n_m).into());
+            o.insert(
+                "bulk_modulus_pa".into(),
+                res.bulk_modulus_pa(params.pressure_n_m as f64).into(),
+            );
+            o.insert("units".into(), serde_json::to_value(&units)?);
+        }
+        println!("{}", serde_json::to_string(&v)?);
     } else {
         println!(
             "{} beads, {} alpha + {} beta springs, {} chains ({} jumps), connections {:.2} (min {}, max {}), built in {:.0} ms",
@@ -56,6 +78,19 @@ pub(super) fn run(args: &BuildArgs) -> anyhow::Result<()> {
             r.connections_max,
             r.build_ms
         );
+        for u in &units {
+            println!(
+                "  {} ({}): {:.4e} kg a bead ({:.0} kg/m³), springs {:.4e} N/m ({:.4e} Pa shear modulus), dashpots {:.4e} N s/m ({:.3e} s)",
+                u.name,
+                u.given,
+                u.mass_kg,
+                u.density_kg_m3,
+                u.stiffness_n_per_m,
+                u.shear_modulus_pa,
+                u.damping_n_s_per_m,
+                u.retardation_time_s
+            );
+        }
     }
     Ok(())
 }

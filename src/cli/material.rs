@@ -6,7 +6,6 @@
 use clap::Args;
 
 use crate::bench::rheology::{CONNECTIONS, MaterialSpec, RheologyConfig, inverse};
-use crate::scene::MaterialDesc;
 
 #[derive(Args)]
 pub(super) struct MaterialArgs {
@@ -67,24 +66,14 @@ pub(super) fn run(args: &MaterialArgs) -> anyhow::Result<()> {
         .iter()
         .min_by(|a, b| miss(&a.1).total_cmp(&miss(&b.1)))
         .ok_or_else(|| anyhow::anyhow!("no material measured"))?;
-    let egg = crate::scene::registry::scene("egg")?;
-    let yolk = egg
-        .materials
-        .get(1)
-        .ok_or_else(|| anyhow::anyhow!("the egg scene has no yolk"))?;
-    print!("{}", scene_lines(args, spec, m, yolk));
+    print!("{}", scene_lines(args, spec, m));
     Ok(())
 }
 
 /// The answer as scene lines to paste: comments saying what was measured, then one
-/// `[[materials]]` table (valid TOML as a whole) of the yolk (`yolk`: its mass and strain
-/// threshold, as the samples had) with the springs of `spec`.
-fn scene_lines(
-    args: &MaterialArgs,
-    spec: &MaterialSpec,
-    m: &inverse::Measured,
-    yolk: &MaterialDesc,
-) -> String {
+/// `[[materials]]` table (valid TOML as a whole) of the rheometer's yolk (its bead mass and
+/// strain threshold, as the samples had) with the springs of `spec`.
+fn scene_lines(args: &MaterialArgs, spec: &MaterialSpec, m: &inverse::Measured) -> String {
     let percent = |v: f64, target: f64| 100.0 * (v / target - 1.0);
     let modulus = match args.modulus {
         Some(g) => format!(
@@ -96,7 +85,8 @@ fn scene_lines(
     };
     format!(
         "# measured: relaxation time {:.4} s ({:+.1} % of the target {} s), equilibrium modulus {modulus}\n\
-         # (the egg's yolk with these springs, in the egg scene's solver); paste into a scene:\n\
+         # (the rheometer's yolk sample with these springs, per bead, at the sample's\n\
+         # {} beads: the per-bead form changes with the bead count); paste into a scene:\n\
          [[materials]]\n\
          name = \"relaxes-in-{}s\"\n\
          connections = {}\n\
@@ -107,11 +97,12 @@ fn scene_lines(
         m.relaxation_time_s,
         percent(m.relaxation_time_s, args.relaxation_time),
         args.relaxation_time,
+        crate::bench::rheology::RheologyConfig::new(true).beads,
         args.relaxation_time,
         spec.connections,
         spec.stiffness_n_per_m,
         spec.damping_n_s_per_m,
-        yolk.strain_threshold,
-        yolk.mass_kg,
+        crate::bench::rheology::YOLK_STRAIN_THRESHOLD,
+        crate::bench::rheology::YOLK_MASS_KG,
     )
 }

@@ -93,19 +93,35 @@ pub struct MaterialDesc {
     pub name: String,
     /// Springs per bead: 2 alpha (the chain) + the rest beta (cross-links).
     pub connections: u32,
-    /// Hooke constant of one spring, N/m.
-    pub stiffness_n_per_m: f32,
-    /// Dashpot along one spring, N·s/m.
-    pub damping_n_s_per_m: f32,
+    /// Hooke constant of one spring, N/m (the paper's per-bead form; or `shear_modulus_pa`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness_n_per_m: Option<f32>,
+    /// Dashpot along one spring, N·s/m (per-bead form; or `retardation_time_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_n_s_per_m: Option<f32>,
     /// A spring whose strain |d|/L0 - 1 exceeds this is cut. Use a large value to never cut.
     #[serde(default = "default_strain")]
     pub strain_threshold: f32,
-    /// Mass of one bead, kg.
-    pub mass_kg: f32,
-    /// Liquid viscosity, N·s/m: pulls each bead toward its neighbours' mean velocity
-    /// (0: none). Acts where the scene has pressure.
+    /// Mass of one bead, kg (per-bead form; or `density_kg_m3`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f32>,
+    /// Density, kg/m³: each bead weighs the density times the volume it stands for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_kg_m3: Option<f32>,
+    /// Shear modulus, Pa: the springs' stiffness is set from the springs the body has
+    /// (`body::units`), so a finer body is the same material.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shear_modulus_pa: Option<f32>,
+    /// Retardation time of a spring and its dashpot, s: damping = this × stiffness.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retardation_time_s: Option<f32>,
+    /// Liquid viscosity, N·s/m (per-bead form; or `viscosity_pa_s`): pulls each bead toward
+    /// its neighbours' mean velocity (0: none). Acts where the scene has pressure.
     #[serde(default)]
     pub viscosity_n_s_per_m: f32,
+    /// Liquid viscosity, Pa·s (physical form of `viscosity_n_s_per_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_pa_s: Option<f32>,
     /// The liquid's pair pressure, N (0: off): beads closer than the histogram's cell push
     /// apart above the rest density and pull together below it, so a melted body keeps its
     /// volume (`sim::cpu::liquid_pairs`). Acts with or without the scene's pressure.
@@ -115,6 +131,13 @@ pub struct MaterialDesc {
     /// clumping. Default: the pair pressure's value.
     #[serde(default)]
     pub liquid_near_pressure_n: Option<f32>,
+    /// The pair pressure as a pressure, Pa (physical form of `liquid_pressure_n`: the force
+    /// is this times a bead's cross-section).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_pressure_pa: Option<f32>,
+    /// The near-pressure as a pressure, Pa. Default: `liquid_pressure_pa`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_near_pressure_pa: Option<f32>,
     /// The pair pressure's rest density, a kernel sum: a number, or "body" (the default):
     /// this material's beads' mean as built.
     #[serde(default = "default_liquid_rest")]
@@ -126,6 +149,30 @@ pub struct MaterialDesc {
     /// 1 (opaque, the default): the egg white's is low, so the yolk shows through it.
     #[serde(default = "default_opacity")]
     pub opacity: f32,
+}
+
+impl MaterialDesc {
+    /// This material in the paper's per-bead form: these constants, the physical fields
+    /// (and the liquid's, which take one form with them) cleared.
+    pub fn set_per_bead(&mut self, mass_kg: f32, stiffness_n_per_m: f32, damping_n_s_per_m: f32) {
+        self.mass_kg = Some(mass_kg);
+        self.stiffness_n_per_m = Some(stiffness_n_per_m);
+        self.damping_n_s_per_m = Some(damping_n_s_per_m);
+        self.density_kg_m3 = None;
+        self.shear_modulus_pa = None;
+        self.retardation_time_s = None;
+        self.viscosity_pa_s = None;
+        self.liquid_pressure_pa = None;
+        self.liquid_near_pressure_pa = None;
+    }
+
+    /// Whether the material is given in physical units (density, shear modulus,
+    /// retardation time) rather than the paper's per-bead form.
+    pub fn is_physical(&self) -> bool {
+        self.density_kg_m3.is_some()
+            || self.shear_modulus_pa.is_some()
+            || self.retardation_time_s.is_some()
+    }
 }
 
 fn default_liquid_rest() -> RestDensity {
@@ -216,8 +263,14 @@ pub struct SolverDesc {
     pub tolerance: Option<f32>,
     pub integrator: crate::model::IntegratorKind,
     pub gravity_m_s2: [f32; 3],
-    /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell.
-    pub pressure_n_m: f32,
+    /// Pressure strength k_p in N·m: force = -k_p * gradient of beads per cell (the
+    /// per-bead form; absent: `bulk_modulus_pa`, or 0.002).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pressure_n_m: Option<f32>,
+    /// The pressure as a bulk modulus, Pa (physical form of `pressure_n_m`, scaled with
+    /// the bead's volume so that a finer body has the same pressure).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bulk_modulus_pa: Option<f32>,
     /// Rest density of the pressure's state equation, beads per histogram cell, or "body":
     /// the built body's own density. 0 (the default): the paper's pure repulsion. Above 0,
     /// beads below it pull together, so a body whose springs are cut stays a liquid.
@@ -226,6 +279,9 @@ pub struct SolverDesc {
     pub cell_spacings: f32,
     /// Friction of each bead with its surroundings (Rouse's zeta), N·s/m.
     pub drag_n_s_per_m: f32,
+    /// The friction per volume, N·s/m⁴ (physical form of `drag_n_s_per_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drag_n_s_per_m4: Option<f32>,
     /// Probability per second that an alive spring is cut by melting (the share of the
     /// alive springs cut per second, while that is small).
     pub melt_rate_per_s: f32,
@@ -242,10 +298,12 @@ impl Default for SolverDesc {
             tolerance: None,
             integrator: crate::model::IntegratorKind::ExplicitEuler,
             gravity_m_s2: p.gravity_m_s2.to_array(),
-            pressure_n_m: p.pressure_n_m,
+            pressure_n_m: None,
+            bulk_modulus_pa: None,
             rest_density: RestDensity::Value(p.rest_density),
             cell_spacings: 2.0,
             drag_n_s_per_m: p.drag_n_s_per_m,
+            drag_n_s_per_m4: None,
             melt_rate_per_s: p.melt_rate_per_s,
             cutting: p.cutting,
         }
@@ -407,12 +465,28 @@ impl Scene {
                 1.0,
                 MAX_CONNECTIONS as f64,
             )?;
-            v.range(&f("stiffness_n_per_m"), m.stiffness_n_per_m, 0.0, 1e9)?;
-            v.range(&f("damping_n_s_per_m"), m.damping_n_s_per_m, 0.0, 1e9)?;
+            v.material_form(i, m)?;
+            let opt = |name: &str, x: Option<f32>, lo: f32, hi: f32| match x {
+                Some(x) => v.range(&f(name), x, lo, hi),
+                None => Ok(()),
+            };
+            opt("stiffness_n_per_m", m.stiffness_n_per_m, 0.0, 1e9)?;
+            opt("damping_n_s_per_m", m.damping_n_s_per_m, 0.0, 1e9)?;
             v.range(&f("strain_threshold"), m.strain_threshold, 1e-4, 1e9)?;
-            v.range(&f("mass_kg"), m.mass_kg, 1e-9, 1e6)?;
+            opt("mass_kg", m.mass_kg, 1e-9, 1e6)?;
+            opt("density_kg_m3", m.density_kg_m3, 1e-3, 1e5)?;
+            opt("shear_modulus_pa", m.shear_modulus_pa, 0.0, 1e12)?;
+            opt("retardation_time_s", m.retardation_time_s, 0.0, 1e3)?;
             v.range(&f("viscosity_n_s_per_m"), m.viscosity_n_s_per_m, 0.0, 1e6)?;
+            opt("viscosity_pa_s", m.viscosity_pa_s, 0.0, 1e9)?;
             v.range(&f("liquid_pressure_n"), m.liquid_pressure_n, 0.0, 1e6)?;
+            opt("liquid_pressure_pa", m.liquid_pressure_pa, 0.0, 1e12)?;
+            opt(
+                "liquid_near_pressure_pa",
+                m.liquid_near_pressure_pa,
+                0.0,
+                1e12,
+            )?;
             if let Some(near) = m.liquid_near_pressure_n {
                 v.range(&f("liquid_near_pressure_n"), near, 0.0, 1e6)?;
             }
@@ -464,6 +538,17 @@ impl Scene {
                     }
                 }
                 ShapeDesc::Chain { beads, spacing_m } => {
+                    if self
+                        .materials
+                        .iter()
+                        .any(|m| m.name == b.material && m.is_physical())
+                    {
+                        return Err(v.err(
+                            &f("material"),
+                            format!("{:?}", b.material),
+                            "a material in the per-bead form: a chain fills no volume, so a density or a modulus means nothing to it".into(),
+                        ));
+                    }
                     v.range_u(&f("shape.beads"), *beads as f64, 2.0, MAX_BEADS as f64)?;
                     v.range(&f("shape.spacing_m"), *spacing_m, 1e-5, 1e3)?;
                 }
@@ -501,7 +586,29 @@ impl Scene {
                 1e3,
             )?;
         }
-        v.range("solver.pressure_n_m", s.pressure_n_m, 0.0, 1e6)?;
+        if let Some(k) = s.pressure_n_m {
+            v.range("solver.pressure_n_m", k, 0.0, 1e6)?;
+        }
+        if let Some(k) = s.bulk_modulus_pa {
+            v.range("solver.bulk_modulus_pa", k, 0.0, 1e12)?;
+            if s.pressure_n_m.is_some() {
+                return Err(v.err(
+                    "solver.bulk_modulus_pa",
+                    k.to_string(),
+                    "absent where `pressure_n_m` is given (one form of the pressure)".into(),
+                ));
+            }
+        }
+        if let Some(d) = s.drag_n_s_per_m4 {
+            v.range("solver.drag_n_s_per_m4", d, 0.0, 1e9)?;
+            if s.drag_n_s_per_m != 0.0 {
+                return Err(v.err(
+                    "solver.drag_n_s_per_m4",
+                    d.to_string(),
+                    "absent where `drag_n_s_per_m` is given (one form of the drag)".into(),
+                ));
+            }
+        }
         if let RestDensity::Value(r) = s.rest_density {
             v.range("solver.rest_density", r, 0.0, MAX_REST_DENSITY)?;
         }
@@ -563,6 +670,97 @@ impl Validator<'_> {
         } else {
             Err(self.err(field, format!("{value}"), format!("{lo} to {hi}")))
         }
+    }
+
+    /// A material is given in one form: per bead (`mass_kg`, `stiffness_n_per_m`,
+    /// `damping_n_s_per_m`, and the liquid's `_n` fields) or physical (`density_kg_m3`,
+    /// `shear_modulus_pa`, `retardation_time_s`, and the liquid's `_pa` fields), each
+    /// quantity exactly once.
+    fn material_form(&self, i: usize, m: &MaterialDesc) -> Result<(), SceneError> {
+        let f = |name: &str| format!("materials[{i}].{name}");
+        let pairs = [
+            ("mass_kg", m.mass_kg, "density_kg_m3", m.density_kg_m3),
+            (
+                "stiffness_n_per_m",
+                m.stiffness_n_per_m,
+                "shear_modulus_pa",
+                m.shear_modulus_pa,
+            ),
+            (
+                "damping_n_s_per_m",
+                m.damping_n_s_per_m,
+                "retardation_time_s",
+                m.retardation_time_s,
+            ),
+        ];
+        let physical = m.is_physical();
+        for (bead, b, phys, p) in pairs {
+            match (b, p, physical) {
+                (Some(_), None, false) | (None, Some(_), true) => {}
+                (None, None, _) => {
+                    return Err(self.err(
+                        &f(if physical { phys } else { bead }),
+                        "absent".into(),
+                        format!("a value: give `{bead}` (per bead) or `{phys}` (physical)"),
+                    ));
+                }
+                (Some(x), _, true) => {
+                    return Err(self.err(
+                        &f(bead),
+                        x.to_string(),
+                        format!(
+                            "absent in a material in physical units: give `{phys}` instead (one form per material)"
+                        ),
+                    ));
+                }
+                (_, Some(x), false) => {
+                    return Err(self.err(
+                        &f(phys),
+                        x.to_string(),
+                        format!(
+                            "absent in a per-bead material: give `{bead}` (one form per material)"
+                        ),
+                    ));
+                }
+            }
+        }
+        let liquid = [
+            (
+                "viscosity_n_s_per_m",
+                m.viscosity_n_s_per_m != 0.0,
+                "viscosity_pa_s",
+                m.viscosity_pa_s.is_some(),
+            ),
+            (
+                "liquid_pressure_n",
+                m.liquid_pressure_n != 0.0,
+                "liquid_pressure_pa",
+                m.liquid_pressure_pa.is_some(),
+            ),
+            (
+                "liquid_near_pressure_n",
+                m.liquid_near_pressure_n.is_some(),
+                "liquid_near_pressure_pa",
+                m.liquid_near_pressure_pa.is_some(),
+            ),
+        ];
+        for (bead, has_bead, phys, has_phys) in liquid {
+            if physical && has_bead {
+                return Err(self.err(
+                    &f(bead),
+                    "set".into(),
+                    format!("absent in a material in physical units: give `{phys}`"),
+                ));
+            }
+            if !physical && has_phys {
+                return Err(self.err(
+                    &f(phys),
+                    "set".into(),
+                    format!("absent in a per-bead material: give `{bead}`"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn range_u(&self, field: &str, value: f64, lo: f64, hi: f64) -> Result<(), SceneError> {

@@ -26,6 +26,7 @@ mod driver;
 pub mod picture;
 pub mod replay;
 mod scene_setup;
+pub use scene_setup::resolution;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -234,6 +235,7 @@ impl Session {
                 .apply(
                     &mut p,
                     &material_names(&scene),
+                    &scene_setup::resolution(&scene, &body),
                     || sim.body_density(),
                     || sim.liquid_body_density(),
                 )
@@ -675,6 +677,7 @@ impl Session {
             set.apply(
                 &mut p,
                 &names,
+                &scene_setup::resolution(&self.scene, &self.body),
                 || self.sim.body_density(),
                 || self.sim.liquid_body_density(),
             )

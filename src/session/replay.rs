@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
+use crate::body::units::Resolution;
 use crate::scene::Scene;
 use crate::sim::{IntegratorKind, Params};
 
@@ -43,6 +44,30 @@ pub struct ParamSet {
     pub mass_kg: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viscosity_n_s_per_m: Option<f32>,
+    /// Density, kg/m³ (the physical form of `mass_kg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_kg_m3: Option<f32>,
+    /// Shear modulus, Pa (of `stiffness_n_per_m`); the dashpots keep their retardation
+    /// time, so the damping follows the stiffness.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shear_modulus_pa: Option<f32>,
+    /// Retardation time of the springs, s (of `damping_n_s_per_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retardation_time_s: Option<f32>,
+    /// Liquid viscosity, Pa·s (of `viscosity_n_s_per_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_pa_s: Option<f32>,
+    /// The pair pressure, Pa (of `liquid_pressure_n`), likewise setting the near-pressure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_pressure_pa: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub liquid_near_pressure_pa: Option<f32>,
+    /// The histogram pressure as a bulk modulus, Pa (of `pressure_n_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk_modulus_pa: Option<f32>,
+    /// Drag per volume, N·s/m⁴ (of `drag_n_s_per_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_n_s_per_m4: Option<f32>,
     /// The liquid's pair pressure, N; where it is set alone, the near-pressure takes the
     /// same value and a material without a rest density takes its built beads' ("body").
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -77,16 +102,76 @@ pub struct ParamSet {
 }
 
 impl ParamSet {
-    /// Writes the set fields into `p`; `materials` are the scene's material names,
-    /// `body_density` gives the rest density "body" stands for and `liquid_density` each
-    /// material's pair rest density "body" (each asked only where it is needed).
+    /// Writes the set fields into `p`; `materials` are the scene's material names, `res`
+    /// converts the physical fields for the body's beads, `body_density` gives the rest
+    /// density "body" stands for and `liquid_density` each material's pair rest density
+    /// "body" (each asked only where it is needed).
     pub fn apply(
         &self,
         p: &mut Params,
         materials: &[String],
+        res: &Resolution,
         body_density: impl FnOnce() -> f32,
         liquid_density: impl FnOnce() -> [f32; crate::model::MAX_MATERIALS],
     ) -> Result<(), String> {
+        for (bead, b, phys, q) in [
+            ("mass_kg", self.mass_kg, "density_kg_m3", self.density_kg_m3),
+            (
+                "stiffness_n_per_m",
+                self.stiffness_n_per_m,
+                "shear_modulus_pa",
+                self.shear_modulus_pa,
+            ),
+            (
+                "damping_n_s_per_m",
+                self.damping_n_s_per_m,
+                "retardation_time_s",
+                self.retardation_time_s,
+            ),
+            (
+                "viscosity_n_s_per_m",
+                self.viscosity_n_s_per_m,
+                "viscosity_pa_s",
+                self.viscosity_pa_s,
+            ),
+            (
+                "liquid_pressure_n",
+                self.liquid_pressure_n,
+                "liquid_pressure_pa",
+                self.liquid_pressure_pa,
+            ),
+            (
+                "liquid_near_pressure_n",
+                self.liquid_near_pressure_n,
+                "liquid_near_pressure_pa",
+                self.liquid_near_pressure_pa,
+            ),
+            (
+                "pressure_n_m",
+                self.pressure_n_m,
+                "bulk_modulus_pa",
+                self.bulk_modulus_pa,
+            ),
+            (
+                "drag_n_s_per_m",
+                self.drag_n_s_per_m,
+                "drag_n_s_per_m4",
+                self.drag_n_s_per_m4,
+            ),
+        ] {
+            if b.is_some() && q.is_some() {
+                return Err(format!(
+                    "fields `{bead}` and `{phys}` both set: give one (the per-bead or the physical form)"
+                ));
+            }
+        }
+        let f64o = |x: Option<f32>| x.map(f64::from);
+        let pair = f64o(self.liquid_pressure_pa)
+            .map(|x| res.pair_pressure_n(x))
+            .or(self.liquid_pressure_n);
+        let near = f64o(self.liquid_near_pressure_pa)
+            .map(|x| res.pair_pressure_n(x))
+            .or(self.liquid_near_pressure_n);
         let targets: Vec<usize> = match &self.material {
             Some(name) => match materials.iter().position(|m| m == name) {
                 Some(i) => vec![i],
@@ -102,15 +187,31 @@ impl ParamSet {
         for &i in &targets {
             let m = &mut p.materials[i];
             set(&mut m.stiffness_n_per_m, self.stiffness_n_per_m);
+            if let Some(g) = self.shear_modulus_pa {
+                let k = res.stiffness_for(i, g as f64);
+                // The dashpot keeps its retardation time c / k.
+                if m.stiffness_n_per_m > 0.0 && self.damping_n_s_per_m.is_none() {
+                    m.damping_n_s_per_m *= k / m.stiffness_n_per_m;
+                }
+                m.stiffness_n_per_m = k;
+            }
             set(&mut m.damping_n_s_per_m, self.damping_n_s_per_m);
+            if let Some(tau) = self.retardation_time_s {
+                m.damping_n_s_per_m = tau * m.stiffness_n_per_m;
+            }
             set(&mut m.strain_threshold, self.strain_threshold);
             set(&mut m.mass_kg, self.mass_kg);
-            set(&mut m.viscosity_n_s_per_m, self.viscosity_n_s_per_m);
-            set(&mut m.liquid_pressure_n, self.liquid_pressure_n);
             set(
-                &mut m.liquid_near_pressure_n,
-                self.liquid_near_pressure_n.or(self.liquid_pressure_n),
+                &mut m.mass_kg,
+                f64o(self.density_kg_m3).map(|rho| res.mass_kg(rho)),
             );
+            set(&mut m.viscosity_n_s_per_m, self.viscosity_n_s_per_m);
+            set(
+                &mut m.viscosity_n_s_per_m,
+                f64o(self.viscosity_pa_s).map(|eta| res.viscosity_n_s_per_m(eta)),
+            );
+            set(&mut m.liquid_pressure_n, pair);
+            set(&mut m.liquid_near_pressure_n, near.or(pair));
         }
         // The pair pressure's rest density: as given, or "body" where the pressure is set
         // on a material that has none.
@@ -124,7 +225,7 @@ impl ParamSet {
             let m = p.materials[i];
             let rest = match self.liquid_rest_density {
                 Some(r) => r.resolve(|| own(i)),
-                None if self.liquid_pressure_n.is_some()
+                None if pair.is_some()
                     && m.liquid_rest_density == 0.0
                     && m.liquid_pressure_n > 0.0 =>
                 {
@@ -138,7 +239,15 @@ impl ParamSet {
             p.rest_density = r.resolve(body_density);
         }
         set(&mut p.pressure_n_m, self.pressure_n_m);
+        set(
+            &mut p.pressure_n_m,
+            f64o(self.bulk_modulus_pa).map(|k| res.pressure_n_m(k)),
+        );
         set(&mut p.drag_n_s_per_m, self.drag_n_s_per_m);
+        set(
+            &mut p.drag_n_s_per_m,
+            f64o(self.drag_n_s_per_m4).map(|d| res.drag_n_s_per_m(d)),
+        );
         set(&mut p.melt_rate_per_s, self.melt_rate_per_s);
         set(&mut p.dt_s, self.dt_s);
         set(&mut p.cutting, self.cutting);
@@ -474,7 +583,13 @@ impl Replay {
         };
         if let Some(p) = &raw.params {
             p.get_ref()
-                .apply(&mut probe, &materials, || 1.0, || [1.0; 4])
+                .apply(
+                    &mut probe,
+                    &materials,
+                    &Resolution::probe(materials.len()),
+                    || 1.0,
+                    || [1.0; 4],
+                )
                 .map_err(|m| err(line_of(text, p.span().start), format!("[params]: {m}")))?;
         }
         let mut events = Vec::with_capacity(raw.events.len());
@@ -552,8 +667,14 @@ impl Replay {
                 ));
             }
             if let Some(s) = &ev.set {
-                s.apply(&mut probe, &materials, || 1.0, || [1.0; 4])
-                    .map_err(|m| err(line, format!("field `set`: {m}")))?;
+                s.apply(
+                    &mut probe,
+                    &materials,
+                    &Resolution::probe(materials.len()),
+                    || 1.0,
+                    || [1.0; 4],
+                )
+                .map_err(|m| err(line, format!("field `set`: {m}")))?;
             }
             if let Some(m) = ev.melt {
                 let mut p = probe;
@@ -674,8 +795,14 @@ mod tests {
             liquid_pressure_n: Some(2.0),
             ..Default::default()
         };
-        set.apply(&mut p, &names, || 1.0, || [3.5, 4.5, 0.0, 0.0])
-            .expect("valid");
+        set.apply(
+            &mut p,
+            &names,
+            &Resolution::probe(names.len()),
+            || 1.0,
+            || [3.5, 4.5, 0.0, 0.0],
+        )
+        .expect("valid");
         let (w, y) = (p.materials[0], p.materials[1]);
         assert_eq!(
             (
@@ -699,8 +826,14 @@ mod tests {
             liquid_rest_density: Some(crate::scene::RestDensity::Value(2.0)),
             ..Default::default()
         };
-        set.apply(&mut p, &names, || 1.0, || panic!("not asked"))
-            .expect("valid");
+        set.apply(
+            &mut p,
+            &names,
+            &Resolution::probe(names.len()),
+            || 1.0,
+            || panic!("not asked"),
+        )
+        .expect("valid");
         for m in &p.materials[..2] {
             assert_eq!(
                 (

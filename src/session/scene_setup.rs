@@ -4,36 +4,37 @@
 use glam::Vec3A;
 
 use crate::body::Body;
+use crate::body::units::{Calibration, Resolution};
 use crate::model::{FloorObstacle, MAX_MATERIALS, MaterialParams, Params, SphereObstacle};
 use crate::scene::Scene;
 use crate::sim::{IntegratorKind, SimError, Simulation};
 
 impl Params {
-    /// The parameters a scene asks for, with the histogram cell sized from the body.
+    /// The parameters a scene asks for, with the histogram cell sized from the body and
+    /// materials in physical units converted for its beads ([`crate::body::units`]).
     pub fn from_scene(scene: &Scene, body: &Body) -> Self {
         let s = &scene.solver;
+        let cell_m = s.cell_spacings * body.spacing_m;
+        let res = Resolution::of(body, cell_m);
+        let cal = Calibration::shipped();
         let mut materials = [MaterialParams::default(); MAX_MATERIALS];
-        for (m, d) in materials.iter_mut().zip(&scene.materials) {
-            *m = MaterialParams {
-                stiffness_n_per_m: d.stiffness_n_per_m,
-                damping_n_s_per_m: d.damping_n_s_per_m,
-                strain_threshold: d.strain_threshold,
-                mass_kg: d.mass_kg,
-                viscosity_n_s_per_m: d.viscosity_n_s_per_m,
-                liquid_pressure_n: d.liquid_pressure_n,
-                liquid_near_pressure_n: d.liquid_near_pressure_n.unwrap_or(d.liquid_pressure_n),
-                liquid_rest_density: match d.liquid_rest_density {
-                    crate::scene::RestDensity::Value(v) => v,
-                    crate::scene::RestDensity::Named(_) => 0.0,
-                },
-            };
+        for (i, (m, d)) in materials.iter_mut().zip(&scene.materials).enumerate() {
+            *m = res.material_params(i, d, cal);
         }
+        let default = Self::default();
         Self {
-            dt_s: s.dt_s.unwrap_or(Self::default().dt_s),
+            dt_s: s.dt_s.unwrap_or(default.dt_s),
             gravity_m_s2: Vec3A::from(s.gravity_m_s2),
-            pressure_n_m: s.pressure_n_m,
-            cell_m: s.cell_spacings * body.spacing_m,
-            drag_n_s_per_m: s.drag_n_s_per_m,
+            pressure_n_m: match (s.pressure_n_m, s.bulk_modulus_pa) {
+                (Some(k), _) => k,
+                (None, Some(b)) => res.pressure_n_m(b as f64),
+                (None, None) => default.pressure_n_m,
+            },
+            cell_m,
+            drag_n_s_per_m: match s.drag_n_s_per_m4 {
+                Some(d) => res.drag_n_s_per_m(d as f64),
+                None => s.drag_n_s_per_m,
+            },
             melt_rate_per_s: s.melt_rate_per_s,
             cutting: s.cutting,
             sphere: scene.sphere.map(|sp| SphereObstacle {
@@ -46,9 +47,14 @@ impl Params {
                 friction: f.friction,
             }),
             materials,
-            ..Self::default()
+            ..default
         }
     }
+}
+
+/// The resolution of a built scene: what turns its physical units into the solver's.
+pub fn resolution(scene: &Scene, body: &Body) -> Resolution {
+    Resolution::of(body, scene.solver.cell_spacings * body.spacing_m)
 }
 
 impl Simulation {

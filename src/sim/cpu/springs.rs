@@ -64,6 +64,41 @@ pub fn spring_force(
     f
 }
 
+/// The force on bead `i` of those of its springs whose partner `keep` accepts, N, read from
+/// the whole table (for measurements: the rheometer's plate, the force on the sphere).
+pub fn spring_force_where(
+    table: &NeighborTable,
+    i: usize,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    coef: &Coefficients,
+    keep: impl Fn(usize) -> bool,
+) -> Vec3A {
+    let pair = &coef.pair[material[i] as usize];
+    let mut f = Vec3A::ZERO;
+    for slot in table.row(i) {
+        let j = table.partner[slot];
+        if j == NO_PARTNER || !keep(j as usize) {
+            continue;
+        }
+        let j = j as usize;
+        let d = pos[j] - pos[i];
+        let len = d.length();
+        if len <= MIN_LENGTH_M {
+            continue;
+        }
+        f += spring_term(
+            d,
+            len,
+            vel[j] - vel[i],
+            table.rest_m[slot],
+            pair[material[j] as usize],
+        );
+    }
+    f
+}
+
 /// lowbias32 (Wellons), a 32-bit integer hash (WGSL has no 64-bit integers).
 #[inline]
 pub fn hash32(mut x: u32) -> u32 {
