@@ -326,3 +326,39 @@ impl Resolution {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped file parses (so `Calibration::shipped` cannot panic), each measured ratio
+    /// is a positive finite number from its own two moduli, and the interpolation meets the
+    /// measured points and stays between its neighbours.
+    #[test]
+    fn the_shipped_calibration_reads_and_interpolates() {
+        let c: Calibration = toml::from_str(CALIBRATION_TOML).expect("assets/calibration.toml");
+        assert!(!c.connections.is_empty());
+        for p in &c.connections {
+            assert!(p.ratio.is_finite() && p.ratio > 0.0, "{p:?}");
+            assert!(
+                (p.ratio - p.g_measured_pa / p.g_affine_pa).abs() < 1e-5 * p.ratio,
+                "{p:?}"
+            );
+        }
+        let cal = Calibration::shipped();
+        for w in cal.connections.windows(2) {
+            assert!(w[0].count < w[1].count);
+            assert_eq!(cal.ratio(w[0].count), w[0].ratio);
+            let mid = cal.ratio((w[0].count + w[1].count) / 2);
+            let (lo, hi) = (w[0].ratio.min(w[1].ratio), w[0].ratio.max(w[1].ratio));
+            assert!((lo..=hi).contains(&mid), "{mid} outside {lo}..{hi}");
+        }
+        assert_eq!(
+            Calibration {
+                connections: vec![]
+            }
+            .ratio(7),
+            1.0
+        );
+    }
+}
