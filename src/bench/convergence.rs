@@ -559,7 +559,9 @@ pub fn fit_ring(series: &HeightSeries) -> Option<RingFit> {
                 r[i] += f[i] * y;
             }
         }
-        let x = solve3(m, r)?;
+        let x: [f64; 3] = crate::bench::rheology::fit::solve(m.concat(), r.to_vec())?
+            .try_into()
+            .ok()?;
         let mut s = 0.0;
         for &(t, y) in series {
             let e = (-l * t).exp();
@@ -605,28 +607,6 @@ pub fn fit_ring(series: &HeightSeries) -> Option<RingFit> {
         amplitude: x[1].hypot(x[2]),
         residual_share: (s / n).sqrt() / spread,
     })
-}
-
-/// Solves a 3x3 system by Cramer's rule (`None` when singular).
-fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |a: [[f64; 3]; 3]| {
-        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
-            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
-            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
-    };
-    let d = det(m);
-    if d.is_nan() || d.abs() <= 1e-300 {
-        return None;
-    }
-    let mut x = [0.0; 3];
-    for (k, xk) in x.iter_mut().enumerate() {
-        let mut a = m;
-        for i in 0..3 {
-            a[i][k] = r[i];
-        }
-        *xk = det(a) / d;
-    }
-    Some(x)
 }
 
 /// The force (N) the body puts on the sphere now (see the module docs, item 4): zero

@@ -66,14 +66,19 @@ pub(super) fn run(args: &MaterialArgs) -> anyhow::Result<()> {
         .iter()
         .min_by(|a, b| miss(&a.1).total_cmp(&miss(&b.1)))
         .ok_or_else(|| anyhow::anyhow!("no material measured"))?;
-    print!("{}", scene_lines(args, spec, m));
+    print!("{}", scene_lines(args, spec, m, cfg.beads));
     Ok(())
 }
 
 /// The answer as scene lines to paste: comments saying what was measured, then one
 /// `[[materials]]` table (valid TOML as a whole) of the rheometer's yolk (its bead mass and
-/// strain threshold, as the samples had) with the springs of `spec`.
-fn scene_lines(args: &MaterialArgs, spec: &MaterialSpec, m: &inverse::Measured) -> String {
+/// strain threshold, as the samples of `beads` beads had) with the springs of `spec`.
+fn scene_lines(
+    args: &MaterialArgs,
+    spec: &MaterialSpec,
+    m: &inverse::Measured,
+    beads: u32,
+) -> String {
     let percent = |v: f64, target: f64| 100.0 * (v / target - 1.0);
     let modulus = match args.modulus {
         Some(g) => format!(
@@ -97,7 +102,7 @@ fn scene_lines(args: &MaterialArgs, spec: &MaterialSpec, m: &inverse::Measured) 
         m.relaxation_time_s,
         percent(m.relaxation_time_s, args.relaxation_time),
         args.relaxation_time,
-        crate::bench::rheology::RheologyConfig::new(true).beads,
+        beads,
         args.relaxation_time,
         spec.connections,
         spec.stiffness_n_per_m,

@@ -165,6 +165,8 @@ pub struct Session {
     pub base_dir: Option<PathBuf>,
     pub scene: Scene,
     pub body: Body,
+    /// What turns the physical fields of events into the solver's for this body.
+    resolution: crate::body::units::Resolution,
     pub sim: Simulation,
     gpu: Option<GpuSolver>,
     /// The camera of the current frame.
@@ -227,6 +229,7 @@ impl Session {
         gpu: Option<Arc<GpuContext>>,
     ) -> anyhow::Result<Self> {
         let body = build_logged(&scene)?;
+        let resolution = scene_setup::resolution(&scene, &body);
         let mut sim = Simulation::for_scene(&scene, &body, scene.solver.integrator)?;
         if !setup.params.is_empty() {
             let mut p = sim.params;
@@ -235,7 +238,7 @@ impl Session {
                 .apply(
                     &mut p,
                     &material_names(&scene),
-                    &scene_setup::resolution(&scene, &body),
+                    &resolution,
                     || sim.body_density(),
                     || sim.liquid_body_density(),
                 )
@@ -271,6 +274,7 @@ impl Session {
             initial_sphere: sim.params.sphere,
             scene,
             body,
+            resolution,
             sim,
             gpu,
             frame: 0,
@@ -677,7 +681,7 @@ impl Session {
             set.apply(
                 &mut p,
                 &names,
-                &scene_setup::resolution(&self.scene, &self.body),
+                &self.resolution,
                 || self.sim.body_density(),
                 || self.sim.liquid_body_density(),
             )

@@ -18,7 +18,7 @@ pub struct Fit {
 
 /// Solves `a x = b` (n x n, row major) by Gaussian elimination with partial pivoting;
 /// `None` when `a` is singular.
-fn solve(mut a: Vec<f64>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+pub(crate) fn solve(mut a: Vec<f64>, mut b: Vec<f64>) -> Option<Vec<f64>> {
     let n = b.len();
     for col in 0..n {
         let pivot =
