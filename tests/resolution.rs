@@ -190,6 +190,27 @@ fn a_material_takes_one_form() {
     assert!(e.contains("solver.bulk_modulus_pa"), "{e}");
 }
 
+/// A chain fills no volume: its material in physical units is refused, naming the body.
+#[test]
+fn a_chain_of_a_material_in_physical_units_is_refused() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/bunny.toml"),
+    )
+    .expect("bunny.toml reads");
+    let chain = text.replace(
+        "shape = { kind = \"mesh\", path = \"builtin:bunny.obj\", size_m = 1.0 }",
+        "shape = { kind = \"chain\", beads = 10, spacing_m = 0.05 }",
+    );
+    assert_ne!(chain, text, "the bunny's shape line moved in bunny.toml");
+    let e = springbead::scene::Scene::from_toml(&chain, "chain.toml")
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        e.contains("chain.toml") && e.contains("bodies[0].material") && e.contains("per-bead"),
+        "{e}"
+    );
+}
+
 #[test]
 fn an_event_in_physical_units_sets_what_the_scene_form_sets() {
     // The scene's own modulus, set again by an event, gives the scene's stiffness (and the
