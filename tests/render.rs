@@ -33,8 +33,8 @@ const SLICES: u32 = 64;
 /// GPU-made volume 5.1 levels away from the CPU's, both caught here.
 const TOLERANCE: f64 = 1.0;
 
-/// A frame of a built-in scene as built (step 0), with `tweak` applied to the capture.
-fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::RgbaImage {
+/// A built-in scene, its body as built and its simulation at step 0.
+fn built(scene: &str) -> (Scene, body::Body, Simulation) {
     let scene = registry::scene(scene).expect("scene");
     let b = body::build(&scene).expect("builds");
     let sim = Simulation::new(
@@ -43,6 +43,12 @@ fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::
         IntegratorKind::ExplicitEuler,
     )
     .expect("valid");
+    (scene, b, sim)
+}
+
+/// A frame of a built-in scene as built (step 0), with `tweak` applied to the capture.
+fn frame(ctx: &GpuContext, scene: &str, tweak: impl Fn(&mut Capture)) -> image::RgbaImage {
+    let (scene, b, sim) = built(scene);
     let mut cap = Capture::new(ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
     tweak(&mut cap);
     cap.frame(ctx, &sim, b.spacing_m).expect("frame").0
@@ -636,4 +642,63 @@ fn the_cpu_volume_gradient_is_the_gradient_pass_twin() {
     let drawn_cpu = cap.target.read(&ctx).expect("read");
     let err = mae(&drawn_gpu, &drawn_cpu);
     assert!(err < 0.05, "the twin's normals draw {err:.3} levels apart");
+}
+
+/// The viewer's frame with the volume drawn smaller (the adaptive quality on a slow GPU):
+/// the sphere and the floor at the target's full resolution, exactly as a full-resolution
+/// frame shows them wherever the volume and its contact shadow do not cover, and the
+/// volume's layer only inside the smaller viewport.
+#[test]
+fn drawn_smaller_the_volume_leaves_the_sphere_and_the_floor_at_full_resolution() {
+    let Some(ctx) = gpu() else { return };
+    let (scene, b, sim) = built("bunny");
+    let mut full = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    full.settings.contact_shadow = 0.0;
+    let (reference, _) = full.frame(&ctx, &sim, b.spacing_m).expect("frame");
+    let mut small = Capture::new(&ctx, &scene, WIDTH, HEIGHT, SLICES).expect("renderer");
+    small.settings.render_scale = 0.25;
+    let (solids, layer) = small
+        .frame_layered(&ctx, &sim, b.spacing_m)
+        .expect("layered frame");
+    let (qw, qh) = (
+        (WIDTH as f32 * 0.25).round() as u32,
+        (HEIGHT as f32 * 0.25).round() as u32,
+    );
+    // The layer's texels inside its viewport, and outside it (which must be clear).
+    let covered = layer.pixels().filter(|p| p[3] > 0).count();
+    let outside = layer
+        .enumerate_pixels()
+        .filter(|&(x, y, p)| p[3] > 0 && (x >= qw || y >= qh))
+        .count();
+    // A window pixel is clear where the layer's texels its stretched filter reads are.
+    let texel_clear = |x: i64, y: i64| {
+        let (x, y) = (x.clamp(0, qw as i64 - 1), y.clamp(0, qh as i64 - 1));
+        layer.get_pixel(x as u32, y as u32)[3] == 0
+    };
+    let (mut clear, mut off) = (0usize, 0usize);
+    for (x, y, a) in solids.enumerate_pixels() {
+        let (fx, fy) = ((x * qw / WIDTH) as i64, (y * qh / HEIGHT) as i64);
+        if (-1..=1).all(|dx| (-1..=1).all(|dy| texel_clear(fx + dx, fy + dy))) {
+            clear += 1;
+            let r = reference.get_pixel(x, y);
+            if (0..3).any(|c| (a[c] as i32 - r[c] as i32).abs() > 1) {
+                off += 1;
+            }
+        }
+    }
+    eprintln!(
+        "layered: {clear} clear pixels, {off} of them unlike the full frame; {covered} covered, {outside} outside the viewport"
+    );
+    // Where the layer is clear the window shows `solids` alone: the full frame's pixels
+    // (lavapipe: all 45 648 of them to the level; another adapter's rasteriser may differ
+    // along an edge, hence the 1 %; the sphere's and the checker's edges drawn at a quarter
+    // and stretched differ along every edge, 7.8 % of these pixels).
+    assert!(
+        clear > (WIDTH * HEIGHT / 2) as usize,
+        "{clear} clear pixels"
+    );
+    assert!(off * 100 < clear, "{off} of {clear} pixels differ");
+    // The volume and its shadow are in the layer, and only in its quarter.
+    assert!(covered > 100, "the layer covers {covered} pixels");
+    assert_eq!(outside, 0, "{outside} layer pixels outside its viewport");
 }

@@ -1111,3 +1111,39 @@ fn a_window_without_a_display_says_how_to_get_one() {
     assert!(!error[0].contains(".rs:"), "a source path: {}", error[0]);
     assert!(!dir.join("bench").exists());
 }
+
+#[test]
+fn the_headless_bench_draws_its_frames_without_a_display() {
+    let dir = sandbox("headless-bench");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_springbead"));
+    cmd.args([
+        "bench",
+        "interactive",
+        "--headless",
+        "--adaptive-only",
+        "--orbit",
+        "0",
+        "--frames",
+        "4",
+        "--beads",
+        "500",
+        "--width",
+        "160",
+        "--height",
+        "90",
+        "--out",
+        "bench",
+    ])
+    .env_remove("DISPLAY")
+    .env_remove("WAYLAND_DISPLAY")
+    .env_remove("WAYLAND_SOCKET");
+    let r = run_in(&dir, cmd);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let csv = std::fs::read_to_string(dir.join("bench/interactive.csv")).expect("csv");
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows[1].starts_with("0,on,0,4,"), "{csv}");
+    let frames = std::fs::read_to_string(dir.join("bench/frames.csv")).expect("frames");
+    assert_eq!(frames.lines().count(), 5, "{frames}");
+    assert!(dir.join("bench/last_frame.png").exists());
+}

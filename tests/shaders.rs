@@ -294,10 +294,10 @@ fn every_binding_matches_its_table() {
         "every solver binding is declared by some stage"
     );
     // 50 declarations in the solver's files (the liquid pairs' stage declares four, and the
-    // springs read its forces), 30 in the renderer's (the blit reads the frame, its sampler,
-    // the panel's overlay and a uniform; the contact shadow a uniform, the density and a
-    // sampler, the solids its map and a sampler).
-    assert_eq!(checked, 80, "bindings checked");
+    // springs read its forces), 31 in the renderer's (the blit reads the frame, its sampler,
+    // the panel's overlay, the volume's layer and a uniform; the contact shadow a uniform,
+    // the density and a sampler, the solids its map and a sampler).
+    assert_eq!(checked, 81, "bindings checked");
 }
 
 #[test]

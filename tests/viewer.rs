@@ -664,3 +664,58 @@ fn the_whole_panel_is_reachable_and_the_offer_in_view_at_1280x720() {
 fn the_whole_panel_is_reachable_and_the_offer_in_view_at_640x360() {
     check_panel_fits(egui::vec2(640.0, 360.0), 0.32, false);
 }
+
+/// Started at fewer beads than the scene's to keep real time (on a software GPU), the
+/// panel names both counts and what the scene's own would cost here, and one click asks
+/// for the scene's own count back (the scene's material held: it is in physical units).
+#[test]
+fn at_the_count_that_keeps_real_time_the_panel_offers_the_scenes_own_back() {
+    use springbead::viewer::Request;
+    use springbead::viewer::resolution::{Fit, Probe};
+    let mut v = viewer(1500);
+    v.whole_frames = false;
+    v.fit = Some(Fit {
+        scene: Probe {
+            beads: 20_000,
+            step_ms: 2.0,
+            dt_s: 4e-4,
+        },
+        chosen: Probe {
+            beads: 1500,
+            step_ms: 0.15,
+            dt_s: 4e-4,
+        },
+    });
+    let mut h = harness(v);
+    h.run();
+    assert!(
+        h.query_by_label_contains("1500 beads of the scene's 20000")
+            .is_some()
+    );
+    // 0.4 ms of simulated time per 2 ms step: ×0.20.
+    assert!(
+        h.query_by_label_contains("the scene's 20000 beads: ×0.20 here")
+            .is_some()
+    );
+    h.get_by_label("Rebuild with the scene's 20000 beads")
+        .click();
+    h.run();
+    let asked: Vec<Option<u32>> = h
+        .state()
+        .requests
+        .iter()
+        .map(|r| match r {
+            Request::Rebuild(setup) => setup.beads,
+            _ => Some(0),
+        })
+        .collect();
+    assert_eq!(asked, vec![None], "the scene's own count is no override");
+    // The bunny is the same material at any count; a per-bead scene is not.
+    let bunny = springbead::scene::registry::scene("bunny").expect("scene");
+    assert!(bunny.same_material_at_any_count());
+    let chain = springbead::scene::registry::scene("chain").expect("scene");
+    assert!(!chain.same_material_at_any_count());
+    let mut per_bead = bunny.clone();
+    per_bead.materials[0].set_per_bead(0.01, 1500.0, 1.2);
+    assert!(!per_bead.same_material_at_any_count());
+}

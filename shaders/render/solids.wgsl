@@ -1,5 +1,7 @@
 // The opaque sphere and floor, drawn first with depth; the floor darkened under the body by
-// its contact shadow (contact_shadow.wgsl's map).
+// its contact shadow (contact_shadow.wgsl's map). In the viewer's layered frame the sphere
+// and the floor are drawn sharp at the window's resolution and the shadow goes with the
+// volume, smaller (`fs_solid_sharp`, `fs_solid_shadow`).
 
 struct SolidUniforms {
     view_proj: mat4x4<f32>,
@@ -41,8 +43,8 @@ fn vs_solid(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @b
     return out;
 }
 
-@fragment
-fn fs_solid(in: VsOut) -> @location(0) vec4<f32> {
+// The solid's colour; `shadowed`: the floor darkened by the contact shadow.
+fn shade(in: VsOut, shadowed: bool) -> vec4<f32> {
     let l = normalize(u.light.xyz);
     let diffuse = 0.3 + 0.7 * max(dot(normalize(in.normal), l), 0.0);
     var c = in.color.rgb;
@@ -55,9 +57,50 @@ fn fs_solid(in: VsOut) -> @location(0) vec4<f32> {
         if (i32(cell.x + cell.y) & 1) == 1 {
             c = c * 0.85;
         }
-        if all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) {
-            c = c * (1.0 - u.light.w * shade);
+        if shadowed {
+            c = c * (1.0 - darkness(in, uv, shade));
         }
     }
     return vec4<f32>(c * diffuse, 1.0);
+}
+
+// The share of the light the contact shadow takes from a floor fragment (0 elsewhere).
+fn darkness(in: VsOut, uv: vec2<f32>, shade: f32) -> f32 {
+    if in.color.w > 0.5 && all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) {
+        return u.light.w * shade;
+    }
+    return 0.0;
+}
+
+@fragment
+fn fs_solid(in: VsOut) -> @location(0) vec4<f32> {
+    return shade(in, true);
+}
+
+// The solids drawn apart at the window's resolution (the viewer's layered frame): without
+// the contact shadow, which changes with every state and goes into the volume's layer.
+@fragment
+fn fs_solid_sharp(in: VsOut) -> @location(0) vec4<f32> {
+    // `shade(in, false)` without the contact map's sample it would not use (a software
+    // GPU pays for every full-resolution fragment's sample).
+    let l = normalize(u.light.xyz);
+    let diffuse = 0.3 + 0.7 * max(dot(normalize(in.normal), l), 0.0);
+    var c = in.color.rgb;
+    if in.color.w > 0.5 {
+        let cell = floor(in.world.xz * 4.0);
+        if (i32(cell.x + cell.y) & 1) == 1 {
+            c = c * 0.85;
+        }
+    }
+    return vec4<f32>(c * diffuse, 1.0);
+}
+
+// The solids in the volume's layer: their depth, and the contact shadow as premultiplied
+// black of the darkness's opacity, so that the layer laid over the sharp solids darkens the
+// floor as `fs_solid` does (transparent on the sphere).
+@fragment
+fn fs_solid_shadow(in: VsOut) -> @location(0) vec4<f32> {
+    let uv = (in.world.xz - u.map.xy) / max(u.map.zw - u.map.xy, vec2<f32>(1e-6));
+    let shade = textureSample(contact, linear, uv).r;
+    return vec4<f32>(0.0, 0.0, 0.0, darkness(in, uv, shade));
 }

@@ -98,6 +98,10 @@ pub(super) enum BenchCommand {
         /// Degrees the camera turns per frame in the turning phases (0: no such phases).
         #[arg(long, allow_negative_numbers = true, default_value_t = 2.0)]
         orbit: f32,
+        /// No window: the same viewer draws into an offscreen target at the window's pace
+        /// (a GPU machine without a display; no panel, no present).
+        #[arg(long)]
+        headless: bool,
     },
     /// Milliseconds per full step and per stage at several bead counts (speed.csv,
     /// speed.png).
@@ -215,13 +219,14 @@ pub(super) fn run(which: BenchCommand) -> anyhow::Result<()> {
             height,
             adaptive_only,
             orbit,
+            headless,
         } => interactive(
             &out,
             &scene,
             beads,
             frames,
             (width, height),
-            adaptive_only,
+            (adaptive_only, headless),
             orbit,
         )?,
         BenchCommand::Speed {
@@ -318,7 +323,7 @@ fn interactive(
     beads: Option<u32>,
     frames: u64,
     size: (u32, u32),
-    adaptive_only: bool,
+    (adaptive_only, headless): (bool, bool),
     orbit: f32,
 ) -> anyhow::Result<()> {
     use crate::viewer::script::{Phase, PhaseSummary, Script, frames_csv};
@@ -367,7 +372,16 @@ fn interactive(
         adaptive_quality: true,
         script: Some(script),
     };
-    let report = super::view::open_report(opts)?;
+    let report = if headless {
+        super::check_ranges(&[
+            ("--width", size.0, 64, 8192),
+            ("--height", size.1, 64, 8192),
+        ])?;
+        opts.setup.load_scene(None)?;
+        crate::viewer::headless::run(opts)?
+    } else {
+        super::view::open_report(opts)?
+    };
     let mut csv = String::from(PhaseSummary::CSV_HEADER);
     csv.push('\n');
     for (i, p) in phases.iter().enumerate() {

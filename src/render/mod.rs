@@ -412,6 +412,27 @@ pub struct VolumeRenderer {
     depth: wgpu::TextureView,
     slice_pipeline: wgpu::RenderPipeline,
     solid_pipeline: wgpu::RenderPipeline,
+    /// The solids without the contact shadow (drawn apart at the window's resolution).
+    sharp_pipeline: wgpu::RenderPipeline,
+    /// The solids' depth and the contact shadow (the volume's layer).
+    shadow_pipeline: wgpu::RenderPipeline,
+    /// What the sharp solids were last drawn from (their uniforms, instances and the
+    /// background), into the target of the last layered frame; `None`: never, or that
+    /// target was drawn over since. A layered frame draws them again only when it changed.
+    sharp_drawn: std::cell::RefCell<Option<Vec<u8>>>,
+    /// What the next sharp solids are to be drawn from ([`Self::update_view`]).
+    sharp_next: Vec<u8>,
+    /// The pixels of the target the volume and its contact shadow may cover
+    /// ([`Self::update_view`]): x0, y0, x1, y1 (x1 and y1 past the last).
+    cover: [u32; 4],
+    /// The view of the frame before the last [`Self::update_view`]'s, and whether the last
+    /// one kept it: while the camera moves, a layered frame would draw the full-resolution
+    /// solids anew every frame (on lavapipe at 1280x720 that halved the frame rate of a
+    /// turning camera, 21 to 10 fps), so it draws one frame at the smaller scale instead.
+    last_view: Option<[f32; 16]>,
+    view_still: bool,
+    /// Whether the last frame was drawn layered.
+    layered_last: std::cell::Cell<bool>,
     gradient_pipeline: wgpu::ComputePipeline,
     slice_uniforms: wgpu::Buffer,
     solid_uniforms: wgpu::Buffer,
@@ -572,41 +593,50 @@ impl VolumeRenderer {
                 multiview_mask: None,
                 cache: None,
             });
-            let solid_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("solids"),
-                layout: Some(&pipeline_layout(d, "solids", &[&solid_layout])),
-                vertex: wgpu::VertexState {
-                    module: &solids_src,
-                    entry_point: Some(solids.entry("vs_solid", staged)?),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
-                    })],
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &solids_src,
-                    entry_point: Some(solids.entry("fs_solid", staged)?),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                multiview_mask: None,
-                cache: None,
-            });
+            // The solids as the frame shows them; drawn apart at the window's resolution
+            // (without the contact shadow); and in the volume's smaller layer (their depth,
+            // and the contact shadow as a darkening).
+            let vs_solid = solids.entry("vs_solid", staged)?;
+            let solid_pipeline_with = |fs_entry| {
+                d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                    label: Some("solids"),
+                    layout: Some(&pipeline_layout(d, "solids", &[&solid_layout])),
+                    vertex: wgpu::VertexState {
+                        module: &solids_src,
+                        entry_point: Some(vs_solid),
+                        compilation_options: Default::default(),
+                        buffers: &[Some(wgpu::VertexBufferLayout {
+                            array_stride: std::mem::size_of::<Vertex>() as u64,
+                            step_mode: wgpu::VertexStepMode::Vertex,
+                            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+                        })],
+                    },
+                    fragment: Some(wgpu::FragmentState {
+                        module: &solids_src,
+                        entry_point: Some(fs_entry),
+                        compilation_options: Default::default(),
+                        targets: &[Some(wgpu::ColorTargetState {
+                            format: FORMAT,
+                            blend: None,
+                            write_mask: wgpu::ColorWrites::ALL,
+                        })],
+                    }),
+                    primitive: wgpu::PrimitiveState::default(),
+                    depth_stencil: Some(wgpu::DepthStencilState {
+                        format: DEPTH,
+                        depth_write_enabled: Some(true),
+                        depth_compare: Some(wgpu::CompareFunction::Less),
+                        stencil: Default::default(),
+                        bias: Default::default(),
+                    }),
+                    multisample: Default::default(),
+                    multiview_mask: None,
+                    cache: None,
+                })
+            };
+            let solid_pipeline = solid_pipeline_with(solids.entry("fs_solid", staged)?);
+            let sharp_pipeline = solid_pipeline_with(solids.entry("fs_solid_sharp", staged)?);
+            let shadow_pipeline = solid_pipeline_with(solids.entry("fs_solid_shadow", staged)?);
             let contact_pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("contact shadow"),
                 layout: Some(&pipeline_layout(d, "contact shadow", &[&contact_layout])),
@@ -698,6 +728,14 @@ impl VolumeRenderer {
                 depth: depth_view(d, width, height),
                 slice_pipeline,
                 solid_pipeline,
+                sharp_pipeline,
+                shadow_pipeline,
+                sharp_drawn: std::cell::RefCell::new(None),
+                sharp_next: Vec::new(),
+                cover: [0, 0, width, height],
+                last_view: None,
+                view_still: false,
+                layered_last: std::cell::Cell::new(false),
                 gradient_pipeline,
                 slice_uniforms,
                 solid_uniforms,
@@ -733,6 +771,7 @@ impl VolumeRenderer {
         self.width = width;
         self.height = height;
         self.depth = depth_view(&ctx.device, width, height);
+        *self.sharp_drawn.get_mut() = None;
     }
 
     /// Makes the volume textures for `dims` cells (when they changed); a volume larger
@@ -944,6 +983,9 @@ impl VolumeRenderer {
         let aspect = self.width as f32 / self.height.max(1) as f32;
         let view_proj: Mat4 = Mat4::from_translation(Vec3::new(settings.view_shift, 0.0, 0.0))
             * camera.view_proj(aspect);
+        let view = view_proj.to_cols_array();
+        self.view_still = self.last_view.is_none_or(|v| v == view);
+        self.last_view = Some(view);
         let eye = camera.eye();
         let dir = (center - eye).normalize_or_zero();
         let axis = (0..3)
@@ -1007,6 +1049,26 @@ impl VolumeRenderer {
         ctx.queue
             .write_buffer(&self.instances, 0, bytemuck::cast_slice(&[sphere, floor]));
         self.draw_solids = [solids.sphere.is_some(), solids.floor.is_some()];
+        self.cover = cover(
+            view_proj,
+            (box_min, box_max),
+            solids.floor.map(|y| (y, self.contact_next.map)),
+            (self.width, self.height),
+        );
+        // The sharp solids' inputs: the contact shadow's map and strength are not theirs.
+        let sharp_uniforms = SolidUniforms {
+            light: settings.light_dir.extend(0.0).to_array(),
+            map: [0.0; 4],
+            ..sol
+        };
+        self.sharp_next.clear();
+        self.sharp_next
+            .extend_from_slice(bytemuck::bytes_of(&sharp_uniforms));
+        self.sharp_next
+            .extend_from_slice(bytemuck::cast_slice(&[sphere, floor]));
+        self.sharp_next
+            .extend_from_slice(bytemuck::cast_slice(&settings.background.to_array()));
+        self.sharp_next.extend(self.draw_solids.map(u8::from));
     }
 
     /// Makes the normals of the density uploaded last, if not made yet; returns the ms
@@ -1040,6 +1102,22 @@ impl VolumeRenderer {
         &self,
         ctx: &GpuContext,
         target: &wgpu::TextureView,
+        settings: &RenderSettings,
+    ) -> Result<FrameTimes, GpuError> {
+        self.render_layered(ctx, target, None, settings)
+    }
+
+    /// [`VolumeRenderer::render`]; with a `layer` (a second [`FORMAT`] target of the same
+    /// size) and a render scale below 1, the sphere and the floor go into `target` at its
+    /// full resolution and the volume, smaller, into the layer's top-left part as
+    /// premultiplied colour over transparent, tested against the solids' depth at its own
+    /// resolution: the viewer's blit lays the layer over the solids, so their edges stay
+    /// sharp while the volume is drawn small.
+    pub fn render_layered(
+        &self,
+        ctx: &GpuContext,
+        target: &wgpu::TextureView,
+        layer: Option<&wgpu::TextureView>,
         settings: &RenderSettings,
     ) -> Result<FrameTimes, GpuError> {
         let mut times = FrameTimes {
@@ -1084,12 +1162,34 @@ impl VolumeRenderer {
                 pass.set_bind_group(0, &v.contact_bind, &[]);
                 pass.draw(0..3, 0..1);
             }
-            let mut pass = clear_pass(
-                enc,
-                "frame",
-                Some((target, settings.background)),
-                &self.depth,
-            );
+            let layered = layer.filter(|_| scale < 1.0 && self.view_still);
+            self.layered_last.set(layered.is_some());
+            let mut sharp = self.sharp_drawn.borrow_mut();
+            if layered.is_none() {
+                *sharp = None;
+            } else if sharp.as_deref() != Some(&self.sharp_next[..]) {
+                // The solids at the target's own resolution, with their own depth, when
+                // they moved (the camera, the sphere) or the target was drawn over.
+                let mut pass = clear_pass(
+                    enc,
+                    "solids",
+                    Some((target, settings.background)),
+                    &self.depth,
+                );
+                self.draw_solids_into(&mut pass, &self.sharp_pipeline);
+                *sharp = Some(self.sharp_next.clone());
+            }
+            // The volume: into the layer (transparent where it is not, the solids' depth
+            // only) or over the solids in the target, in its top-left part when smaller.
+            let mut pass = match layered {
+                Some(l) => clear_pass_transparent(enc, "volume layer", l, &self.depth),
+                None => clear_pass(
+                    enc,
+                    "frame",
+                    Some((target, settings.background)),
+                    &self.depth,
+                ),
+            };
             if scale < 1.0 {
                 pass.set_viewport(
                     0.0,
@@ -1100,22 +1200,103 @@ impl VolumeRenderer {
                     1.0,
                 );
             }
-            pass.set_pipeline(&self.solid_pipeline);
-            pass.set_bind_group(0, &self.solid_bind, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            if self.draw_solids[0] {
-                pass.draw_indexed(self.sphere_range.clone(), 0, 0..1);
-            }
-            if self.draw_solids[1] {
-                pass.draw_indexed(self.floor_range.clone(), 0, 1..2);
-            }
+            let solids = if layered.is_some() {
+                &self.shadow_pipeline
+            } else {
+                &self.solid_pipeline
+            };
+            self.draw_solids_into(&mut pass, solids);
             pass.set_pipeline(&self.slice_pipeline);
             pass.set_bind_group(0, &v.slice_bind, &[]);
             pass.draw(0..6, 0..settings.slices.max(1));
         })?;
         Ok(times)
     }
+}
+
+/// The pixels of a `size` target that the volume's box and the contact shadow's floor
+/// rectangle (its height and x0, z0, x1, z1) cover under `view_proj`, with a margin for the
+/// stretched layer's filter; the whole target where a corner is behind the eye.
+fn cover(
+    view_proj: Mat4,
+    (lo, hi): (Vec3, Vec3),
+    floor: Option<(f32, [f32; 4])>,
+    size: (u32, u32),
+) -> [u32; 4] {
+    let whole = [0, 0, size.0, size.1];
+    let mut corners: Vec<Vec3> = (0..8)
+        .map(|i| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect();
+    if let Some((y, m)) = floor {
+        corners.extend([
+            Vec3::new(m[0], y, m[1]),
+            Vec3::new(m[2], y, m[1]),
+            Vec3::new(m[0], y, m[3]),
+            Vec3::new(m[2], y, m[3]),
+        ]);
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+    for c in corners {
+        let clip = view_proj * c.extend(1.0);
+        if clip.w <= 1e-6 || !clip.is_finite() {
+            return whole;
+        }
+        let (x, y) = (clip.x / clip.w, clip.y / clip.w);
+        let (px, py) = (
+            (x + 1.0) * 0.5 * size.0 as f32,
+            (1.0 - y) * 0.5 * size.1 as f32,
+        );
+        (x0, y0, x1, y1) = (x0.min(px), y0.min(py), x1.max(px), y1.max(py));
+    }
+    // The filter reads a texel of the smaller layer beyond its edge: a few window pixels.
+    const MARGIN: f32 = 8.0 / MIN_RENDER_SCALE;
+    let clamp = |v: f32, max: u32| (v.max(0.0) as u32).min(max);
+    [
+        clamp((x0 - MARGIN).floor(), size.0),
+        clamp((y0 - MARGIN).floor(), size.1),
+        clamp((x1 + MARGIN).ceil(), size.0),
+        clamp((y1 + MARGIN).ceil(), size.1),
+    ]
+}
+
+impl VolumeRenderer {
+    /// The pixels the volume and its contact shadow may cover in the last frame, where it
+    /// was drawn layered (x0, y0, x1, y1): elsewhere the layer is clear, and the window
+    /// shows the solids. `None`: the last frame is all in the target.
+    pub fn cover(&self) -> Option<[u32; 4]> {
+        self.layered_last.get().then_some(self.cover)
+    }
+
+    /// The sphere and the floor of the last [`VolumeRenderer::update_view`], with `pipeline`.
+    fn draw_solids_into(&self, pass: &mut wgpu::RenderPass<'_>, pipeline: &wgpu::RenderPipeline) {
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &self.solid_bind, &[]);
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        if self.draw_solids[0] {
+            pass.draw_indexed(self.sphere_range.clone(), 0, 0..1);
+        }
+        if self.draw_solids[1] {
+            pass.draw_indexed(self.floor_range.clone(), 0, 1..2);
+        }
+    }
+}
+
+/// A render pass that clears `view` to transparent black (a premultiplied layer) and the
+/// depth to the far plane.
+fn clear_pass_transparent<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    view: &wgpu::TextureView,
+    depth: &wgpu::TextureView,
+) -> wgpu::RenderPass<'e> {
+    clear_pass_to(enc, label, Some((view, wgpu::Color::TRANSPARENT)), depth)
 }
 
 /// Records `record` into one submission inside an error scope, waits for the GPU, and
@@ -1143,17 +1324,31 @@ pub(crate) fn clear_pass<'e>(
     color: Option<(&wgpu::TextureView, Vec3)>,
     depth: &wgpu::TextureView,
 ) -> wgpu::RenderPass<'e> {
-    let attachment = color.map(|(view, bg)| wgpu::RenderPassColorAttachment {
+    let color = color.map(|(view, bg)| {
+        let c = wgpu::Color {
+            r: bg.x as f64,
+            g: bg.y as f64,
+            b: bg.z as f64,
+            a: 1.0,
+        };
+        (view, c)
+    });
+    clear_pass_to(enc, label, color, depth)
+}
+
+/// [`clear_pass`] with the colour as given (alpha too).
+fn clear_pass_to<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    color: Option<(&wgpu::TextureView, wgpu::Color)>,
+    depth: &wgpu::TextureView,
+) -> wgpu::RenderPass<'e> {
+    let attachment = color.map(|(view, c)| wgpu::RenderPassColorAttachment {
         view,
         depth_slice: None,
         resolve_target: None,
         ops: wgpu::Operations {
-            load: wgpu::LoadOp::Clear(wgpu::Color {
-                r: bg.x as f64,
-                g: bg.y as f64,
-                b: bg.z as f64,
-                a: 1.0,
-            }),
+            load: wgpu::LoadOp::Clear(c),
             store: wgpu::StoreOp::Store,
         },
     });
@@ -1253,19 +1448,27 @@ impl Offscreen {
         }
     }
 
-    /// The target's pixels, RGBA8 (sRGB), top row first.
+    /// The target's pixels, RGBA8 (sRGB), top row first, opaque.
     pub fn read(&self, ctx: &GpuContext) -> Result<image::RgbaImage, GpuError> {
+        let mut img = self.read_with_alpha(ctx)?;
+        for px in img.pixels_mut() {
+            px[3] = 255;
+        }
+        Ok(img)
+    }
+
+    /// [`Offscreen::read`] with the alpha the target holds (a layer's coverage).
+    pub fn read_with_alpha(&self, ctx: &GpuContext) -> Result<image::RgbaImage, GpuError> {
         let bytes = read_texels(
             ctx,
             &self.texture,
             [self.width, self.height, 1],
             "reading the frame",
         )?;
-        let mut img = image::RgbaImage::new(self.width, self.height);
-        for (p, px) in bytes.chunks_exact(4).zip(img.pixels_mut()) {
-            *px = image::Rgba([p[0], p[1], p[2], 255]);
-        }
-        Ok(img)
+        image::RgbaImage::from_raw(self.width, self.height, bytes).ok_or_else(|| GpuError::Wgpu {
+            context: "reading the frame".into(),
+            message: "fewer texels than the frame's size".into(),
+        })
     }
 }
 
@@ -1395,6 +1598,24 @@ impl Capture {
         self.renderer
             .update_view(ctx, &self.camera, &Solids::of(&sim.params), &self.settings);
         self.draw_and_read(ctx, t.elapsed().as_secs_f64() * 1e3)
+    }
+
+    /// [`Capture::frame`] as the viewer draws it smaller ([`VolumeRenderer::render_layered`],
+    /// at the settings' render scale): the solids at full resolution and the volume's layer
+    /// (premultiplied, transparent where nothing covers), both read back.
+    pub fn frame_layered(
+        &mut self,
+        ctx: &GpuContext,
+        sim: &crate::sim::Simulation,
+        spacing_m: f32,
+    ) -> Result<(image::RgbaImage, image::RgbaImage), GpuError> {
+        self.renderer.upload_beads(ctx, sim, spacing_m)?;
+        self.renderer
+            .update_view(ctx, &self.camera, &Solids::of(&sim.params), &self.settings);
+        let layer = Offscreen::new(ctx, self.target.width, self.target.height)?;
+        self.renderer
+            .render_layered(ctx, &self.target.view, Some(&layer.view), &self.settings)?;
+        Ok((self.target.read(ctx)?, layer.read_with_alpha(ctx)?))
     }
 
     /// Draws the prepared frame and reads it back; `upload_ms` is what preparing it took.

@@ -107,7 +107,12 @@ pub const STAGES: &[Stage] = &[
     render!(
         "solids",
         common: false,
-        [Entry::new("vs_solid"), Entry::new("fs_solid")],
+        [
+            Entry::new("vs_solid"),
+            Entry::new("fs_solid"),
+            Entry::new("fs_solid_sharp"),
+            Entry::new("fs_solid_shadow"),
+        ],
         [&[
             Binding::new("u", 0, Uniform, VF).mirrors(&super::SOLID_UNIFORMS),
             Binding::new("instances", 1, Read, V).mirrors(&super::SOLID_INSTANCE),
@@ -143,12 +148,20 @@ pub const STAGES: &[Stage] = &[
             Binding::new("linear", 2, BindingKind::Sampler, F),
         ]]
     ),
-    // The viewer's one pass to the window: the drawn part of the frame stretched over it,
-    // the panel's overlay laid on top.
+    // The viewer's one pass to the window: the drawn part of the frame stretched over it
+    // (layered: the volume's layer stretched over the solids), the panel's overlay on top.
     render!(
         "blit",
         common: false,
-        [Entry::new("vs"), Entry::new("fs"), Entry::new("fs_frame")],
+        [
+            Entry::new("vs"),
+            Entry::new("fs"),
+            Entry::new("fs_frame"),
+            Entry::new("fs_layered"),
+            Entry::new("fs_frame_layered"),
+            Entry::new("fs_sharp"),
+            Entry::new("fs_frame_sharp"),
+        ],
         [&[
             Binding::new("u", 0, Uniform, F).mirrors(&super::BLIT_UNIFORMS),
             Binding::new(
@@ -166,6 +179,15 @@ pub const STAGES: &[Stage] = &[
                 3,
                 BindingKind::Texture {
                     filterable: false,
+                    dim: D2
+                },
+                F
+            ),
+            Binding::new(
+                "layer",
+                4,
+                BindingKind::Texture {
+                    filterable: true,
                     dim: D2
                 },
                 F

@@ -415,6 +415,24 @@ impl Scene {
             .map_or(1.0, |m| m.opacity)
     }
 
+    /// Whether the scene is the same material at any bead count: every body fills a volume
+    /// with a material in physical units, and the pressure and the drag are physical (or
+    /// none). A per-bead scene is another material at another count.
+    pub fn same_material_at_any_count(&self) -> bool {
+        let s = &self.solver;
+        !self.bodies.is_empty()
+            && self.bodies.iter().all(|b| {
+                !matches!(b.shape, ShapeDesc::Chain { .. })
+                    && self
+                        .materials
+                        .iter()
+                        .any(|m| m.name == b.material && m.is_physical())
+            })
+            && s.pressure_n_m.is_none()
+            && s.bulk_modulus_pa.is_some()
+            && (s.drag_n_s_per_m4.is_some() || s.drag_n_s_per_m == 0.0)
+    }
+
     /// Reads and checks a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();

@@ -214,10 +214,13 @@ impl Picture {
     }
 
     /// Draws the volume made last by [`Picture::prepare_volume`] with `camera`; returns
-    /// the slices' ms.
+    /// the slices' ms. With a `layer`, a render scale below 1 draws the solids into
+    /// `target` at full resolution and the volume into the layer
+    /// ([`crate::render::VolumeRenderer::render_layered`]).
     pub fn draw_volume(
         &mut self,
         target: &wgpu::TextureView,
+        layer: Option<&wgpu::TextureView>,
         camera: &Camera,
         settings: &RenderSettings,
     ) -> anyhow::Result<f64> {
@@ -225,7 +228,18 @@ impl Picture {
             anyhow::bail!("only a slice picture draws in parts");
         };
         renderer.update_view(&self.ctx, camera, &self.prepared, settings);
-        Ok(renderer.render(&self.ctx, target, settings)?.slices_ms)
+        Ok(renderer
+            .render_layered(&self.ctx, target, layer, settings)?
+            .slices_ms)
+    }
+
+    /// The pixels the volume may cover in the last frame drawn in parts, where it was
+    /// drawn layered: [`crate::render::VolumeRenderer::cover`].
+    pub fn cover(&self) -> Option<[u32; 4]> {
+        match &self.draw {
+            Draw::Slices(renderer) => renderer.cover(),
+            Draw::Meshes { .. } => None,
+        }
     }
 
     /// Draws `beads`; `gpu` is the GPU solver that holds the same state, with its

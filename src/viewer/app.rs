@@ -26,7 +26,7 @@ use crate::sim::gpu::{GpuContext, GpuError};
 
 /// Shortest time between two redraws: the window draws at most 60 frames a second, and
 /// leaves the rest of the machine to the simulation.
-const MIN_FRAME: Duration = Duration::from_micros(16_667);
+pub(super) const MIN_FRAME: Duration = Duration::from_micros(16_667);
 /// Without input the panel runs (and its stats are written) at least this often; in
 /// between, a redraw shows the panel painted before (egui's layout alone costs a software
 /// GPU's machine milliseconds a frame).
@@ -146,8 +146,11 @@ struct Gfx {
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     ctx: Arc<GpuContext>,
-    /// What the volume is drawn into (at full quality all of it, else its top-left part).
+    /// What the volume is drawn into (at full quality all of it, else its top-left part),
+    /// or, while the volume is drawn smaller, the sphere and the floor at full resolution.
     frame: Offscreen,
+    /// The volume drawn smaller, over transparent (laid over `frame` by the blit).
+    layer: Offscreen,
     /// The panel, transparent elsewhere.
     overlay: Overlay,
     blit: Blit,
@@ -170,7 +173,7 @@ struct Gfx {
 
 /// The adaptive quality a window on `ctx` starts with: on a software adapter from the
 /// lowest level, on a hardware one from full quality; or off.
-fn adaptive(on: bool, ctx: &GpuContext) -> AdaptiveQuality {
+pub(super) fn adaptive(on: bool, ctx: &GpuContext) -> AdaptiveQuality {
     match (on, ctx.adapter.device_type.as_str()) {
         (false, _) => AdaptiveQuality::off(),
         (true, "Cpu") => AdaptiveQuality::from_lowest(),
@@ -180,7 +183,7 @@ fn adaptive(on: bool, ctx: &GpuContext) -> AdaptiveQuality {
 
 /// What a redraw did to the frame target.
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum VolumeWork {
+pub(super) enum VolumeWork {
     /// Nothing: the window shows the frame drawn before.
     None,
     /// Made a new state's volume, to draw next frame.
@@ -219,9 +222,10 @@ struct Blit {
     uniforms: wgpu::Buffer,
     sampler: wgpu::Sampler,
     surface_format: wgpu::TextureFormat,
-    /// With the overlay and without, for the surface and for a screenshot.
-    to_surface: [wgpu::RenderPipeline; 2],
-    to_offscreen: [wgpu::RenderPipeline; 2],
+    /// With the overlay and without, then the same layered, then the same where the layer
+    /// is clear ([`Blit::run`]), for the surface and for a screenshot.
+    to_surface: [wgpu::RenderPipeline; 6],
+    to_offscreen: [wgpu::RenderPipeline; 6],
     offscreen_format: wgpu::TextureFormat,
 }
 
@@ -250,14 +254,8 @@ impl Blit {
             FORMAT
         };
         Ok(Self {
-            to_surface: [
-                blit_pipeline(ctx, &layout, surface, "fs")?,
-                blit_pipeline(ctx, &layout, surface, "fs_frame")?,
-            ],
-            to_offscreen: [
-                blit_pipeline(ctx, &layout, offscreen_format, "fs")?,
-                blit_pipeline(ctx, &layout, offscreen_format, "fs_frame")?,
-            ],
+            to_surface: blit_pipelines(ctx, &layout, surface)?,
+            to_offscreen: blit_pipelines(ctx, &layout, offscreen_format)?,
             surface_format: surface,
             offscreen_format,
             layout,
@@ -268,11 +266,18 @@ impl Blit {
 
     /// The drawn part of `frame` (at `scale`) and the overlay, into `target`: the
     /// window's surface, or else an offscreen target's view in `offscreen_format`. The
-    /// overlay is read only right of its left edge.
+    /// overlay is read only right of its left edge. With `layer` (the volume drawn apart,
+    /// at `scale`, and the pixels it may cover), `frame` holds the solids at full
+    /// resolution and the layer is laid over them there; elsewhere the solids are copied.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one pass's inputs, each distinct"
+    )]
     fn run(
         &self,
         ctx: &GpuContext,
         frame: &Offscreen,
+        layer: Option<(&Offscreen, [u32; 4])>,
         scale: f32,
         overlay: &Overlay,
         target: &wgpu::TextureView,
@@ -283,6 +288,14 @@ impl Blit {
             Some(v) => (v, false),
             None => (&frame.view, true),
         };
+        // The layer is read the same way as the frame.
+        let layer_view = layer.map_or(source, |(l, _)| {
+            if srgb_source {
+                &l.view
+            } else {
+                l.linear_view.as_ref().unwrap_or(&l.view)
+            }
+        });
         let (pipelines, format) = if to_surface {
             (&self.to_surface, self.surface_format)
         } else {
@@ -307,6 +320,7 @@ impl Blit {
                 ("frame", wgpu::BindingResource::TextureView(source)),
                 ("linear", wgpu::BindingResource::Sampler(&self.sampler)),
                 ("overlay", wgpu::BindingResource::TextureView(&overlay.view)),
+                ("layer", wgpu::BindingResource::TextureView(layer_view)),
             ],
         )?;
         let mut enc = ctx.device.create_command_encoder(&Default::default());
@@ -328,15 +342,40 @@ impl Blit {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &bind, &[]);
-            let h = frame.height;
-            for (pipeline, x, w) in [
-                (&pipelines[1], 0, left),
-                (&pipelines[0], left, frame.width - left),
-            ] {
-                if w > 0 {
-                    pass.set_scissor_rect(x, 0, w, h);
-                    pass.set_pipeline(pipeline);
-                    pass.draw(0..3, 0..1);
+            let (fw, fh) = (frame.width, frame.height);
+            // Left of the panel and under it; layered, the solids everywhere and then the
+            // layer laid over them where it covers anything.
+            for (with_panel, x0, x1) in [(false, 0, left), (true, left, fw)] {
+                let k = usize::from(!with_panel);
+                let draws = match layer {
+                    None => vec![(k, [x0, 0, x1, fh])],
+                    // The layer over the solids where it covers anything; the solids alone
+                    // around that (where the volume fills most of the picture, all of it
+                    // is laid over: one pass, not five).
+                    Some((_, c)) => {
+                        let [a, b] = [c[0].clamp(x0, x1), c[1].min(fh)];
+                        let [cx, d] = [c[2].clamp(a, x1), c[3].clamp(b, fh)];
+                        let covered = u64::from(cx - a) * u64::from(d - b);
+                        let whole = u64::from(x1 - x0) * u64::from(fh);
+                        if 2 * covered > whole {
+                            vec![(2 + k, [x0, 0, x1, fh])]
+                        } else {
+                            vec![
+                                (2 + k, [a, b, cx, d]),
+                                (4 + k, [x0, 0, x1, b]),
+                                (4 + k, [x0, d, x1, fh]),
+                                (4 + k, [x0, b, a, d]),
+                                (4 + k, [cx, b, x1, d]),
+                            ]
+                        }
+                    }
+                };
+                for (p, [a, b, c, d]) in draws {
+                    if c > a && d > b {
+                        pass.set_scissor_rect(a, b, c - a, d - b);
+                        pass.set_pipeline(&pipelines[p]);
+                        pass.draw(0..3, 0..1);
+                    }
                 }
             }
         }
@@ -450,6 +489,171 @@ impl ApplicationHandler for App {
     }
 }
 
+/// The viewer of `opts` on `ctx`, drawing `size` frames: the session (at the count that
+/// keeps real time on a software GPU, see [`super::resolution`]), its simulation's workers
+/// and the adaptive quality. The window and the headless bench share it.
+pub(super) fn start_viewer(
+    opts: &ViewOptions,
+    ctx: &Arc<GpuContext>,
+    (w, h): (u32, u32),
+) -> anyhow::Result<Viewer> {
+    let backend = opts
+        .replay
+        .as_ref()
+        .map_or(opts.setup.backend, |r| r.setup.backend);
+    let sim_gpu = backend.simulates_on(ctx).then(|| ctx.clone());
+    let whole_frames = opts.exit_after_frames > 0 && opts.script.is_none();
+    // Beside a software GPU the simulation gets half the cores (the rasterizer runs on
+    // them too); beside a hardware one all but the window's.
+    let software = ctx.adapter.device_type == "Cpu";
+    let sim_threads = if software {
+        super::live::software_gpu_threads(super::live::cores())
+    } else {
+        super::live::default_threads()
+    };
+    // On a software GPU a scene that keeps its material at any count starts at the
+    // largest count that keeps real time here (unless the count was given, or the run
+    // is a replay, or whole frames, whose frames must not depend on this machine).
+    let mut setup = opts.setup.clone();
+    let mut fit = None;
+    if software
+        && sim_gpu.is_none()
+        && opts.replay.is_none()
+        && setup.beads.is_none()
+        && !whole_frames
+    {
+        let scene = setup.load_scene(opts.base.as_deref())?;
+        if scene.same_material_at_any_count() {
+            let f = super::resolution::fit(&setup, opts.base.as_deref(), sim_threads)?;
+            if f.reduced() {
+                setup.beads = Some(f.chosen.beads);
+            }
+            fit = Some(f);
+        }
+    }
+    let mut session = match &opts.replay {
+        Some(r) => Session::for_replay(r, sim_gpu)?,
+        None => Session::new(&setup, opts.base.as_deref(), sim_gpu)?,
+    };
+    if let Some((speed, until)) = opts.script.as_ref().and_then(|s| s.sphere_push) {
+        session.push_sphere(speed, until)?;
+    }
+    let mut viewer = Viewer::new(session);
+    viewer.whole_frames = whole_frames;
+    viewer.sim_threads = sim_threads;
+    viewer.fit = fit;
+    viewer.picture = Some(Picture::new(ctx.clone(), PictureKind::Slices, w, h)?);
+    viewer.window_gpu = Some(ctx.clone());
+    viewer.quality = adaptive(opts.adaptive_quality && !whole_frames, ctx);
+    Ok(viewer)
+}
+
+/// Brings the frame target up to the newest finished frame, the camera and the
+/// settings (at the adaptive quality's scale and slice count). A new state's volume is
+/// made in one frame and drawn in the next while the quality is below full (a slow
+/// GPU: neither frame then costs both); at full quality, or with whole frames, both
+/// happen at once.
+pub(super) fn draw_volume(
+    v: &mut Viewer,
+    frame: &Offscreen,
+    layer: &Offscreen,
+) -> anyhow::Result<VolumeWork> {
+    let scale = v.quality.render_scale();
+    let settings = RenderSettings {
+        slices: v.quality.slices(v.settings.slices),
+        render_scale: scale,
+        ..v.settings
+    };
+    let Some(pic) = &mut v.picture else {
+        return Ok(VolumeWork::None);
+    };
+    v.stats.ms_upload = 0.0;
+    v.stats.ms_gradient = 0.0;
+    v.stats.ms_slices = 0.0;
+    // A volume made and not drawn yet is drawn before a newer one is made.
+    let draw_pending = v.dirty || settings != v.drawn_with;
+    if std::mem::take(&mut v.new_state) {
+        let pipelined = !v.whole_frames && v.quality.level() < 1.0;
+        if pipelined && draw_pending {
+            v.new_state = true;
+        } else {
+            let [upload, gradient] = pic.prepare_volume(&v.shown)?;
+            v.stats.ms_upload = upload;
+            v.stats.ms_gradient = gradient;
+            v.dirty = true;
+            if pipelined {
+                return Ok(VolumeWork::Prepared);
+            }
+        }
+    }
+    if !(std::mem::take(&mut v.dirty) || settings != v.drawn_with) {
+        return Ok(VolumeWork::None);
+    }
+    v.stats.ms_slices = pic.draw_volume(&frame.view, Some(&layer.view), &v.camera, &settings)?;
+    v.drawn_with = settings;
+    Ok(VolumeWork::Drawn)
+}
+
+/// The scripted run's record of the frame `v` just drew (`frame_ms`: since the one before;
+/// `records`: those of the frames before).
+pub(super) fn record(
+    v: &Viewer,
+    script: &Script,
+    records: &[FrameRecord],
+    frame_ms: f64,
+) -> FrameRecord {
+    let snap = &v.shown;
+    let n = snap.pos.len().max(1) as f64;
+    let sum = snap.pos.iter().fold([0.0f64; 3], |a, p| {
+        [a[0] + p.x as f64, a[1] + p.y as f64, a[2] + p.z as f64]
+    });
+    let phase = script.phase_of(v.frames_drawn().saturating_sub(1));
+    // A phase's first frame: its own time (the interval spans the phase change).
+    let first_of_phase = records.last().is_none_or(|r| r.phase != phase);
+    FrameRecord {
+        phase,
+        frame_ms: if first_of_phase {
+            v.stats.ms_frame
+        } else {
+            frame_ms
+        },
+        render_scale: v.quality.render_scale(),
+        slices: v.quality.slices(v.settings.slices),
+        wall_s: v.started_s(),
+        sim_frame: snap.frame,
+        sim_s: snap.time_s,
+        steps: snap.steps,
+        step_ms: snap.frame_sim_ms / snap.steps_per_frame.max(1) as f64,
+        steps_per_frame: snap.steps_per_frame,
+        centroid_m: sum.map(|c| (c / n) as f32),
+        sphere_m: snap.params.sphere.map(|s| s.center_m.to_array()),
+        stages_ms: {
+            let st = &v.stats;
+            [
+                st.ms_sim,
+                st.ms_upload,
+                st.ms_gradient,
+                st.ms_slices,
+                st.ms_ui,
+                st.ms_present,
+            ]
+        },
+    }
+}
+
+/// A scripted frame's phase settings: the quality on or off, the camera's turn.
+pub(super) fn begin_phase_frame(v: &mut Viewer, script: &Script, ctx: &GpuContext) {
+    let phase = script.phases[script.phase_of(v.frames_drawn())];
+    if v.quality.on != phase.adaptive {
+        v.quality = adaptive(phase.adaptive, ctx);
+        v.dirty = true;
+    }
+    if phase.orbit_deg != 0.0 {
+        v.camera.yaw_deg += phase.orbit_deg;
+        v.dirty = true;
+    }
+}
+
 /// Whether an event starts a press (those over the panel belong to the panel).
 fn is_press(e: &WindowEvent) -> bool {
     matches!(
@@ -525,20 +729,10 @@ impl Gfx {
             color_space: wgpu::SurfaceColorSpace::Auto,
         };
         surface.configure(&ctx.device, &config);
-        let backend = opts
-            .replay
-            .as_ref()
-            .map_or(opts.setup.backend, |r| r.setup.backend);
-        let sim_gpu = backend.simulates_on(&ctx).then(|| ctx.clone());
-        let mut session = match &opts.replay {
-            Some(r) => Session::for_replay(r, sim_gpu)?,
-            None => Session::new(&opts.setup, opts.base.as_deref(), sim_gpu)?,
-        };
-        if let Some((speed, until)) = opts.script.as_ref().and_then(|s| s.sphere_push) {
-            session.push_sphere(speed, until)?;
-        }
         let (w, h) = (config.width, config.height);
+        let viewer = start_viewer(opts, &ctx, (w, h))?;
         let frame = Offscreen::new(&ctx, w, h)?;
+        let layer = Offscreen::new(&ctx, w, h)?;
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
@@ -554,12 +748,6 @@ impl Gfx {
             egui_wgpu::RendererOptions::default(),
         );
         log::debug!("surface {format:?}");
-        let whole_frames = opts.exit_after_frames > 0 && opts.script.is_none();
-        let mut viewer = Viewer::new(session);
-        viewer.whole_frames = whole_frames;
-        viewer.picture = Some(Picture::new(ctx.clone(), PictureKind::Slices, w, h)?);
-        viewer.window_gpu = Some(ctx.clone());
-        viewer.quality = adaptive(opts.adaptive_quality && !whole_frames, &ctx);
         Ok(Self {
             window,
             instance,
@@ -568,6 +756,7 @@ impl Gfx {
             overlay: Overlay::new(&ctx, w, h),
             config,
             frame,
+            layer,
             egui_ctx,
             egui_state,
             egui_renderer,
@@ -594,6 +783,7 @@ impl Gfx {
             p.resize(width, height);
         }
         self.frame = Offscreen::new(&self.ctx, width, height)?;
+        self.layer = Offscreen::new(&self.ctx, width, height)?;
         self.overlay = Overlay::new(&self.ctx, width, height);
         self.painted = None;
         self.viewer.dirty = true;
@@ -615,22 +805,14 @@ impl Gfx {
             .replace(t0)
             .map(|t| t0.duration_since(t).as_secs_f64() * 1e3);
         if let Some(script) = &self.script {
-            let phase = script.phases[script.phase_of(self.viewer.frames_drawn())];
-            if self.viewer.quality.on != phase.adaptive {
-                self.viewer.quality = adaptive(phase.adaptive, &self.ctx);
-                self.viewer.dirty = true;
-            }
-            if phase.orbit_deg != 0.0 {
-                self.viewer.camera.yaw_deg += phase.orbit_deg;
-                self.viewer.dirty = true;
-            }
+            begin_phase_frame(&mut self.viewer, script, &self.ctx);
         }
         if let Err(e) = self.viewer.tick() {
             // A failed step (a GPU error, a bad parameter) is shown, not fatal.
             self.viewer.message = Some(format!("{e:#}"));
             self.viewer.held = true;
         }
-        let work = self.draw_volume()?;
+        let work = draw_volume(&mut self.viewer, &self.frame, &self.layer)?;
         let t = Instant::now();
         self.draw_panel();
         self.viewer.stats.ms_ui = t.elapsed().as_secs_f64() * 1e3;
@@ -657,95 +839,15 @@ impl Gfx {
             self.viewer.quality.update(ms as f32);
         }
         if let Some(script) = &self.script {
-            let record = self.record(script, interval_ms.unwrap_or(ms));
+            let record = record(
+                &self.viewer,
+                script,
+                &self.records,
+                interval_ms.unwrap_or(ms),
+            );
             self.records.push(record);
         }
         Ok(())
-    }
-
-    /// The scripted run's record of the frame just drawn (`frame_ms`: since the one before).
-    fn record(&self, script: &Script, frame_ms: f64) -> FrameRecord {
-        let v = &self.viewer;
-        let snap = &v.shown;
-        let n = snap.pos.len().max(1) as f64;
-        let sum = snap.pos.iter().fold([0.0f64; 3], |a, p| {
-            [a[0] + p.x as f64, a[1] + p.y as f64, a[2] + p.z as f64]
-        });
-        let phase = script.phase_of(v.frames_drawn().saturating_sub(1));
-        // A phase's first frame: its own time (the interval spans the phase change).
-        let first_of_phase = self.records.last().is_none_or(|r| r.phase != phase);
-        FrameRecord {
-            phase,
-            frame_ms: if first_of_phase {
-                v.stats.ms_frame
-            } else {
-                frame_ms
-            },
-            render_scale: v.quality.render_scale(),
-            slices: v.quality.slices(v.settings.slices),
-            wall_s: v.started_s(),
-            sim_frame: snap.frame,
-            sim_s: snap.time_s,
-            steps: snap.steps,
-            step_ms: snap.frame_sim_ms / snap.steps_per_frame.max(1) as f64,
-            steps_per_frame: snap.steps_per_frame,
-            centroid_m: sum.map(|c| (c / n) as f32),
-            sphere_m: snap.params.sphere.map(|s| s.center_m.to_array()),
-            stages_ms: {
-                let st = &v.stats;
-                [
-                    st.ms_sim,
-                    st.ms_upload,
-                    st.ms_gradient,
-                    st.ms_slices,
-                    st.ms_ui,
-                    st.ms_present,
-                ]
-            },
-        }
-    }
-
-    /// Brings the frame target up to the newest finished frame, the camera and the
-    /// settings (at the adaptive quality's scale and slice count). A new state's volume is
-    /// made in one frame and drawn in the next while the quality is below full (a slow
-    /// GPU: neither frame then costs both); at full quality, or with whole frames, both
-    /// happen at once.
-    fn draw_volume(&mut self) -> anyhow::Result<VolumeWork> {
-        let v = &mut self.viewer;
-        let scale = v.quality.render_scale();
-        let settings = RenderSettings {
-            slices: v.quality.slices(v.settings.slices),
-            render_scale: scale,
-            ..v.settings
-        };
-        let Some(pic) = &mut v.picture else {
-            return Ok(VolumeWork::None);
-        };
-        v.stats.ms_upload = 0.0;
-        v.stats.ms_gradient = 0.0;
-        v.stats.ms_slices = 0.0;
-        // A volume made and not drawn yet is drawn before a newer one is made.
-        let draw_pending = v.dirty || settings != v.drawn_with;
-        if std::mem::take(&mut v.new_state) {
-            let pipelined = !v.whole_frames && v.quality.level() < 1.0;
-            if pipelined && draw_pending {
-                v.new_state = true;
-            } else {
-                let [upload, gradient] = pic.prepare_volume(&v.shown)?;
-                v.stats.ms_upload = upload;
-                v.stats.ms_gradient = gradient;
-                v.dirty = true;
-                if pipelined {
-                    return Ok(VolumeWork::Prepared);
-                }
-            }
-        }
-        if !(std::mem::take(&mut v.dirty) || settings != v.drawn_with) {
-            return Ok(VolumeWork::None);
-        }
-        v.stats.ms_slices = pic.draw_volume(&self.frame.view, &v.camera, &settings)?;
-        v.drawn_with = settings;
-        Ok(VolumeWork::Drawn)
     }
 
     /// Runs the panel when it is due (input, a change in the viewer, egui's own repaint
@@ -872,6 +974,7 @@ impl Gfx {
         self.blit.run(
             &self.ctx,
             &self.frame,
+            self.drawn_layer(),
             self.viewer.drawn_with.render_scale,
             &self.overlay,
             &target,
@@ -882,6 +985,13 @@ impl Gfx {
         Ok(())
     }
 
+    /// The volume's layer, where the frame on screen was drawn in two (smaller than the
+    /// window: [`crate::render::VolumeRenderer::render_layered`]).
+    fn drawn_layer(&self) -> Option<(&Offscreen, [u32; 4])> {
+        let cover = self.viewer.picture.as_ref()?.cover()?;
+        Some((&self.layer, cover))
+    }
+
     /// Saves what the window shows as a PNG, atomically.
     fn screenshot(&self, path: &Path) -> anyhow::Result<()> {
         let shot = Offscreen::new(&self.ctx, self.frame.width, self.frame.height)?;
@@ -889,6 +999,7 @@ impl Gfx {
         self.blit.run(
             &self.ctx,
             &self.frame,
+            self.drawn_layer(),
             self.viewer.drawn_with.render_scale,
             &self.overlay,
             target,
@@ -914,6 +1025,23 @@ fn same_picture(a: &[egui::ClippedPrimitive], b: &[egui::ClippedPrimitive]) -> b
                     _ => false,
                 }
         })
+}
+
+/// The blit's pipelines into `format`: with the overlay and without, then both layered,
+/// then both where the layer is clear.
+fn blit_pipelines(
+    ctx: &GpuContext,
+    layout: &wgpu::BindGroupLayout,
+    format: wgpu::TextureFormat,
+) -> Result<[wgpu::RenderPipeline; 6], GpuError> {
+    Ok([
+        blit_pipeline(ctx, layout, format, "fs")?,
+        blit_pipeline(ctx, layout, format, "fs_frame")?,
+        blit_pipeline(ctx, layout, format, "fs_layered")?,
+        blit_pipeline(ctx, layout, format, "fs_frame_layered")?,
+        blit_pipeline(ctx, layout, format, "fs_sharp")?,
+        blit_pipeline(ctx, layout, format, "fs_frame_sharp")?,
+    ])
 }
 
 fn blit_pipeline(

@@ -4,9 +4,13 @@
 //! (which stamps them with the frame they apply at, as a recording needs).
 //!
 //! The thread holds the session for at most [`HOLD`] at a time and gives it up fairly, so
-//! a panel or a mouse move waits at most that long. It runs below the window's priority
-//! (nice 10 where the system has it), in a pool of all cores but one: on a machine of few
-//! cores the picture keeps answering and the simulation slows, not the other way round.
+//! a panel or a mouse move waits at most that long. It runs at the window's priority, in a
+//! pool of all cores but one beside a hardware GPU and of half of them beside a software
+//! one ([`software_gpu_threads`]): the pacer keeps its demand to what real time needs, and
+//! the viewer starts at a bead count whose steps fit in that
+//! ([`super::resolution`]). Below the window's priority (nice 10, as it once ran), a
+//! software GPU's threads took its core: on a 2-core EPYC the bunny at 3000 beads ran at
+//! ×0.65 of real time at nice 10 and ×0.97 at nice 0, drawing 28.5 fps either way.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,13 +29,23 @@ pub const HOLD: Duration = Duration::from_millis(4);
 /// Longest sleep between looks at the controls (held, stopped, stepped once).
 const NAP: Duration = Duration::from_millis(10);
 
-/// The simulation thread's priority on thread-priority's 0..99 scale: nice 10 on Linux,
-/// where a thread of nice 0 gets about nine tenths of a core they share.
-const PRIORITY: u8 = 22;
+/// The cores this process may use.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
+}
 
-/// Worker threads the simulation uses beside a window: all cores but one, at least one.
+/// Worker threads the simulation uses beside a window on a hardware GPU: all cores but
+/// one, at least one.
 pub fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1))
+    cores().saturating_sub(1).max(1)
+}
+
+/// Worker threads the simulation uses beside a software GPU, which rasterizes on the same
+/// cores (lavapipe, a thread per core): half the cores, at least one. The rasterizer takes
+/// what the paced simulation leaves; with it held to one thread (`LP_NUM_THREADS=1`) the
+/// picture fell from 28.7 to 21 fps at the same real time (2-core EPYC, 3000 beads).
+pub fn software_gpu_threads(cores: usize) -> usize {
+    (cores / 2).max(1)
 }
 
 #[derive(Default)]
@@ -148,26 +162,11 @@ impl Drop for SimThread {
     }
 }
 
-fn lower_priority() {
-    use thread_priority::{ThreadPriority, ThreadPriorityValue, set_current_thread_priority};
-    // The crate maps 0..99 onto nice 19..-20 (Linux): 22 is nice 10.
-    let set = ThreadPriorityValue::try_from(PRIORITY)
-        .map_err(|e| e.to_string())
-        .and_then(|v| {
-            set_current_thread_priority(ThreadPriority::Crossplatform(v)).map_err(|e| e.to_string())
-        });
-    if let Err(e) = set {
-        log::debug!("the simulation thread keeps its priority: {e}");
-    }
-}
-
 fn run(shared: &SharedSession, control: &Control, outbox: &Mutex<Outbox>, threads: usize) {
-    lower_priority();
     let work = || steps(shared, control, outbox);
     match rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .thread_name(|i| format!("springbead-sim-{i}"))
-        .start_handler(|_| lower_priority())
         .build()
     {
         Ok(pool) => pool.install(work),

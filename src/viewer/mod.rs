@@ -12,10 +12,12 @@
 
 pub mod app;
 pub mod controls;
+pub mod headless;
 pub mod live;
 pub mod pace;
 pub mod panel;
 pub mod quality;
+pub mod resolution;
 pub mod script;
 
 use std::path::PathBuf;
@@ -124,6 +126,8 @@ pub struct Viewer {
     pub stats_text: (Option<Instant>, Vec<(String, panel::LineStyle)>),
     /// The pace the panel's lines and offers were written from.
     pub panel_pace: Option<Pace>,
+    /// The count the viewer chose to keep real time, and what the scene's own costs here.
+    pub fit: Option<resolution::Fit>,
 }
 
 impl Viewer {
@@ -166,6 +170,7 @@ impl Viewer {
             drawn_with: settings,
             stats_text: (None, Vec::new()),
             panel_pace: None,
+            fit: None,
         }
     }
 
@@ -346,6 +351,10 @@ impl Viewer {
         let gpu = s.gpu().map(|g| g.context().clone());
         match r {
             Request::Rebuild(setup) => {
+                // The measured counts are of this scene (and its connections).
+                if setup.scene != s.setup.scene || setup.connections != s.setup.connections {
+                    self.fit = None;
+                }
                 let base = s.base_dir.clone();
                 let recording = s.recording.is_some();
                 let gpu = self.gpu_for(&setup, gpu);
@@ -375,6 +384,7 @@ impl Viewer {
             }
             Request::Replay(path) => {
                 let replay = Replay::from_file(&path)?;
+                self.fit = None;
                 *s = Session::for_replay(&replay, gpu)?;
                 self.reset_view(&mut s);
                 self.message = Some(format!("playing {}", path.display()));

@@ -538,6 +538,7 @@ fn stats(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
         v.stats_text = (Some(std::time::Instant::now()), lines);
     }
     // What to do about it first, then the figures.
+    resolution(ui, v, s);
     offers(ui, v, s);
     for (text, style) in &v.stats_text.1 {
         match style {
@@ -659,6 +660,49 @@ fn behind(v: &Viewer, s: &Session) -> bool {
     v.panel_pace.is_some_and(|p| p.behind()) && !v.held && !s.paused && !v.whole_frames
 }
 
+/// Where the viewer runs fewer beads than the scene's to keep real time: the count, the
+/// pace, what the scene's own count costs here, and one click back to it.
+fn resolution(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
+    let Some(fit) = v.fit.filter(super::resolution::Fit::reduced) else {
+        return;
+    };
+    if s.scene.beads != fit.chosen.beads {
+        return;
+    }
+    let pace = v.panel_pace.map_or(String::new(), |p| {
+        format!(", real time ×{:.2}", p.real_time_factor)
+    });
+    ui.label(
+        RichText::new(format!(
+            "{} beads of the scene's {} (the same material, coarser){pace}",
+            fit.chosen.beads, fit.scene.beads
+        ))
+        .strong(),
+    );
+    ui.label(format!(
+        "the scene's {} beads: ×{:.2} here ({:.2} ms per step of {:.2e} s)",
+        fit.scene.beads,
+        fit.scene.step_limit(),
+        fit.scene.step_ms,
+        fit.scene.dt_s
+    ));
+    if ui
+        .add(
+            egui::Button::new(format!(
+                "Rebuild with the scene's {} beads",
+                fit.scene.beads
+            ))
+            .wrap(),
+        )
+        .on_hover_text("the finer body, below real time here")
+        .clicked()
+    {
+        let mut setup = s.setup.clone();
+        setup.beads = None;
+        v.requests.push(Request::Rebuild(Box::new(setup)));
+    }
+}
+
 /// Below real time, the warning and what would bring the simulation to real time here, as
 /// one-click rebuilds.
 fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
@@ -685,13 +729,21 @@ fn offers(ui: &mut Ui, v: &mut Viewer, s: &mut Session) {
         setup.backend = crate::session::Backend::Gpu;
         v.requests.push(Request::Rebuild(Box::new(setup)));
     }
-    if let Some(n) = p.beads_for_real_time()
+    // The count the viewer measured for this scene, else the pace's estimate.
+    let measured = v
+        .fit
+        .filter(|f| f.reduced() && f.scene.beads == s.scene.beads)
+        .map(|f| f.chosen.beads);
+    let same = s.scene.same_material_at_any_count();
+    if let Some(n) = measured.or_else(|| p.beads_for_real_time())
         && n < s.scene.beads
         && ui
             .add(egui::Button::new(format!("Rebuild with {n} beads (real time here)")).wrap())
-            .on_hover_text(
-                "the step cost scales with the beads: a fifth of the time is left for drawing",
-            )
+            .on_hover_text(if same {
+                "the same material, coarser: the step cost scales with the beads"
+            } else {
+                "a per-bead scene: fewer beads are another material"
+            })
             .clicked()
     {
         let mut setup = s.setup.clone();
