@@ -195,6 +195,63 @@ fn the_scalar_rows_equal_plain_on_two_materials() {
     assert!(cut > 0, "melting should cut springs");
 }
 
+/// Every liquid term on, over melting springs: the cell pressure's state equation at the
+/// body's density, the viscosity (`yolk`, the second material where there is one, half as
+/// viscous), and the pair pressure at the body's kernel density.
+fn liquid(p: &mut Params, pos: &[Vec3A]) {
+    let mut h = springbead::sim::cpu::Histogram::default();
+    h.update(pos, p.cell_m);
+    let (s1, s2) = h.counts.iter().fold((0.0f64, 0.0f64), |(a, b), &c| {
+        let rho = c as f64 / springbead::sim::grid::SPLAT_ONE as f64;
+        (a + rho, b + rho * rho)
+    });
+    p.rest_density = (s2 / s1) as f32;
+    let d = test_knobs::LiquidPairs::densities_at(pos, p.cell_m);
+    let rest = d.iter().map(|d| d[0] as f64).sum::<f64>() / d.len() as f64;
+    for (k, m) in p.materials.iter_mut().enumerate() {
+        m.viscosity_n_s_per_m = if k == 0 { 0.05 } else { 0.025 };
+        m.liquid_pressure_n = 2.0;
+        m.liquid_near_pressure_n = 2.0;
+        m.liquid_rest_density = rest as f32;
+    }
+    p.melt_rate_per_s = 2.0;
+    assert!(p.has_viscosity() && p.has_liquid_pairs() && p.rest_density > 1.0);
+}
+
+#[test]
+fn fused_equals_plain_with_every_liquid_term_on_the_melting_bunny() {
+    // One material: the widest kernel's spring and bead passes, the bead pass sampling the
+    // cells' flow beside the gradient and adding the pair forces; 4003 beads leave a ragged
+    // last chunk and group.
+    let cut = compare("bunny", 4003, 400, liquid);
+    assert!(cut > 100, "the run should melt springs, cut {cut}");
+}
+
+#[test]
+fn every_fused_kernel_this_cpu_runs_equals_plain_with_every_liquid_term() {
+    let kernels: Vec<_> = FusedKernel::ALL
+        .into_iter()
+        .filter(|&k| k.runs(true) && k != FusedKernel::best(true))
+        .chain([FusedKernel::Portable16])
+        .collect();
+    for k in kernels {
+        let cut = compare_with("bunny", 2001, 200, Some(k), false, liquid);
+        assert!(
+            cut > 10,
+            "{}: the run should melt springs, cut {cut}",
+            k.name()
+        );
+    }
+}
+
+#[test]
+fn fused_equals_plain_with_every_liquid_term_on_the_egg_with_two_materials() {
+    // Two materials (two viscosities): the four SSE lanes' spring pass and the scalar bead
+    // pass, with strain cutting.
+    let cut = compare("egg", 3001, 400, liquid);
+    assert!(cut > 0, "melting should cut springs");
+}
+
 #[test]
 fn the_packed_table_follows_the_changes_made_between_steps() {
     // The fast path keeps a packed copy of the table; every change made to the table from

@@ -308,14 +308,7 @@ impl Simulation {
         let p = self.params;
         let coef = Coefficients::new(&p);
         let mut measured = None;
-        // The fused step has no liquid viscosity (it needs the beads' velocities on the
-        // grid before the bead pass) and no pair pressure: scenes with them take the plain
-        // path.
-        if self.fused
-            && cpu::fused_step::supports(self.integrator.kind())
-            && !p.has_viscosity()
-            && !p.has_liquid_pairs()
-        {
+        if self.fused && cpu::fused_step::supports(self.integrator.kind()) {
             let (cut_slots, m) = cpu::fused_step::fused_euler_step(
                 self.integrator.kind(),
                 &mut self.state,

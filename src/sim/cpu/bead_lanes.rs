@@ -75,21 +75,19 @@ fn lerp<const N: usize, S: Simd<N>>(s: S, a: &V3<S, N>, b: &V3<S, N>, t: S::F) -
     ]
 }
 
-/// `pressure_force` of `N` beads at `p` (zero for a bead outside the grid). (No closures
-/// here: one that LLVM does not inline leaves its operations calls.)
+/// The trilinear sample of `field` at the located lanes (`histogram_pressure::trilinear`,
+/// lane by lane).
 #[inline(always)]
-fn pressure<const N: usize, S: Simd<N>>(
+fn trilinear<const N: usize, S: Simd<N>>(
     s: S,
     grid: &GridSpec,
-    gradient: &[Vec3A],
-    pressure_n_m: f32,
-    p: &V3<S, N>,
+    field: &[Vec3A],
+    (base, inside, f): (S::I, u32, &V3<S, N>),
 ) -> V3<S, N> {
-    let (base, inside, f) = locate(s, grid, p);
     let o = grid.corner_offsets();
     let mut g = [[s.splat(0.0); 3]; 8];
     for k in 0..8 {
-        g[k] = s.gather3_masked(gradient, s.add_idx(base, o[k] as u32), inside);
+        g[k] = s.gather3_masked(field, s.add_idx(base, o[k] as u32), inside);
     }
     let x00 = lerp(s, &g[0], &g[1], f[0]);
     let x10 = lerp(s, &g[2], &g[3], f[0]);
@@ -97,14 +95,37 @@ fn pressure<const N: usize, S: Simd<N>>(
     let x11 = lerp(s, &g[6], &g[7], f[0]);
     let y0 = lerp(s, &x00, &x10, f[1]);
     let y1 = lerp(s, &x01, &x11, f[1]);
+    lerp(s, &y0, &y1, f[2])
+}
+
+/// `pressure_force` of `N` beads at `p` (zero for a bead outside the grid), with the liquid
+/// viscosity's `(flow - v) mu` added where `viscosity` gives the cells' flow and mu, as
+/// `acceleration_from_spring_force` adds it. (No closures here: one that LLVM does not
+/// inline leaves its operations calls.)
+#[inline(always)]
+fn pressure<const N: usize, S: Simd<N>>(
+    s: S,
+    grid: &GridSpec,
+    gradient: &[Vec3A],
+    pressure_n_m: f32,
+    viscosity: Option<(&[Vec3A], f32)>,
+    p: &V3<S, N>,
+    v: &V3<S, N>,
+) -> V3<S, N> {
+    let (base, inside, f) = locate(s, grid, p);
+    let r = trilinear(s, grid, gradient, (base, inside, &f));
     let k = s.splat(-pressure_n_m);
+    let mut force = scale3(s, &r, k);
+    if let Some((flow, mu)) = viscosity {
+        let u = trilinear(s, grid, flow, (base, inside, &f));
+        force = add3(s, &force, &scale3(s, &sub3(s, &u, v), s.splat(mu)));
+    }
     // An outside bead's pressure is zero, as the scalar path's.
     let (inside, zero) = (s.mask(inside), s.splat(0.0));
-    let r = lerp(s, &y0, &y1, f[2]);
     [
-        s.select(inside, s.mul(r[0], k), zero),
-        s.select(inside, s.mul(r[1], k), zero),
-        s.select(inside, s.mul(r[2], k), zero),
+        s.select(inside, force[0], zero),
+        s.select(inside, force[1], zero),
+        s.select(inside, force[2], zero),
     ]
 }
 
@@ -125,6 +146,11 @@ pub(super) struct Block<'a> {
     /// The histogram's grid and gradient and the pressure coefficient, where the scene has
     /// pressure.
     pub pressure: Option<(&'a GridSpec, &'a [Vec3A], f32)>,
+    /// The cells' flow and the material's viscosity, where the liquid viscosity is on (with
+    /// the pressure).
+    pub viscosity: Option<(&'a [Vec3A], f32)>,
+    /// The liquid's pair forces, where a material has them.
+    pub pairs: Option<&'a [Vec3A]>,
     /// 1 / cell, to take the new positions' [`ScaledBounds`] where there is a histogram.
     pub inv_cell: f32,
 }
@@ -182,10 +208,18 @@ impl Block<'_> {
             }
         }
         let (mut x, mut v) = (s.load3(&self.pos[i0..]), s.load3(&self.vel[i0..]));
-        // acceleration_with_pressure: ((f + p) + g m - v drag) / m, term by term.
+        // pair_bead_acceleration and acceleration_with_pressure: (((f + pair) + p) + g m -
+        // v drag) / m, term by term.
         let mut f = s.load3(vs);
+        if let Some(pairs) = self.pairs {
+            f = add3(s, &f, &s.load3(&pairs[i0..]));
+        }
         if let Some((grid, gradient, k)) = self.pressure {
-            f = add3(s, &f, &pressure(s, grid, gradient, k, &x));
+            f = add3(
+                s,
+                &f,
+                &pressure(s, grid, gradient, k, self.viscosity, &x, &v),
+            );
         }
         f = add3(s, &f, &splat3(s, self.gravity_force));
         f = sub3(s, &f, &scale3(s, &v, s.splat(self.drag)));

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 
 use super::bead_lanes::{self, LaneBounds};
 use super::lanes::{self, Packed16, Simd, Visit, Width};
+use super::liquid_pairs::PairConstants;
 use super::packed_rows::{self, PackedRows};
 use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, Histogram, obstacles, springs};
@@ -216,6 +217,10 @@ pub fn fused_euler_step(
 ) -> (u64, Option<(f64, f32, bool)>) {
     let t0 = std::time::Instant::now();
     let pressure = params.pressure_n_m > 0.0;
+    let viscous = params.has_viscosity();
+    let pairs = params
+        .has_liquid_pairs()
+        .then(|| PairConstants::new(params));
     let n = state.pos.len();
     let kernel = kernel_used(kernel, one_material);
     let FusedScratch {
@@ -268,13 +273,24 @@ pub fn fused_euler_step(
     // on the thread that runs the join while the other threads start on the springs, and
     // that thread joins them when it is done. (Splitting the histogram's own short passes
     // over two threads cost more in waking the other thread than it saved.)
+    // The liquid's stages that read the beads one by one (the momentum splat, the pairs'
+    // binning) go with the histogram, beside the springs; the pairs' densities and forces,
+    // which take every thread, follow.
     let mut histogram_ms = 0.0;
-    let cuts = if pressure {
+    let cuts = if pressure || pairs.is_some() {
         let ((), cuts) = rayon::join(
             || {
                 let t = std::time::Instant::now();
-                histogram.rest_density = params.rest_density;
-                histogram.update_serial(pos, params.cell_m, guess.take());
+                if pressure {
+                    histogram.rest_density = params.rest_density;
+                    histogram.update_serial(pos, params.cell_m, guess.take());
+                    if viscous {
+                        histogram.flow_stage(pos, vel, material, &coef.viscosity_weight);
+                    }
+                }
+                if let Some(c) = &pairs {
+                    histogram.pairs.bin_serial(pos, c.h);
+                }
                 histogram_ms = t.elapsed().as_secs_f64() * 1e3;
             },
             springs,
@@ -283,6 +299,11 @@ pub fn fused_euler_step(
     } else {
         springs()
     };
+    if let Some(c) = &pairs {
+        let t = std::time::Instant::now();
+        histogram.pairs.binned_passes(pos, material, c);
+        histogram_ms += t.elapsed().as_secs_f64() * 1e3;
+    }
     times.histogram_ms += histogram_ms;
     let t_beads = std::time::Instant::now();
     let pass = BeadPass {
@@ -293,6 +314,8 @@ pub fn fused_euler_step(
         params,
         coef,
         hist: pressure.then_some(&*histogram),
+        viscous,
+        pairs: pairs.is_some().then_some(&histogram.pairs.force[..]),
         measure,
         new_pos,
         new_vel,
@@ -457,6 +480,10 @@ struct BeadPass<'a> {
     params: &'a Params,
     coef: &'a Coefficients,
     hist: Option<&'a Histogram>,
+    /// The liquid viscosity is on (the histogram holds the cells' flow).
+    viscous: bool,
+    /// The liquid's pair forces, where a material has them.
+    pairs: Option<&'a [Vec3A]>,
     measure: bool,
     new_pos: &'a mut [Vec3A],
     /// The spring forces, which the new velocities replace.
@@ -476,6 +503,8 @@ impl BeadPass<'_> {
             params,
             coef,
             hist,
+            viscous,
+            pairs,
             measure,
             ..
         } = self;
@@ -496,6 +525,10 @@ impl BeadPass<'_> {
             gravity_force: params.gravity_m_s2 * coef.mass[0],
             drag: params.drag_n_s_per_m,
             pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
+            viscosity: hist
+                .filter(|_| viscous && coef.viscosity[0] != 0.0)
+                .map(|h| (&h.flow[..], coef.viscosity[0])),
+            pairs,
             inv_cell,
         };
         let pressure_on = |i: usize| {
@@ -534,15 +567,32 @@ impl BeadPass<'_> {
                 }
                 for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate().skip(k) {
                     let i = c * CHUNK + k;
-                    // The spring force, which the new velocity replaces.
-                    let a = super::acceleration_with_pressure(
-                        *vo,
-                        pressure_on(i),
-                        vel[i],
-                        material[i],
-                        params,
-                        coef,
-                    );
+                    // The spring force, which the new velocity replaces (and the pairs', as
+                    // `pair_bead_acceleration` adds it).
+                    let f = match pairs {
+                        Some(p) => *vo + p[i],
+                        None => *vo,
+                    };
+                    let a = if viscous {
+                        super::acceleration_from_spring_force(
+                            f,
+                            pos[i],
+                            vel[i],
+                            material[i],
+                            params,
+                            coef,
+                            hist,
+                        )
+                    } else {
+                        super::acceleration_with_pressure(
+                            f,
+                            pressure_on(i),
+                            vel[i],
+                            material[i],
+                            params,
+                            coef,
+                        )
+                    };
                     let (mut x, mut v) = (pos[i], vel[i]);
                     if symplectic {
                         symplectic_euler::update(&mut x, &mut v, a, h);

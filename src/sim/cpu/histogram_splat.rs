@@ -78,7 +78,15 @@ pub fn momentum_count(v: f32, w: u32) -> u32 {
     } else {
         v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
     };
-    ((v * w as f32 * MOMENTUM_SCALE + 0.5).floor() as i32) as u32
+    floor_i32(v * w as f32 * MOMENTUM_SCALE + 0.5) as u32
+}
+
+/// `x.floor() as i32` for a number (not NaN), without the library call `floor` is where the
+/// CPU has no rounding instruction: the truncation, one less where it went above `x`.
+#[inline(always)]
+fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t.saturating_sub(((t as f32) > x) as i32)
 }
 
 /// Stage `momentum_splat` (the liquid viscosity's): adds every bead's viscosity-weighted
@@ -331,6 +339,32 @@ mod tests {
 
     use super::*;
     use crate::sim::grid::SPLAT_ONE;
+
+    /// The momentum's rounding is `floor` on every number, at and around whole numbers and
+    /// halves, large and small, of both signs.
+    #[test]
+    fn the_momentum_rounding_is_floor() {
+        let mut xs = vec![0.0f32, -0.0, 0.5, -0.5, 1e-30, -1e-30, 2.6e7, -2.6e7];
+        for k in -2000..2000 {
+            let x = k as f32 * 0.25;
+            xs.extend([x, x.next_up(), x.next_down()]);
+        }
+        for e in [8.0f32, 16.0, 23.0, 24.0, 25.0, 30.0, 31.0, 32.0, 40.0] {
+            let x = e.exp2();
+            xs.extend([
+                x,
+                -x,
+                x.next_up(),
+                -x.next_up(),
+                x.next_down(),
+                -x.next_down(),
+            ]);
+        }
+        xs.extend([f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY]);
+        for x in xs {
+            assert_eq!(super::floor_i32(x), x.floor() as i32, "{x:e}");
+        }
+    }
 
     /// The splat taken by the fast path (eight lanes where the CPU has AVX2) gives the same
     /// counts as the plain splat, with beads near the grid's edge, outside it, and not

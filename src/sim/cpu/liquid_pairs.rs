@@ -12,12 +12,17 @@
 //! the forces sum to zero (to the rounding of the sums) and a lone bead feels none.
 //!
 //! The beads are binned by a spatial hash of their cell, counting-sorted in bead order, so
-//! every bead visits its neighbours in the same order on every run and on the GPU.
+//! every bead visits its neighbours in the same order on every run and on the GPU. Where the
+//! beads' cells fit a small box, the density and force passes run in sixteen lanes
+//! ([`super::pair_lanes`]), which visit and sum every bead's neighbours in that same order;
+//! every bead's densities and force are its own, so the passes split into fixed chunks over
+//! any number of threads and give the same bytes.
 
 use glam::{IVec3, Vec3A};
 use rayon::prelude::*;
 
-use super::CHUNK;
+use super::lanes::{self, Packed16, Simd, Visit};
+use super::{CHUNK, pair_lanes};
 use crate::model::{MAX_MATERIALS, Params};
 
 /// The hash of a cell (the same in the shader): a table index of `mask + 1` buckets.
@@ -85,7 +90,71 @@ pub struct LiquidPairs {
     /// The counting sort's scratch: each bead's bucket, each bucket's next free entry.
     keys: Vec<u32>,
     next: Vec<u32>,
+    /// The lanes' copy of the binning ([`pair_lanes`]): x, y, z of the entries (padded),
+    /// each entry's bead and each bead's entry.
+    xyz: [Vec<f32>; 3],
+    cell_x: Vec<f32>,
+    bead: Vec<u32>,
+    slot: Vec<u32>,
+    /// The lanes' results per entry: densities, pressure and near-pressure (padded), force.
+    sorted_density: Vec<[f32; 2]>,
+    pn: [Vec<f32>; 2],
+    sorted_force: Vec<Vec3A>,
+    /// The lanes' buffers, one per chunk of entries.
+    scratch: Vec<pair_lanes::Scratch>,
 }
+
+/// How the pair stage takes its density and force passes. Every kernel gives the same
+/// densities and forces, bit for bit (tested in this file); the lanes take the binning's
+/// dense box only, and beads below 2^24 - 16 (else the scalar passes run).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairKernel {
+    /// Sixteen candidates in AVX-512 lanes.
+    Avx512x16,
+    /// Sixteen candidates in two halves of AVX2 lanes.
+    Avx2x16,
+    /// The sixteen-lane kernel in portable lanes (every CPU; slow, for tests).
+    Portable16,
+    /// One neighbour at a time, in bead order.
+    Scalar,
+}
+
+impl PairKernel {
+    pub const ALL: [PairKernel; 4] = [
+        PairKernel::Avx512x16,
+        PairKernel::Avx2x16,
+        PairKernel::Portable16,
+        PairKernel::Scalar,
+    ];
+
+    fn width(self) -> Option<lanes::Width> {
+        match self {
+            PairKernel::Avx512x16 => Some(lanes::Width::Avx512),
+            PairKernel::Avx2x16 => Some(lanes::Width::Avx2x2),
+            PairKernel::Portable16 => Some(lanes::Width::Portable16),
+            PairKernel::Scalar => None,
+        }
+    }
+
+    /// Whether this CPU runs the kernel.
+    pub fn runs(self) -> bool {
+        self.width().is_none_or(lanes::runs)
+    }
+
+    /// The kernel the stage takes on this CPU.
+    pub fn best() -> Self {
+        if PairKernel::Avx512x16.runs() {
+            PairKernel::Avx512x16
+        } else {
+            PairKernel::Scalar
+        }
+    }
+}
+
+/// The most beads the lanes take (entries are exact in their f32 lanes).
+const LANE_BEADS: usize = (1 << 24) - pair_lanes::PAD;
+/// The farthest cell from the origin the lanes take, per axis.
+const LANE_CELLS: i32 = 1 << 23;
 
 /// The neighbours of a chunk of beads: bead k's are `index[start[k]..start[k + 1]]`.
 #[derive(Clone, Debug, Default)]
@@ -107,20 +176,79 @@ pub fn table_mask(n: usize) -> u32 {
 impl LiquidPairs {
     /// Bins the beads at `pos`, then makes their densities and pair forces.
     pub fn update(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        self.update_with(pos, material, c, PairKernel::best());
+    }
+
+    /// [`LiquidPairs::update`] with the density and force passes of `kernel` (one this CPU
+    /// does not run gives way to the scalar passes).
+    pub fn update_with(
+        &mut self,
+        pos: &[Vec3A],
+        material: &[u8],
+        c: &PairConstants,
+        kernel: PairKernel,
+    ) {
         self.bin(pos, c.h);
-        self.densities(pos, c.h);
-        self.forces(pos, material, c);
+        self.passes(pos, material, c, kernel);
+    }
+
+    /// [`LiquidPairs::update`] in two halves, for the fused step: the binning, on the calling
+    /// thread alone (beside the spring pass), then the density and force passes.
+    pub(crate) fn bin_serial(&mut self, pos: &[Vec3A], h: f32) {
+        self.bin_on(pos, h, true);
+    }
+
+    /// The second half of [`LiquidPairs::update`], after [`LiquidPairs::bin_serial`] of the
+    /// same beads.
+    pub(crate) fn binned_passes(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        self.passes(pos, material, c, PairKernel::best());
+    }
+
+    /// The density and force passes over binned beads.
+    fn passes(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants, kernel: PairKernel) {
+        // The lanes hold entries and cells in floats: exact below 2^24.
+        let exact = |(lo, dims): (IVec3, [i32; 3])| {
+            let far = lo.abs().max(lo + IVec3::from_array(dims)).max_element();
+            far < LANE_CELLS
+        };
+        let width = kernel
+            .width()
+            .filter(|_| kernel.runs() && self.dense.is_some_and(exact) && pos.len() <= LANE_BEADS);
+        let done = width.and_then(|w| {
+            lanes::visit(
+                w,
+                LanePasses {
+                    pairs: self,
+                    material,
+                    c,
+                },
+            )
+        });
+        if done.is_none_or(|done| !done) {
+            self.densities(pos, c.h);
+            self.forces(pos, material, c);
+        }
     }
 
     /// The counting sort of the beads by their cells (their box's, or their hash's), in
     /// bead order.
     fn bin(&mut self, pos: &[Vec3A], h: f32) {
+        self.bin_on(pos, h, false);
+    }
+
+    /// [`LiquidPairs::bin`], on the calling thread alone where `serial` (for work that runs
+    /// beside other work).
+    fn bin_on(&mut self, pos: &[Vec3A], h: f32, serial: bool) {
         let n = pos.len();
         let inv_h = 1.0 / h;
         self.mask = table_mask(n);
         self.cell.clear();
-        self.cell
-            .par_extend(pos.par_iter().map(|&p| cell_of(p, inv_h)));
+        if serial {
+            self.cell.extend(pos.iter().map(|&p| cell_of(p, inv_h)));
+        } else {
+            self.cell
+                .par_extend(pos.par_iter().map(|&p| cell_of(p, inv_h)));
+        }
         let (lo, hi) = self
             .cell
             .iter()
@@ -166,10 +294,26 @@ impl LiquidPairs {
         let mut next = std::mem::take(&mut self.next);
         next.clear();
         next.extend_from_slice(&self.start[..buckets]);
+        let dense = self.dense.is_some();
+        if dense {
+            for v in self.xyz.iter_mut().chain([&mut self.cell_x]) {
+                v.clear();
+                v.resize(n + pair_lanes::PAD, 0.0);
+            }
+            self.bead.resize(n, 0);
+            self.slot.resize(n, 0);
+        }
         for (i, &b) in keys.iter().enumerate() {
             let k = next[b as usize] as usize;
             self.sorted[k] = pos[i].extend(f32::from_bits(i as u32));
             self.sorted_cell[k] = self.cell[i];
+            if dense {
+                let p = pos[i];
+                (self.xyz[0][k], self.xyz[1][k], self.xyz[2][k]) = (p.x, p.y, p.z);
+                self.cell_x[k] = self.cell[i].x as f32;
+                self.bead[k] = i as u32;
+                self.slot[i] = k as u32;
+            }
             next[b as usize] += 1;
         }
         self.keys = keys;
@@ -304,6 +448,94 @@ impl LiquidPairs {
             .reduce(|| 0.0, f32::max)
     }
 
+    /// The density and force passes in sixteen lanes ([`pair_lanes`]), over the dense box's
+    /// entries in chunks, then the results in bead order.
+    fn lane_passes<S: Packed16>(&mut self, s: S, material: &[u8], c: &PairConstants) {
+        let n = self.sorted.len();
+        let (lo, dims) = self.dense.expect("the lanes take the dense box");
+        self.sorted_density.resize(n, [0.0; 2]);
+        for v in &mut self.pn {
+            v.resize(n + pair_lanes::PAD, 0.0);
+        }
+        self.sorted_force.resize(n, Vec3A::ZERO);
+        self.scratch
+            .resize_with(n.div_ceil(CHUNK), pair_lanes::Scratch::default);
+        let LiquidPairs {
+            start,
+            sorted_cell,
+            xyz,
+            cell_x,
+            bead,
+            slot,
+            sorted_density,
+            pn,
+            sorted_force,
+            scratch,
+            density,
+            force,
+            ..
+        } = self;
+        let sorted = pair_lanes::Sorted {
+            xyz: [&xyz[0], &xyz[1], &xyz[2]],
+            cell: sorted_cell,
+            cell_x,
+            start,
+            lo,
+            dims,
+            h: c.h,
+        };
+        let [p, q] = pn;
+        sorted_density
+            .par_chunks_mut(CHUNK)
+            .zip(p[..n].par_chunks_mut(CHUNK))
+            .zip(q[..n].par_chunks_mut(CHUNK))
+            .zip(scratch.par_iter_mut())
+            .enumerate()
+            .with_max_len(1)
+            .for_each(|(k, (((out, pressure), near), scratch))| {
+                s.vectorize(pair_lanes::Densities {
+                    s,
+                    sorted,
+                    k0: k * CHUNK,
+                    out,
+                    pressure,
+                    near,
+                    bead,
+                    material,
+                    c,
+                    scratch,
+                })
+            });
+        let pn = [&p[..], &q[..]];
+        sorted_force
+            .par_chunks_mut(CHUNK)
+            .zip(scratch.par_iter_mut())
+            .enumerate()
+            .with_max_len(1)
+            .for_each(|(k, (out, scratch))| {
+                s.vectorize(pair_lanes::Forces {
+                    s,
+                    sorted,
+                    k0: k * CHUNK,
+                    out,
+                    pn,
+                    scratch,
+                })
+            });
+        density.resize(n, [0.0; 2]);
+        force.resize(n, Vec3A::ZERO);
+        let (sd, sf) = (&*sorted_density, &*sorted_force);
+        density
+            .par_chunks_mut(CHUNK)
+            .zip(force.par_chunks_mut(CHUNK))
+            .zip(slot.par_chunks(CHUNK))
+            .for_each(|((d, f), slot)| {
+                for ((d, f), &k) in d.iter_mut().zip(f).zip(slot) {
+                    (*d, *f) = (sd[k as usize], sf[k as usize]);
+                }
+            });
+    }
+
     /// [`LiquidPairs::update`] with the hash table's buckets whatever the beads' box (the
     /// GPU's binning): the same neighbours in the same order, so the same forces.
     pub fn update_hashed(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
@@ -323,5 +555,103 @@ impl LiquidPairs {
         s.bin(pos, h);
         s.densities(pos, h);
         s.density
+    }
+}
+
+/// [`LiquidPairs::lane_passes`] in whichever sixteen lanes it is handed; false for others
+/// (the scalar passes run instead).
+struct LanePasses<'a> {
+    pairs: &'a mut LiquidPairs,
+    material: &'a [u8],
+    c: &'a PairConstants,
+}
+
+impl Visit for LanePasses<'_> {
+    type Out = bool;
+    fn sixteen<S: Packed16>(self, s: S) -> bool {
+        self.pairs.lane_passes(s, self.material, self.c);
+        true
+    }
+    fn eight<S: Simd<8>>(self, _: S) -> bool {
+        false
+    }
+    fn four<S: Simd<4>>(self, _: S) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3A;
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    /// A liquid's cloud of `n` beads at about 7 a cell of `h`, of two materials, with beads
+    /// on cell faces, beads at one place (no direction between them) and a lone bead.
+    fn cloud(n: usize, h: f32, seed: u64) -> (Vec<Vec3A>, Vec<u8>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let side = (n as f32 / 7.0).cbrt() * h;
+        let mut pos: Vec<Vec3A> = (0..n)
+            .map(|_| {
+                Vec3A::new(
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(0.0..1.0),
+                    rng.random_range(-0.5..0.5),
+                ) * side
+            })
+            .collect();
+        for k in 0..n / 50 {
+            // On a cell face, exactly.
+            pos[7 * k].x = (pos[7 * k].x / h).round() * h;
+        }
+        for k in 0..n / 100 {
+            // Twins.
+            pos[13 * k + 1] = pos[13 * k + 5];
+        }
+        pos[n - 1] = Vec3A::splat(side * 1.4);
+        let material = (0..n).map(|i| (i % 3 == 0) as u8).collect();
+        (pos, material)
+    }
+
+    /// Every pair kernel this CPU runs gives the scalar passes' densities and forces bit for
+    /// bit, on clouds of one chunk and of several with a ragged last one.
+    #[test]
+    fn every_pair_kernel_gives_the_scalar_densities_and_forces() {
+        let h = 0.04;
+        let c = PairConstants {
+            pressure: [3.0, 5.0, 0.0, 0.0],
+            near: [2.0, 4.0, 0.0, 0.0],
+            rest: [2.5, 2.0, 0.0, 0.0],
+            h,
+        };
+        for (n, seed) in [(700, 1), (5003, 2)] {
+            let (pos, material) = cloud(n, h, seed);
+            let mut scalar = LiquidPairs::default();
+            scalar.update_with(&pos, &material, &c, PairKernel::Scalar);
+            assert!(scalar.dense.is_some(), "the cloud bins densely");
+            let bits = |v: &[Vec3A]| -> Vec<[u32; 3]> {
+                v.iter().map(|f| f.to_array().map(f32::to_bits)).collect()
+            };
+            let dbits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
+                v.iter().map(|d| d.map(f32::to_bits)).collect()
+            };
+            assert!(scalar.force.iter().filter(|f| **f != Vec3A::ZERO).count() > n / 2);
+            for kernel in PairKernel::ALL.into_iter().filter(|k| k.runs()) {
+                let mut p = LiquidPairs::default();
+                // Twice, so the second update starts from the first one's buffers.
+                for _ in 0..2 {
+                    p.update_with(&pos, &material, &c, kernel);
+                    assert!(
+                        dbits(&p.density) == dbits(&scalar.density),
+                        "{kernel:?}: densities differ"
+                    );
+                    assert!(
+                        bits(&p.force) == bits(&scalar.force),
+                        "{kernel:?}: forces differ"
+                    );
+                }
+            }
+        }
     }
 }

@@ -17,6 +17,7 @@ pub(crate) mod lanes;
 pub(crate) mod liquid_pairs;
 pub(crate) mod obstacles;
 pub(crate) mod packed_rows;
+mod pair_lanes;
 mod spring_lanes;
 pub(crate) mod springs;
 
@@ -28,7 +29,7 @@ pub(crate) mod springs;
 pub mod test_knobs {
     pub use super::fused_step::{FusedKernel, packed_kernel_runs};
     pub use super::histogram_pressure::pressure_force;
-    pub use super::liquid_pairs::{LiquidPairs, PairConstants};
+    pub use super::liquid_pairs::{LiquidPairs, PairConstants, PairKernel};
 }
 
 use glam::Vec3A;
@@ -103,6 +104,17 @@ impl Histogram {
         cell_m: f32,
     ) {
         self.update(pos, cell_m);
+        self.flow_stage(pos, vel, material, weight);
+    }
+
+    /// Stages momentum_splat and cell_flow on the grid the histogram was made on.
+    pub fn flow_stage(
+        &mut self,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; super::params::MAX_MATERIALS],
+    ) {
         histogram_splat::momentum_splat(&self.grid, pos, vel, material, weight, &mut self.momentum);
         histogram_gradient::cell_flow(&self.momentum, &mut self.flow);
     }
@@ -155,6 +167,7 @@ impl Histogram {
             histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
         }
         self.gradient_stage(false);
+        self.flow.clear();
     }
 
     /// Sets the grid that covers the cells `(lo, hi)` and clears its counts, for a splat.
@@ -210,7 +223,7 @@ fn row_spring_force(
 }
 
 /// [`bead_acceleration`] with the liquid's pair force `pair` added to the springs' (the
-/// plain path's only: the fused step has no pair pressure).
+/// fused step's bead pass adds it to the spring pass's force in the same order).
 #[inline]
 #[expect(
     clippy::too_many_arguments,

@@ -28,11 +28,13 @@ pub(crate) struct Avx512 {
 
 impl Avx512 {
     pub(crate) fn new() -> Option<Self> {
-        // The lanes also use AVX2 and F16C instructions (every AVX-512F CPU has them; the
-        // check makes the token prove it rather than assume it).
+        // The lanes also use AVX2 and F16C instructions, and the kernels count mask bits
+        // with POPCNT (every AVX-512F CPU has them; the check makes the token prove it
+        // rather than assume it).
         (is_x86_feature_detected!("avx512f")
             && is_x86_feature_detected!("avx2")
-            && is_x86_feature_detected!("f16c"))
+            && is_x86_feature_detected!("f16c")
+            && is_x86_feature_detected!("popcnt"))
         .then(|| Self {
             vbmi: is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("avx512vbmi"),
         })
@@ -64,17 +66,18 @@ impl Simd<16> for Avx512 {
 
     #[inline(always)]
     fn vectorize<K: Kernel>(self, f: K) -> K::Out {
-        #[target_feature(enable = "avx512f")]
+        #[target_feature(enable = "avx512f,popcnt")]
         #[inline]
         fn run<K: Kernel>(f: K) -> K::Out {
             f.run()
         }
-        #[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
+        #[target_feature(enable = "avx512f,avx512bw,avx512vbmi,popcnt")]
         #[inline]
         fn run_vbmi<K: Kernel>(f: K) -> K::Out {
             f.run()
         }
-        // SAFETY: the token proves the CPU has AVX-512F, and BW and VBMI where `vbmi`.
+        // SAFETY: the token proves the CPU has AVX-512F and POPCNT, and BW and VBMI where
+        // `vbmi`.
         unsafe { if self.vbmi { run_vbmi(f) } else { run(f) } }
     }
 
@@ -286,6 +289,15 @@ impl Simd<16> for Avx512 {
                 four(3),
             )
         }
+    }
+
+    #[inline(always)]
+    fn compress(self, bits: u32, v: __m512, out: &mut [f32]) {
+        let out: &mut [f32; 16] = (&mut out[..16]).try_into().expect("sixteen floats");
+        // The register form (the one that writes memory is microcoded on some CPUs), then one
+        // store of all sixteen lanes.
+        // SAFETY: see `splat`; `out` is 64 writable bytes.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), _mm512_maskz_compress_ps(bits as u16, v)) }
     }
 
     #[inline(always)]

@@ -211,6 +211,22 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
         self.load(&std::array::from_fn(|l| rests[(l / 4) * g + at + l % 4]))
     }
 
+    /// Writes the lanes of `bits` of `v` to `out[0..]`, in lane order (`bits.count_ones()`
+    /// floats, their bits as they are); `out` must hold `N` floats, as the lanes past those
+    /// may be written too. The pair kernels' hits ([`super::pair_lanes`]).
+    #[inline(always)]
+    fn compress(self, bits: u32, v: Self::F, out: &mut [f32]) {
+        let a = self.store(v);
+        let out = &mut out[..N];
+        let mut n = 0;
+        for (l, x) in a.into_iter().enumerate() {
+            if bits & (1 << l) != 0 {
+                out[n] = x;
+                n += 1;
+            }
+        }
+    }
+
     /// A hint that the line at `p` is read soon; nothing where the CPU has no such hint.
     fn prefetch<T>(self, p: *const T) {
         let _ = p;
@@ -369,6 +385,27 @@ mod tests {
                 assert_eq!(s.bits(s.mask(m)), m);
                 let r = s.store(s.select(s.mask(m), x, y));
                 assert_eq!(bits(r), bits(p.store(p.select(p.mask(m), px, py))));
+            }
+            for m in [
+                0,
+                1,
+                0x5,
+                0xA6,
+                all_lanes(N),
+                all_lanes(N) >> 1,
+                1 << (N - 1),
+            ] {
+                let m = m & all_lanes(N);
+                let (mut out, mut want) = ([f32::NAN; N], [f32::NAN; N]);
+                s.compress(m, x, &mut out);
+                p.compress(m, px, &mut want);
+                let n = m.count_ones() as usize;
+                assert_eq!(bits(out)[..n], bits(want)[..n], "compress {m:#x}");
+                let lanes: Vec<u32> = (0..N)
+                    .filter(|l| m & (1 << l) != 0)
+                    .map(|l| a[l].to_bits())
+                    .collect();
+                assert_eq!(bits(want)[..n], lanes[..], "compress {m:#x}");
             }
             let v: Vec<Vec3A> = (0..40)
                 .map(|k| Vec3A::new(k as f32, -(k as f32) * 0.5, 1e-3 * k as f32))

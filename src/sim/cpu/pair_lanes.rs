@@ -1,0 +1,335 @@
+//! The liquid pair pressure's density and force passes ([`super::liquid_pairs`]) in lanes:
+//! `N` candidate neighbours at once, written over the lane types of [`super::lanes`].
+//!
+//! The beads are taken in the binning's bucket order, sixteen at a time, one a lane: a group
+//! of beads from one cell, or from two neighbouring cells along x. The group's candidates are
+//! the beads of the cells around them, in nine runs along x (the scalar path's order), less
+//! those farther than h from the box of the group's beads, which none of them can reach (the
+//! rounded distance to a bead in the box is never below the rounded distance to the box:
+//! rounding is monotonic); they are gathered once per group ([`Simd::compress`]), each with the
+//! lanes it may count for (those of the cells next to its own, less its own lane). Every lane
+//! then takes the candidates one after another and adds those within h to its sums, in that
+//! order: the order the scalar path visits them in, so every bead's sums, and so its densities
+//! and forces, are the scalar path's bit for bit, and each bead's result is its own, whatever
+//! chunk or thread computed it.
+
+use glam::{IVec3, Vec3A};
+
+use super::lanes::{Kernel, Simd, all_lanes, dot, splat3, sub3};
+use super::liquid_pairs::PairConstants;
+
+/// Lanes of padding after the sorted arrays, so that a load of `N` <= 16 from any entry
+/// stays in them.
+pub(super) const PAD: usize = 16;
+
+/// The binned beads as the lanes read them.
+#[derive(Clone, Copy)]
+pub(super) struct Sorted<'a> {
+    /// x, y and z of the beads in bucket order, each with [`PAD`] more at the end.
+    pub xyz: [&'a [f32]; 3],
+    /// Each entry's cell, and its x as a float (exact), with [`PAD`] more at the end.
+    pub cell: &'a [IVec3],
+    pub cell_x: &'a [f32],
+    /// The buckets' first entries (the dense box's cells, x fastest).
+    pub start: &'a [u32],
+    /// The box's first cell and its cells per axis.
+    pub lo: IVec3,
+    pub dims: [i32; 3],
+    /// The kernel's reach.
+    pub h: f32,
+}
+
+impl Sorted<'_> {
+    #[inline(always)]
+    fn bucket(&self, c: IVec3) -> usize {
+        let u = c.wrapping_sub(self.lo);
+        (u.x + self.dims[0] * (u.y + self.dims[1] * u.z)) as usize
+    }
+
+    /// The group of entries from `k`: up to `n` entries before `end`, of the cell of entry
+    /// `k` and the next cell along x; returns its end and the box of its positions.
+    #[inline(always)]
+    fn group(&self, k: usize, end: usize, n: usize) -> (usize, [f32; 3], [f32; 3]) {
+        let c = self.cell[k];
+        let mut e = k + 1;
+        while e < end && e - k < n {
+            let d = self.cell[e];
+            if d.y != c.y || d.z != c.z || d.x > c.x + 1 {
+                break;
+            }
+            e += 1;
+        }
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for k in k..e {
+            for ax in 0..3 {
+                let v = self.xyz[ax][k];
+                lo[ax] = lo[ax].min(v);
+                hi[ax] = hi[ax].max(v);
+            }
+        }
+        (e, lo, hi)
+    }
+
+    /// The nine runs of entries around the cells `c.x..=x1` of a row (from the cell before
+    /// `c` to the cell after `x1` along x each), in the scalar path's order: z, then y.
+    #[inline(always)]
+    fn runs(&self, c: IVec3, x1: i32) -> [(usize, usize); 9] {
+        std::array::from_fn(|r| {
+            let (dy, dz) = (r as i32 % 3 - 1, r as i32 / 3 - 1);
+            let a = self.bucket(IVec3::new(c.x.wrapping_sub(1), c.y + dy, c.z + dz));
+            let b = self.bucket(IVec3::new(x1.wrapping_add(1), c.y + dy, c.z + dz));
+            (self.start[a] as usize, self.start[b + 1] as usize)
+        })
+    }
+}
+
+/// A chunk's buffers, kept between steps: a group's candidates (x, y, z, entry, and for the
+/// forces their pressures) and the lanes each may count for.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Scratch {
+    cand: [Vec<f32>; 6],
+    lanes: Vec<u32>,
+}
+
+/// `N` floats of `v` from `at`.
+#[inline(always)]
+fn at<const N: usize>(v: &[f32], at: usize) -> &[f32; N] {
+    v[at..at + N].try_into().expect("N floats")
+}
+
+/// Gathers the candidates of the group of entries `g0..g1` (in the lanes from 0), whose
+/// positions lie in the box `lo..hi`, into `scratch` (with the entries' pressures from `pn`
+/// where given), each with the lanes it may count for; returns how many.
+#[inline(always)]
+fn candidates<const N: usize, S: Simd<N>>(
+    s: S,
+    t: &Sorted,
+    (g0, g1): (usize, usize),
+    (lo, hi): ([f32; 3], [f32; 3]),
+    pn: Option<[&[f32]; 2]>,
+    scratch: &mut Scratch,
+) -> usize {
+    let (c, x1) = (t.cell[g0], t.cell[g1 - 1].x);
+    let runs = t.runs(c, x1);
+    let most: usize = runs.iter().map(|(a, b)| b - a).sum::<usize>() + N;
+    for v in scratch.cand.iter_mut() {
+        if v.len() < most {
+            v.resize(most, 0.0);
+        }
+    }
+    let cand = &mut scratch.cand;
+    let h2 = s.splat(t.h * t.h);
+    let zero = s.splat(0.0);
+    let (blo, bhi) = (
+        splat3(s, Vec3A::from_array(lo)),
+        splat3(s, Vec3A::from_array(hi)),
+    );
+    // The lanes a candidate counts for: those of the cells next to its own along x (the
+    // group's first cell's lanes, its second's, or all), as floats (exact).
+    let all = all_lanes(g1 - g0);
+    let first = (g0..g1)
+        .filter(|&k| t.cell[k].x == c.x)
+        .fold(0, |m, k| m | 1 << (k - g0));
+    let (before, after) = (s.splat(c.x as f32), s.splat((c.x + 1) as f32));
+    let (all_f, first_f, second_f) = (
+        s.splat(all as f32),
+        s.splat(first as f32),
+        s.splat((all & !first) as f32),
+    );
+    let mut n = 0;
+    let mut own = 0;
+    for (run, (a, b)) in runs.into_iter().enumerate() {
+        if run == 4 {
+            own = n;
+        }
+        let mut base = a;
+        while base < b {
+            let x = [
+                s.load(at(t.xyz[0], base)),
+                s.load(at(t.xyz[1], base)),
+                s.load(at(t.xyz[2], base)),
+            ];
+            let mut d = [zero; 3];
+            for ax in 0..3 {
+                d[ax] = s.max(s.max(s.sub(blo[ax], x[ax]), s.sub(x[ax], bhi[ax])), zero);
+            }
+            let keep = all_lanes((b - base).min(N)) & s.bits(s.lt(dot(s, &d, &d), h2));
+            if keep != 0 {
+                for ax in 0..3 {
+                    s.compress(keep, x[ax], &mut cand[ax][n..]);
+                }
+                let cx = s.load(at(t.cell_x, base));
+                let lanes = s.select(
+                    s.lt(cx, before),
+                    first_f,
+                    s.select(s.gt(cx, after), second_f, all_f),
+                );
+                s.compress(keep, lanes, &mut cand[3][n..]);
+                if let Some([p, q]) = pn {
+                    s.compress(keep, s.load(at(p, base)), &mut cand[4][n..]);
+                    s.compress(keep, s.load(at(q, base)), &mut cand[5][n..]);
+                }
+                if run == 4 {
+                    // The run's kept entries before the group's own.
+                    own += (keep & all_lanes(g0.saturating_sub(base).min(N))).count_ones() as usize;
+                }
+                n += keep.count_ones() as usize;
+            }
+            base += N;
+        }
+    }
+    scratch.lanes.clear();
+    scratch.lanes.extend(cand[3][..n].iter().map(|&m| m as u32));
+    // The group's own entries are all kept (they lie in its box), in their order from `own`:
+    // none counts for its own lane.
+    for l in 0..g1 - g0 {
+        scratch.lanes[own + l] &= !(1 << l);
+    }
+    n
+}
+
+/// The density pass over the entries `k0..k0 + out.len()`: each entry's ρ and ρⁿ, and its
+/// pressure and near-pressure with its material's constants.
+pub(super) struct Densities<'a, S> {
+    pub s: S,
+    pub sorted: Sorted<'a>,
+    pub k0: usize,
+    pub out: &'a mut [[f32; 2]],
+    pub pressure: &'a mut [f32],
+    pub near: &'a mut [f32],
+    /// Each entry's bead.
+    pub bead: &'a [u32],
+    pub material: &'a [u8],
+    pub c: &'a PairConstants,
+    pub scratch: &'a mut Scratch,
+}
+
+impl<S: Simd<16>> Kernel for Densities<'_, S> {
+    type Out = ();
+    #[inline(always)]
+    fn run(self) {
+        const N: usize = 16;
+        let Densities {
+            s,
+            sorted: t,
+            k0,
+            out,
+            pressure,
+            near,
+            bead,
+            material,
+            c,
+            scratch,
+        } = self;
+        let h = t.h;
+        let (h2, hs, one, zero) = (s.splat(h * h), s.splat(h), s.splat(1.0), s.splat(0.0));
+        let end = k0 + out.len();
+        let mut k = k0;
+        while k < end {
+            let (g1, lo, hi) = t.group(k, end, N);
+            let n = candidates(s, &t, (k, g1), (lo, hi), None, scratch);
+            let [cx, cy, cz, ..] = &scratch.cand;
+            let (cx, cy, cz, lanes) = (&cx[..n], &cy[..n], &cz[..n], &scratch.lanes[..n]);
+            let xi = [
+                s.load(at(t.xyz[0], k)),
+                s.load(at(t.xyz[1], k)),
+                s.load(at(t.xyz[2], k)),
+            ];
+            let (mut rho, mut rho_near) = (zero, zero);
+            for (((&x, &y), &z), &m) in cx.iter().zip(cy).zip(cz).zip(lanes) {
+                let xj = [s.splat(x), s.splat(y), s.splat(z)];
+                let r = sub3(s, &xi, &xj);
+                let d2 = dot(s, &r, &r);
+                let hit = s.mask(m & s.bits(s.lt(d2, h2)));
+                let q = s.sub(one, s.div(s.sqrt(d2), hs));
+                let q2 = s.mul(q, q);
+                rho = s.select(hit, s.add(rho, q2), rho);
+                rho_near = s.select(hit, s.add(rho_near, s.mul(q2, q)), rho_near);
+            }
+            let (rho, rho_near) = (s.store(rho), s.store(rho_near));
+            for (l, kk) in (k..g1).enumerate() {
+                let o = kk - k0;
+                out[o] = [rho[l], rho_near[l]];
+                let mat = material[bead[kk] as usize] as usize;
+                pressure[o] = c.pressure[mat] * (rho[l] - c.rest[mat]);
+                near[o] = c.near[mat] * rho_near[l];
+            }
+            k = g1;
+        }
+    }
+}
+
+/// The force pass over the entries `k0..k0 + out.len()`, from every entry's pressures.
+pub(super) struct Forces<'a, S> {
+    pub s: S,
+    pub sorted: Sorted<'a>,
+    pub k0: usize,
+    pub out: &'a mut [Vec3A],
+    /// Every entry's pressure and near-pressure, each with [`PAD`] more at the end.
+    pub pn: [&'a [f32]; 2],
+    pub scratch: &'a mut Scratch,
+}
+
+impl<S: Simd<16>> Kernel for Forces<'_, S> {
+    type Out = ();
+    #[inline(always)]
+    fn run(self) {
+        const N: usize = 16;
+        let Forces {
+            s,
+            sorted: t,
+            k0,
+            out,
+            pn,
+            scratch,
+        } = self;
+        let h = t.h;
+        let (h2, hs, one, zero, half) = (
+            s.splat(h * h),
+            s.splat(h),
+            s.splat(1.0),
+            s.splat(0.0),
+            s.splat(0.5),
+        );
+        let end = k0 + out.len();
+        let mut k = k0;
+        while k < end {
+            let (g1, lo, hi) = t.group(k, end, N);
+            let n = candidates(s, &t, (k, g1), (lo, hi), Some(pn), scratch);
+            let [cx, cy, cz, _, cp, cn] = &scratch.cand;
+            let (cx, cy, cz, cp, cn) = (&cx[..n], &cy[..n], &cz[..n], &cp[..n], &cn[..n]);
+            let lanes = &scratch.lanes[..n];
+            let xi = [
+                s.load(at(t.xyz[0], k)),
+                s.load(at(t.xyz[1], k)),
+                s.load(at(t.xyz[2], k)),
+            ];
+            let (pi, ni) = (s.load(at(pn[0], k)), s.load(at(pn[1], k)));
+            let mut sum = [zero; 3];
+            for (((((&x, &y), &z), &pj), &nj), &m) in
+                cx.iter().zip(cy).zip(cz).zip(cp).zip(cn).zip(lanes)
+            {
+                let xj = [s.splat(x), s.splat(y), s.splat(z)];
+                let r = sub3(s, &xi, &xj);
+                let d2 = dot(s, &r, &r);
+                // The density pass's neighbours, less those at the bead's own place (no
+                // direction: the scalar path skips them).
+                let hit = s.mask(m & s.bits(s.lt(d2, h2)) & s.bits(s.gt(d2, zero)));
+                let len = s.sqrt(d2);
+                let q = s.sub(one, s.div(len, hs));
+                let push = s.add(
+                    s.mul(s.mul(half, s.add(pi, s.splat(pj))), q),
+                    s.mul(s.mul(half, s.add(ni, s.splat(nj))), s.mul(q, q)),
+                );
+                let scale = s.div(push, len);
+                for ax in 0..3 {
+                    sum[ax] = s.select(hit, s.add(sum[ax], s.mul(r[ax], scale)), sum[ax]);
+                }
+            }
+            let mut f = [Vec3A::ZERO; N];
+            s.store3(&sum, &mut f);
+            out[k - k0..g1 - k0].copy_from_slice(&f[..g1 - k]);
+            k = g1;
+        }
+    }
+}
