@@ -103,6 +103,25 @@ pub fn momentum_splat(
 ) {
     momentum.clear();
     momentum.resize(grid.cells(), [0; 4]);
+    #[cfg(target_arch = "x86_64")]
+    momentum_splat_sse(grid, pos, vel, material, weight, momentum);
+    #[cfg(not(target_arch = "x86_64"))]
+    momentum_splat_scalar(grid, pos, vel, material, weight, momentum);
+}
+
+/// [`momentum_splat`] one count at a time, into a cleared `momentum`.
+#[cfg_attr(
+    target_arch = "x86_64",
+    allow(dead_code, reason = "the tests' reference")
+)]
+fn momentum_splat_scalar(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    weight: &[u32; crate::model::MAX_MATERIALS],
+    momentum: &mut [[u32; 4]],
+) {
     let offsets = grid.corner_offsets();
     for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
         let wm = weight[m as usize];
@@ -120,6 +139,52 @@ pub fn momentum_splat(
             cell[1] = cell[1].wrapping_add(momentum_count(v.y, w));
             cell[2] = cell[2].wrapping_add(momentum_count(v.z, w));
             cell[3] = cell[3].wrapping_add(w);
+        }
+    }
+}
+
+/// [`momentum_splat_scalar`] with a corner's three counts in SSE lanes: the same operations
+/// per lane ([`momentum_count`]: the velocity clamped once per bead rather than once per
+/// corner), so the same counts.
+#[cfg(target_arch = "x86_64")]
+fn momentum_splat_sse(
+    grid: &GridSpec,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    material: &[u8],
+    weight: &[u32; crate::model::MAX_MATERIALS],
+    momentum: &mut [[u32; 4]],
+) {
+    use safe_arch::*;
+    let offsets = grid.corner_offsets();
+    let (scale, half) = (set_splat_m128(MOMENTUM_SCALE), set_splat_m128(0.5));
+    let clamp = |v: f32| {
+        if v.is_nan() {
+            0.0
+        } else {
+            v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
+        }
+    };
+    for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
+        let wm = weight[m as usize];
+        if wm == 0 {
+            continue;
+        }
+        let Some((base, q, _)) = grid.locate(*p) else {
+            continue;
+        };
+        let w = corner_weights(q);
+        let v = m128::from([clamp(v.x), clamp(v.y), clamp(v.z), 0.0]);
+        for c in 0..8 {
+            let w = w[c] * wm;
+            // round(v w / 256): floor(x) as the truncation, less one where it went above.
+            let x = add_m128(mul_m128(mul_m128(v, set_splat_m128(w as f32)), scale), half);
+            let t = truncate_m128_to_m128i(x);
+            let above = cmp_gt_mask_m128(convert_to_m128_from_i32_m128i(t), x);
+            let mut counts: [u32; 4] = add_i32_m128i(t, cast_to_m128i_from_m128(above)).into();
+            counts[3] = w;
+            let cell = &mut momentum[base + offsets[c]];
+            *cell = add_i32_m128i(m128i::from(*cell), m128i::from(counts)).into();
         }
     }
 }
@@ -339,6 +404,36 @@ mod tests {
 
     use super::*;
     use crate::sim::grid::SPLAT_ONE;
+
+    /// The momentum splat gives the counts of the scalar one, with beads outside the grid,
+    /// velocities past the clamp, not finite, and a material of no weight.
+    #[test]
+    fn the_momentum_splat_is_the_scalar_one() {
+        use rand::{Rng, SeedableRng};
+        let grid = GridSpec::covering(Vec3A::ZERO, Vec3A::splat(0.2), 0.01);
+        let pos = crate::sim::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 9);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut vel: Vec<Vec3A> = (0..pos.len())
+            .map(|_| {
+                Vec3A::new(
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                )
+            })
+            .collect();
+        vel[10] = Vec3A::new(f32::NAN, 250.0, -1e30);
+        vel[11] = Vec3A::new(f32::INFINITY, -100.0, 99.99);
+        vel[12] = Vec3A::new(-0.0, 1.5 / 256.0, -2.5 / 256.0);
+        let material: Vec<u8> = (0..pos.len()).map(|i| (i % 3) as u8).collect();
+        let weight = [256, 97, 0, 0];
+        let mut fast = Vec::new();
+        momentum_splat(&grid, &pos, &vel, &material, &weight, &mut fast);
+        let mut scalar = vec![[0u32; 4]; grid.cells()];
+        super::momentum_splat_scalar(&grid, &pos, &vel, &material, &weight, &mut scalar);
+        assert!(fast == scalar, "the momentum counts differ");
+        assert!(scalar.iter().filter(|c| c[3] > 0).count() > 1000);
+    }
 
     /// The momentum's rounding is `floor` on every number, at and around whole numbers and
     /// halves, large and small, of both signs.

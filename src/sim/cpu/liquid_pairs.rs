@@ -462,6 +462,7 @@ impl LiquidPairs {
             .resize_with(n.div_ceil(CHUNK), pair_lanes::Scratch::default);
         let LiquidPairs {
             start,
+            sorted,
             sorted_cell,
             xyz,
             cell_x,
@@ -477,6 +478,7 @@ impl LiquidPairs {
         } = self;
         let sorted = pair_lanes::Sorted {
             xyz: [&xyz[0], &xyz[1], &xyz[2]],
+            xyzw: sorted,
             cell: sorted_cell,
             cell_x,
             start,
@@ -509,7 +511,7 @@ impl LiquidPairs {
         let pn = [&p[..], &q[..]];
         sorted_force
             .par_chunks_mut(CHUNK)
-            .zip(scratch.par_iter_mut())
+            .zip(scratch.par_iter())
             .enumerate()
             .with_max_len(1)
             .for_each(|(k, (out, scratch))| {

@@ -6,8 +6,9 @@
 //! the beads of the cells around them, in nine runs along x (the scalar path's order), less
 //! those farther than h from the box of the group's beads, which none of them can reach (the
 //! rounded distance to a bead in the box is never below the rounded distance to the box:
-//! rounding is monotonic); they are gathered once per group ([`Simd::compress`]), each with the
-//! lanes it may count for (those of the cells next to its own, less its own lane). Every lane
+//! rounding is monotonic); they are gathered once per group and step ([`Simd::compress`]), by
+//! the density pass, each with the lanes it may count for (those of the cells next to its own,
+//! less its own lane), and kept for the force pass. Every lane
 //! then takes the candidates one after another and adds those within h to its sums, in that
 //! order: the order the scalar path visits them in, so every bead's sums, and so its densities
 //! and forces, are the scalar path's bit for bit, and each bead's result is its own, whatever
@@ -25,8 +26,10 @@ pub(super) const PAD: usize = 16;
 /// The binned beads as the lanes read them.
 #[derive(Clone, Copy)]
 pub(super) struct Sorted<'a> {
-    /// x, y and z of the beads in bucket order, each with [`PAD`] more at the end.
+    /// x, y and z of the beads in bucket order, each with [`PAD`] more at the end, and the
+    /// same as one vector an entry (the fourth lane is not read).
     pub xyz: [&'a [f32]; 3],
+    pub xyzw: &'a [glam::Vec4],
     /// Each entry's cell, and its x as a float (exact), with [`PAD`] more at the end.
     pub cell: &'a [IVec3],
     pub cell_x: &'a [f32],
@@ -83,12 +86,16 @@ impl Sorted<'_> {
     }
 }
 
-/// A chunk's buffers, kept between steps: a group's candidates (x, y, z, entry, and for the
-/// forces their pressures) and the lanes each may count for.
+/// A chunk's groups and their candidates, kept between steps: the density pass gathers them
+/// and the force pass reads them again.
 #[derive(Clone, Debug, Default)]
 pub(super) struct Scratch {
-    cand: [Vec<f32>; 6],
+    /// Each group's first and end entries, and where its candidates start and end.
+    groups: Vec<[u32; 4]>,
+    /// The lanes each candidate counts for, and its entry (the arrays may run past the last
+    /// group's candidates).
     lanes: Vec<u32>,
+    entry: Vec<u32>,
 }
 
 /// `N` floats of `v` from `at`.
@@ -98,26 +105,26 @@ fn at<const N: usize>(v: &[f32], at: usize) -> &[f32; N] {
 }
 
 /// Gathers the candidates of the group of entries `g0..g1` (in the lanes from 0), whose
-/// positions lie in the box `lo..hi`, into `scratch` (with the entries' pressures from `pn`
-/// where given), each with the lanes it may count for; returns how many.
+/// positions lie in the box `lo..hi`, into `scratch` from its `used`-th candidate, each with
+/// the lanes it may count for and its entry; returns how many.
 #[inline(always)]
 fn candidates<const N: usize, S: Simd<N>>(
     s: S,
     t: &Sorted,
     (g0, g1): (usize, usize),
     (lo, hi): ([f32; 3], [f32; 3]),
-    pn: Option<[&[f32]; 2]>,
     scratch: &mut Scratch,
+    used: usize,
 ) -> usize {
     let (c, x1) = (t.cell[g0], t.cell[g1 - 1].x);
     let runs = t.runs(c, x1);
-    let most: usize = runs.iter().map(|(a, b)| b - a).sum::<usize>() + N;
-    for v in scratch.cand.iter_mut() {
+    let most = used + runs.iter().map(|(a, b)| b - a).sum::<usize>() + N;
+    for v in [&mut scratch.lanes, &mut scratch.entry] {
         if v.len() < most {
-            v.resize(most, 0.0);
+            v.resize(most, 0);
         }
     }
-    let cand = &mut scratch.cand;
+    let (cl, ce) = (&mut scratch.lanes[..], &mut scratch.entry[..]);
     let h2 = s.splat(t.h * t.h);
     let zero = s.splat(0.0);
     let (blo, bhi) = (
@@ -125,18 +132,15 @@ fn candidates<const N: usize, S: Simd<N>>(
         splat3(s, Vec3A::from_array(hi)),
     );
     // The lanes a candidate counts for: those of the cells next to its own along x (the
-    // group's first cell's lanes, its second's, or all), as floats (exact).
+    // group's first cell's lanes, its second's, or all).
     let all = all_lanes(g1 - g0);
     let first = (g0..g1)
         .filter(|&k| t.cell[k].x == c.x)
         .fold(0, |m, k| m | 1 << (k - g0));
     let (before, after) = (s.splat(c.x as f32), s.splat((c.x + 1) as f32));
-    let (all_f, first_f, second_f) = (
-        s.splat(all as f32),
-        s.splat(first as f32),
-        s.splat((all & !first) as f32),
-    );
-    let mut n = 0;
+    let lanes = |m: u32| s.load_idx(&[m; N]);
+    let (all_i, first_i, second_i) = (lanes(all), lanes(first), lanes(all & !first));
+    let mut n = used;
     let mut own = 0;
     for (run, (a, b)) in runs.into_iter().enumerate() {
         if run == 4 {
@@ -155,20 +159,14 @@ fn candidates<const N: usize, S: Simd<N>>(
             }
             let keep = all_lanes((b - base).min(N)) & s.bits(s.lt(dot(s, &d, &d), h2));
             if keep != 0 {
-                for ax in 0..3 {
-                    s.compress(keep, x[ax], &mut cand[ax][n..]);
-                }
-                let cx = s.load(at(t.cell_x, base));
-                let lanes = s.select(
-                    s.lt(cx, before),
-                    first_f,
-                    s.select(s.gt(cx, after), second_f, all_f),
+                let cell_x = s.load(at(t.cell_x, base));
+                let m = s.select_idx(
+                    s.bits(s.lt(cell_x, before)),
+                    first_i,
+                    s.select_idx(s.bits(s.gt(cell_x, after)), second_i, all_i),
                 );
-                s.compress(keep, lanes, &mut cand[3][n..]);
-                if let Some([p, q]) = pn {
-                    s.compress(keep, s.load(at(p, base)), &mut cand[4][n..]);
-                    s.compress(keep, s.load(at(q, base)), &mut cand[5][n..]);
-                }
+                s.compress_idx(keep, m, &mut cl[n..]);
+                s.compress_idx(keep, s.own(base), &mut ce[n..]);
                 if run == 4 {
                     // The run's kept entries before the group's own.
                     own += (keep & all_lanes(g0.saturating_sub(base).min(N))).count_ones() as usize;
@@ -178,18 +176,17 @@ fn candidates<const N: usize, S: Simd<N>>(
             base += N;
         }
     }
-    scratch.lanes.clear();
-    scratch.lanes.extend(cand[3][..n].iter().map(|&m| m as u32));
     // The group's own entries are all kept (they lie in its box), in their order from `own`:
     // none counts for its own lane.
     for l in 0..g1 - g0 {
-        scratch.lanes[own + l] &= !(1 << l);
+        cl[own + l] &= !(1 << l);
     }
-    n
+    n - used
 }
 
 /// The density pass over the entries `k0..k0 + out.len()`: each entry's ρ and ρⁿ, and its
-/// pressure and near-pressure with its material's constants.
+/// pressure and near-pressure with its material's constants; the groups and candidates go
+/// to `scratch`, for [`Forces`].
 pub(super) struct Densities<'a, S> {
     pub s: S,
     pub sorted: Sorted<'a>,
@@ -224,28 +221,43 @@ impl<S: Simd<16>> Kernel for Densities<'_, S> {
         let h = t.h;
         let (h2, hs, one, zero) = (s.splat(h * h), s.splat(h), s.splat(1.0), s.splat(0.0));
         let end = k0 + out.len();
+        scratch.groups.clear();
+        let mut used = 0;
         let mut k = k0;
         while k < end {
             let (g1, lo, hi) = t.group(k, end, N);
-            let n = candidates(s, &t, (k, g1), (lo, hi), None, scratch);
-            let [cx, cy, cz, ..] = &scratch.cand;
-            let (cx, cy, cz, lanes) = (&cx[..n], &cy[..n], &cz[..n], &scratch.lanes[..n]);
+            let n = candidates(s, &t, (k, g1), (lo, hi), scratch, used);
+            let r = used..used + n;
+            let (lanes, entry) = (&mut scratch.lanes[r.clone()], &mut scratch.entry[r]);
             let xi = [
                 s.load(at(t.xyz[0], k)),
                 s.load(at(t.xyz[1], k)),
                 s.load(at(t.xyz[2], k)),
             ];
             let (mut rho, mut rho_near) = (zero, zero);
-            for (((&x, &y), &z), &m) in cx.iter().zip(cy).zip(cz).zip(lanes) {
-                let xj = [s.splat(x), s.splat(y), s.splat(z)];
+            // The candidates that have a force on some lane, with those lanes, are kept for
+            // the force pass (in their order, over the ones read).
+            let mut kept = 0;
+            for t_ in 0..n {
+                let (m, e) = (lanes[t_], entry[t_]);
+                let x = t.xyzw[e as usize];
+                let xj = [s.splat(x.x), s.splat(x.y), s.splat(x.z)];
                 let r = sub3(s, &xi, &xj);
                 let d2 = dot(s, &r, &r);
-                let hit = s.mask(m & s.bits(s.lt(d2, h2)));
+                let near_bits = m & s.bits(s.lt(d2, h2));
+                let pushed = near_bits & s.bits(s.gt(d2, zero));
+                (lanes[kept], entry[kept]) = (pushed, e);
+                kept += (pushed != 0) as usize;
+                let hit = s.mask(near_bits);
                 let q = s.sub(one, s.div(s.sqrt(d2), hs));
                 let q2 = s.mul(q, q);
                 rho = s.select(hit, s.add(rho, q2), rho);
                 rho_near = s.select(hit, s.add(rho_near, s.mul(q2, q)), rho_near);
             }
+            scratch
+                .groups
+                .push([k, g1, used, used + kept].map(|v| v as u32));
+            used += kept;
             let (rho, rho_near) = (s.store(rho), s.store(rho_near));
             for (l, kk) in (k..g1).enumerate() {
                 let o = kk - k0;
@@ -259,7 +271,8 @@ impl<S: Simd<16>> Kernel for Densities<'_, S> {
     }
 }
 
-/// The force pass over the entries `k0..k0 + out.len()`, from every entry's pressures.
+/// The force pass over the entries `k0..k0 + out.len()`, from every entry's pressures, over
+/// the groups and candidates [`Densities`] left in `scratch` for the same entries.
 pub(super) struct Forces<'a, S> {
     pub s: S,
     pub sorted: Sorted<'a>,
@@ -267,7 +280,7 @@ pub(super) struct Forces<'a, S> {
     pub out: &'a mut [Vec3A],
     /// Every entry's pressure and near-pressure, each with [`PAD`] more at the end.
     pub pn: [&'a [f32]; 2],
-    pub scratch: &'a mut Scratch,
+    pub scratch: &'a Scratch,
 }
 
 impl<S: Simd<16>> Kernel for Forces<'_, S> {
@@ -284,42 +297,33 @@ impl<S: Simd<16>> Kernel for Forces<'_, S> {
             scratch,
         } = self;
         let h = t.h;
-        let (h2, hs, one, zero, half) = (
-            s.splat(h * h),
-            s.splat(h),
-            s.splat(1.0),
-            s.splat(0.0),
-            s.splat(0.5),
-        );
-        let end = k0 + out.len();
-        let mut k = k0;
-        while k < end {
-            let (g1, lo, hi) = t.group(k, end, N);
-            let n = candidates(s, &t, (k, g1), (lo, hi), Some(pn), scratch);
-            let [cx, cy, cz, _, cp, cn] = &scratch.cand;
-            let (cx, cy, cz, cp, cn) = (&cx[..n], &cy[..n], &cz[..n], &cp[..n], &cn[..n]);
-            let lanes = &scratch.lanes[..n];
+        let (hs, one, zero, half) = (s.splat(h), s.splat(1.0), s.splat(0.0), s.splat(0.5));
+        let [pressure, near] = pn;
+        for &[g0, g1, c0, c1] in &scratch.groups {
+            let (k, g1) = (g0 as usize, g1 as usize);
+            let r = c0 as usize..c1 as usize;
+            let (lanes, entry) = (&scratch.lanes[r.clone()], &scratch.entry[r]);
             let xi = [
                 s.load(at(t.xyz[0], k)),
                 s.load(at(t.xyz[1], k)),
                 s.load(at(t.xyz[2], k)),
             ];
-            let (pi, ni) = (s.load(at(pn[0], k)), s.load(at(pn[1], k)));
+            let (pi, ni) = (s.load(at(pressure, k)), s.load(at(near, k)));
             let mut sum = [zero; 3];
-            for (((((&x, &y), &z), &pj), &nj), &m) in
-                cx.iter().zip(cy).zip(cz).zip(cp).zip(cn).zip(lanes)
-            {
-                let xj = [s.splat(x), s.splat(y), s.splat(z)];
+            for (&m, &e) in lanes.iter().zip(entry) {
+                let e = e as usize;
+                let x = t.xyzw[e];
+                let xj = [s.splat(x.x), s.splat(x.y), s.splat(x.z)];
                 let r = sub3(s, &xi, &xj);
                 let d2 = dot(s, &r, &r);
                 // The density pass's neighbours, less those at the bead's own place (no
-                // direction: the scalar path skips them).
-                let hit = s.mask(m & s.bits(s.lt(d2, h2)) & s.bits(s.gt(d2, zero)));
+                // direction: the scalar path skips them), as it found them.
+                let hit = s.mask(m);
                 let len = s.sqrt(d2);
                 let q = s.sub(one, s.div(len, hs));
                 let push = s.add(
-                    s.mul(s.mul(half, s.add(pi, s.splat(pj))), q),
-                    s.mul(s.mul(half, s.add(ni, s.splat(nj))), s.mul(q, q)),
+                    s.mul(s.mul(half, s.add(pi, s.splat(pressure[e]))), q),
+                    s.mul(s.mul(half, s.add(ni, s.splat(near[e]))), s.mul(q, q)),
                 );
                 let scale = s.div(push, len);
                 for ax in 0..3 {
@@ -329,7 +333,6 @@ impl<S: Simd<16>> Kernel for Forces<'_, S> {
             let mut f = [Vec3A::ZERO; N];
             s.store3(&sum, &mut f);
             out[k - k0..g1 - k0].copy_from_slice(&f[..g1 - k]);
-            k = g1;
         }
     }
 }

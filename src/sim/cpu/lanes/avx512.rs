@@ -292,12 +292,15 @@ impl Simd<16> for Avx512 {
     }
 
     #[inline(always)]
-    fn compress(self, bits: u32, v: __m512, out: &mut [f32]) {
-        let out: &mut [f32; 16] = (&mut out[..16]).try_into().expect("sixteen floats");
-        // The register form (the one that writes memory is microcoded on some CPUs), then one
-        // store of all sixteen lanes.
+    fn compress_idx(self, bits: u32, j: __m512i, out: &mut [u32]) {
+        let out: &mut [u32; 16] = (&mut out[..16]).try_into().expect("sixteen indices");
         // SAFETY: see `splat`; `out` is 64 writable bytes.
-        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), _mm512_maskz_compress_ps(bits as u16, v)) }
+        unsafe {
+            _mm512_storeu_epi32(
+                out.as_mut_ptr().cast(),
+                _mm512_maskz_compress_epi32(bits as u16, j),
+            )
+        }
     }
 
     #[inline(always)]

@@ -211,12 +211,12 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
         self.load(&std::array::from_fn(|l| rests[(l / 4) * g + at + l % 4]))
     }
 
-    /// Writes the lanes of `bits` of `v` to `out[0..]`, in lane order (`bits.count_ones()`
-    /// floats, their bits as they are); `out` must hold `N` floats, as the lanes past those
-    /// may be written too. The pair kernels' hits ([`super::pair_lanes`]).
+    /// Writes the lanes of `bits` of `j` to `out[0..]`, in lane order (`bits.count_ones()`
+    /// indices); `out` must hold `N`, as the lanes past those may be written too. The pair
+    /// kernels' candidates ([`super::pair_lanes`]).
     #[inline(always)]
-    fn compress(self, bits: u32, v: Self::F, out: &mut [f32]) {
-        let a = self.store(v);
+    fn compress_idx(self, bits: u32, j: Self::I, out: &mut [u32]) {
+        let a = self.idx_array(j);
         let out = &mut out[..N];
         let mut n = 0;
         for (l, x) in a.into_iter().enumerate() {
@@ -396,16 +396,14 @@ mod tests {
                 1 << (N - 1),
             ] {
                 let m = m & all_lanes(N);
-                let (mut out, mut want) = ([f32::NAN; N], [f32::NAN; N]);
-                s.compress(m, x, &mut out);
-                p.compress(m, px, &mut want);
                 let n = m.count_ones() as usize;
-                assert_eq!(bits(out)[..n], bits(want)[..n], "compress {m:#x}");
-                let lanes: Vec<u32> = (0..N)
-                    .filter(|l| m & (1 << l) != 0)
-                    .map(|l| a[l].to_bits())
-                    .collect();
-                assert_eq!(bits(want)[..n], lanes[..], "compress {m:#x}");
+                let j: [u32; N] = std::array::from_fn(|l| (l * 7 + 3) as u32 | 0x8000_0000);
+                let (mut out, mut want) = ([0u32; N], [0u32; N]);
+                s.compress_idx(m, s.load_idx(&j), &mut out);
+                p.compress_idx(m, p.load_idx(&j), &mut want);
+                assert_eq!(out[..n], want[..n], "compress_idx {m:#x}");
+                let lanes: Vec<u32> = (0..N).filter(|l| m & (1 << l) != 0).map(|l| j[l]).collect();
+                assert_eq!(want[..n], lanes[..], "compress_idx {m:#x}");
             }
             let v: Vec<Vec3A> = (0..40)
                 .map(|k| Vec3A::new(k as f32, -(k as f32) * 0.5, 1e-3 * k as f32))
