@@ -62,3 +62,25 @@ pub fn untranspose([x, y, z]: V3) -> [Vec3A; 8] {
         hi(rows[3]),
     ]
 }
+
+/// Two cells of four u32 in one register.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub fn load_cells(cells: &[[u32; 4]; 2]) -> __m256i {
+    #[expect(unsafe_code, reason = "an unaligned load of 32 bytes from an array")]
+    // SAFETY: `cells` is 32 readable bytes; `loadu` takes any alignment.
+    unsafe {
+        _mm256_loadu_si256(cells.as_ptr().cast())
+    }
+}
+
+/// Writes the register back to the two cells.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub fn store_cells(cells: &mut [[u32; 4]; 2], v: __m256i) {
+    #[expect(unsafe_code, reason = "an unaligned store of 32 bytes to an array")]
+    // SAFETY: `cells` is 32 writable bytes; `storeu` takes any alignment.
+    unsafe {
+        _mm256_storeu_si256(cells.as_mut_ptr().cast(), v)
+    }
+}

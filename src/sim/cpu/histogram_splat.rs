@@ -104,7 +104,11 @@ pub fn momentum_splat(
     momentum.clear();
     momentum.resize(grid.cells(), [0; 4]);
     #[cfg(target_arch = "x86_64")]
-    momentum_splat_sse(grid, pos, vel, material, weight, momentum);
+    if crate::sim::cpu::avx2::available() {
+        lanes8::momentum(grid, pos, vel, material, weight, momentum);
+    } else {
+        momentum_splat_sse(grid, pos, vel, material, weight, momentum);
+    }
     #[cfg(not(target_arch = "x86_64"))]
     momentum_splat_scalar(grid, pos, vel, material, weight, momentum);
 }
@@ -147,6 +151,7 @@ fn momentum_splat_scalar(
 /// per lane ([`momentum_count`]: the velocity clamped once per bead rather than once per
 /// corner), so the same counts.
 #[cfg(target_arch = "x86_64")]
+#[cfg_attr(test, allow(dead_code, reason = "tested where the CPU has no AVX2"))]
 fn momentum_splat_sse(
     grid: &GridSpec,
     pos: &[Vec3A],
@@ -250,6 +255,87 @@ mod lanes8 {
         // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
         unsafe {
             splat_avx2::<BOUNDS>(grid, pos, counts, inv_cell)
+        }
+    }
+
+    /// [`super::momentum_splat_sse`] with two corners at a time, neighbours along x, in the
+    /// halves of AVX2 lanes (the same operations per lane, so the same counts), and their two
+    /// cells updated as one.
+    pub fn momentum(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; crate::model::MAX_MATERIALS],
+        momentum: &mut [[u32; 4]],
+    ) {
+        assert!(
+            avx2::available(),
+            "the eight-lane momentum splat needs AVX2"
+        );
+        #[expect(
+            unsafe_code,
+            reason = "a target-feature function; AVX2 was checked just above"
+        )]
+        // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
+        unsafe {
+            momentum_avx2(grid, pos, vel, material, weight, momentum)
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn momentum_avx2(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; crate::model::MAX_MATERIALS],
+        momentum: &mut [[u32; 4]],
+    ) {
+        use super::{MOMENTUM_MAX_M_S, MOMENTUM_SCALE, corner_weights};
+        let offsets = grid.corner_offsets();
+        debug_assert!((0..4).all(|p| offsets[2 * p + 1] == offsets[2 * p] + 1));
+        let (scale, half) = (_mm256_set1_ps(MOMENTUM_SCALE), _mm256_set1_ps(0.5));
+        let clamp = |v: f32| {
+            if v.is_nan() {
+                0.0
+            } else {
+                v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
+            }
+        };
+        for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
+            let wm = weight[m as usize];
+            if wm == 0 {
+                continue;
+            }
+            let Some((base, q, _)) = grid.locate(*p) else {
+                continue;
+            };
+            let w = corner_weights(q);
+            let (x, y, z) = (clamp(v.x), clamp(v.y), clamp(v.z));
+            let v = _mm256_setr_ps(x, y, z, 0.0, x, y, z, 0.0);
+            for pair in 0..4 {
+                let (w0, w1) = (w[2 * pair] * wm, w[2 * pair + 1] * wm);
+                let wf = _mm256_setr_ps(
+                    w0 as f32, w0 as f32, w0 as f32, w0 as f32, w1 as f32, w1 as f32, w1 as f32,
+                    w1 as f32,
+                );
+                // round(v w / 256): floor(x) as the truncation, less one where it went above.
+                let x = _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(v, wf), scale), half);
+                let t = _mm256_cvttps_epi32(x);
+                let above = _mm256_cmp_ps::<_CMP_GT_OS>(_mm256_cvtepi32_ps(t), x);
+                let counts = _mm256_add_epi32(t, _mm256_castps_si256(above));
+                // The weights in lanes 3 and 7.
+                let counts = _mm256_blend_epi32::<0b1000_1000>(
+                    counts,
+                    _mm256_setr_epi32(0, 0, 0, w0 as i32, 0, 0, 0, w1 as i32),
+                );
+                let at = base + offsets[2 * pair];
+                let cells: &mut [[u32; 4]; 2] =
+                    (&mut momentum[at..at + 2]).try_into().expect("x pair");
+                let sum = _mm256_add_epi32(avx2::load_cells(cells), counts);
+                avx2::store_cells(cells, sum);
+            }
         }
     }
 
@@ -432,6 +518,12 @@ mod tests {
         let mut scalar = vec![[0u32; 4]; grid.cells()];
         super::momentum_splat_scalar(&grid, &pos, &vel, &material, &weight, &mut scalar);
         assert!(fast == scalar, "the momentum counts differ");
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut sse = vec![[0u32; 4]; grid.cells()];
+            super::momentum_splat_sse(&grid, &pos, &vel, &material, &weight, &mut sse);
+            assert!(sse == scalar, "the SSE momentum counts differ");
+        }
         assert!(scalar.iter().filter(|c| c[3] > 0).count() > 1000);
     }
 

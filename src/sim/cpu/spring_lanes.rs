@@ -81,19 +81,6 @@ pub(super) fn gather_row<const ONE_MATERIAL: bool>(
     (f, cuts)
 }
 
-/// The lanes (bit l for slot `j[l]` of bead `i0 + l`) whose spring melts this step, as
-/// [`melt_cut`] decides for the scalar rows; empty slots never melt.
-#[inline(always)]
-fn melted<const N: usize>(j: &[u32; N], i0: usize, melt: (u64, u32)) -> u32 {
-    let mut bits = 0;
-    for (l, &jl) in j.iter().enumerate() {
-        if jl != NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
-            bits |= 1 << l;
-        }
-    }
-    bits
-}
-
 /// Where a block of `N` beads reads its slots, one slot of every bead at a time.
 pub(super) trait Slots<const N: usize, S: Simd<N>> {
     /// Slots a bead.
@@ -270,7 +257,7 @@ pub(super) fn springs<const N: usize, S: Simd<N>, T: Slots<N, S>, const ONE_MATE
             0
         };
         if melt.1 != 0 {
-            cut |= melted(&s.idx_array(j), i0, melt);
+            cut |= s.melted(j, i0, melt);
         }
         cut &= present;
         if cut != 0 {

@@ -119,8 +119,14 @@ pub fn melt_cut(i: u32, j: u32, step: u64, threshold: u32) -> bool {
         return false;
     }
     let (a, b) = (i.min(j), i.max(j));
+    hash32(a ^ hash32(b ^ melt_step_hash(step))) < threshold
+}
+
+/// The part of [`melt_cut`]'s hash that depends on the step alone.
+#[inline]
+pub fn melt_step_hash(step: u64) -> u32 {
     let (lo, hi) = (step as u32, (step >> 32) as u32);
-    hash32(a ^ hash32(b ^ hash32(lo ^ hash32(hi.wrapping_add(0x9e37_79b9))))) < threshold
+    hash32(lo ^ hash32(hi.wrapping_add(0x9e37_79b9)))
 }
 
 /// The melt threshold for `melt_cut`: melt rate × dt as a fraction of 2³².

@@ -16,6 +16,7 @@ use std::arch::x86_64::*;
 use glam::Vec3A;
 
 use super::{Kernel, Packed16, Simd};
+use crate::model::NO_PARTNER;
 use crate::sim::cpu::avx512::{gather3, transpose16, untranspose16};
 use crate::sim::cpu::packed_rows::EMPTY;
 
@@ -292,6 +293,22 @@ impl Simd<16> for Avx512 {
     }
 
     #[inline(always)]
+    fn melted(self, j: __m512i, i0: usize, melt: (u64, u32)) -> u32 {
+        let step = crate::sim::cpu::springs::melt_step_hash(melt.0);
+        // SAFETY: see `splat`.
+        unsafe {
+            let i = self.own(i0);
+            let (a, b) = (_mm512_min_epu32(i, j), _mm512_max_epu32(i, j));
+            let h = hash32(_mm512_xor_si512(
+                a,
+                hash32(_mm512_xor_si512(b, _mm512_set1_epi32(step as i32))),
+            ));
+            let present = _mm512_cmpneq_epi32_mask(j, _mm512_set1_epi32(NO_PARTNER as i32));
+            _mm512_mask_cmplt_epu32_mask(present, h, _mm512_set1_epi32(melt.1 as i32)) as u32
+        }
+    }
+
+    #[inline(always)]
     fn compress_idx(self, bits: u32, j: __m512i, out: &mut [u32]) {
         let out: &mut [u32; 16] = (&mut out[..16]).try_into().expect("sixteen indices");
         // SAFETY: see `splat`; `out` is 64 writable bytes.
@@ -307,6 +324,20 @@ impl Simd<16> for Avx512 {
     fn prefetch<T>(self, p: *const T) {
         // SAFETY: a prefetch reads nothing and never faults, whatever the address.
         unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) }
+    }
+}
+
+/// [`crate::sim::cpu::springs::hash32`] lane by lane. (A function, not a closure: a closure
+/// does not inherit the kernel's target features, and its intrinsics were left calls.)
+#[inline(always)]
+fn hash32(mut x: __m512i) -> __m512i {
+    // SAFETY: called only by `Avx512::melted`, whose token proves the CPU has AVX-512F.
+    unsafe {
+        x = _mm512_xor_si512(x, _mm512_srli_epi32::<16>(x));
+        x = _mm512_mullo_epi32(x, _mm512_set1_epi32(0x7feb_352d));
+        x = _mm512_xor_si512(x, _mm512_srli_epi32::<15>(x));
+        x = _mm512_mullo_epi32(x, _mm512_set1_epi32(0x846c_a68b_u32 as i32));
+        _mm512_xor_si512(x, _mm512_srli_epi32::<16>(x))
     }
 }
 

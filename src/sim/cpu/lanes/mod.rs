@@ -211,6 +211,22 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
         self.load(&std::array::from_fn(|l| rests[(l / 4) * g + at + l % 4]))
     }
 
+    /// The lanes (bit l for slot `j[l]` of bead `i0 + l`) whose spring melts this step, as
+    /// [`crate::sim::cpu::springs::melt_cut`] decides for the scalar rows; empty slots never
+    /// melt.
+    #[inline(always)]
+    fn melted(self, j: Self::I, i0: usize, melt: (u64, u32)) -> u32 {
+        use crate::sim::cpu::springs::melt_cut;
+        let j = self.idx_array(j);
+        let mut bits = 0;
+        for (l, &jl) in j.iter().enumerate() {
+            if jl != crate::model::NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
+                bits |= 1 << l;
+            }
+        }
+        bits
+    }
+
     /// Writes the lanes of `bits` of `j` to `out[0..]`, in lane order (`bits.count_ones()`
     /// indices); `out` must hold `N`, as the lanes past those may be written too. The pair
     /// kernels' candidates ([`super::pair_lanes`]).
@@ -404,6 +420,26 @@ mod tests {
                 assert_eq!(out[..n], want[..n], "compress_idx {m:#x}");
                 let lanes: Vec<u32> = (0..N).filter(|l| m & (1 << l) != 0).map(|l| j[l]).collect();
                 assert_eq!(want[..n], lanes[..], "compress_idx {m:#x}");
+            }
+            // Melting: partners above and below the bead, empty slots, thresholds of none,
+            // some and all, steps past 2^32.
+            for (k, step) in [0u64, 1, 77, 1 << 33, u64::MAX].into_iter().enumerate() {
+                let i0 = 1000 * k + 3;
+                let j: [u32; N] = std::array::from_fn(|l| match l % 5 {
+                    0 => crate::model::NO_PARTNER,
+                    1 => (i0 + l) as u32 + 17,
+                    2 => (i0 + l) as u32 - 2,
+                    3 => (l * 7919) as u32,
+                    _ => u32::MAX - 1,
+                });
+                for threshold in [1u32, 1 << 20, 1 << 31, u32::MAX] {
+                    let melt = (step, threshold);
+                    assert_eq!(
+                        s.melted(s.load_idx(&j), i0, melt),
+                        p.melted(p.load_idx(&j), i0, melt),
+                        "melted at step {step}, threshold {threshold}"
+                    );
+                }
             }
             let v: Vec<Vec3A> = (0..40)
                 .map(|k| Vec3A::new(k as f32, -(k as f32) * 0.5, 1e-3 * k as f32))
