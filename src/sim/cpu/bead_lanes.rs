@@ -7,6 +7,7 @@
 use glam::Vec3A;
 
 use super::lanes::{Kernel, Simd, V3, add3, all_lanes, dot, finite_bits, scale3, splat3, sub3};
+use super::liquid_pairs::PairForces;
 use super::obstacles;
 use crate::model::{FloorObstacle, SphereObstacle};
 use crate::sim::blowup_guard::ChunkMeasure;
@@ -150,7 +151,7 @@ pub(super) struct Block<'a> {
     /// the pressure).
     pub viscosity: Option<(&'a [Vec3A], f32)>,
     /// The liquid's pair forces, where a material has them.
-    pub pairs: Option<&'a [Vec3A]>,
+    pub pairs: Option<PairForces<'a>>,
     /// 1 / cell, to take the new positions' [`ScaledBounds`] where there is a histogram.
     pub inv_cell: f32,
 }
@@ -212,7 +213,14 @@ impl Block<'_> {
         // v drag) / m, term by term.
         let mut f = s.load3(vs);
         if let Some(pairs) = self.pairs {
-            f = add3(s, &f, &s.load3(&pairs[i0..]));
+            let p = match pairs {
+                PairForces::Beads(force) => s.load3(&force[i0..]),
+                PairForces::Entries { force, entry } => {
+                    let at: &[u32; 16] = entry[i0..i0 + 16].try_into().expect("sixteen beads");
+                    s.gather3(force, s.load_idx(at))
+                }
+            };
+            f = add3(s, &f, &p);
         }
         if let Some((grid, gradient, k)) = self.pressure {
             f = add3(

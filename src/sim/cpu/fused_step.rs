@@ -17,7 +17,7 @@ use rayon::prelude::*;
 
 use super::bead_lanes::{self, LaneBounds};
 use super::lanes::{self, Packed16, Simd, Visit, Width};
-use super::liquid_pairs::PairConstants;
+use super::liquid_pairs::{PairConstants, PairForces};
 use super::packed_rows::{self, PackedRows};
 use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, Histogram, obstacles, springs};
@@ -272,38 +272,50 @@ pub fn fused_euler_step(
     // The histogram does not need the springs, nor the springs the histogram: it is made
     // on the thread that runs the join while the other threads start on the springs, and
     // that thread joins them when it is done. (Splitting the histogram's own short passes
-    // over two threads cost more in waking the other thread than it saved.)
-    // The liquid's stages that read the beads one by one (the momentum splat, the pairs'
-    // binning) go with the histogram, beside the springs; the pairs' densities and forces,
-    // which take every thread, follow.
-    let mut histogram_ms = 0.0;
-    let cuts = if pressure || pairs.is_some() {
-        let ((), cuts) = rayon::join(
-            || {
-                let t = std::time::Instant::now();
-                if pressure {
-                    histogram.rest_density = params.rest_density;
-                    histogram.update_serial(pos, params.cell_m, guess.take());
-                    if viscous {
-                        histogram.flow_stage(pos, vel, material, &coef.viscosity_weight);
-                    }
-                }
-                if let Some(c) = &pairs {
-                    histogram.pairs.bin_serial(pos, c.h);
-                }
-                histogram_ms = t.elapsed().as_secs_f64() * 1e3;
-            },
-            springs,
-        );
-        cuts
-    } else {
-        springs()
-    };
-    if let Some(c) = &pairs {
+    // over two threads cost more in waking the other thread than it saved.) The liquid's
+    // momentum splat goes with the histogram; its pair pressure, whose binning is one
+    // thread's and whose densities and forces take every thread, runs beside both, so that
+    // threads waiting on the one take the other's work.
+    let last_cells = guess.take();
+    let hist_chain = |histogram: &mut Histogram| {
         let t = std::time::Instant::now();
-        histogram.pairs.binned_passes(pos, material, c);
-        histogram_ms += t.elapsed().as_secs_f64() * 1e3;
-    }
+        histogram.rest_density = params.rest_density;
+        histogram.update_serial(pos, params.cell_m, last_cells);
+        if viscous {
+            histogram.flow_stage(pos, vel, material, &coef.viscosity_weight);
+        }
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let pair_chain = |lp: &mut super::liquid_pairs::LiquidPairs, c: &PairConstants| {
+        let t = std::time::Instant::now();
+        lp.bin_serial(pos, c.h);
+        lp.binned_passes(pos, material, c);
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let t_join = std::time::Instant::now();
+    let (chains_ms, cuts) = match (pressure, &pairs) {
+        (false, None) => (0.0, springs()),
+        (true, None) => rayon::join(|| hist_chain(histogram), springs),
+        (_, Some(c)) => {
+            // The pairs' buffers apart from the histogram's, for the two chains.
+            let mut lp = std::mem::take(&mut histogram.pairs);
+            let (pairs_ms, (hist_ms, cuts)) = rayon::join(
+                || pair_chain(&mut lp, c),
+                || {
+                    if pressure {
+                        rayon::join(|| hist_chain(histogram), springs)
+                    } else {
+                        (0.0, springs())
+                    }
+                },
+            );
+            histogram.pairs = lp;
+            (pairs_ms + hist_ms, cuts)
+        }
+    };
+    // The chains overlap the spring pass and each other: the histogram's time is theirs, to
+    // at most the join's.
+    let histogram_ms = chains_ms.min(t_join.elapsed().as_secs_f64() * 1e3);
     times.histogram_ms += histogram_ms;
     let t_beads = std::time::Instant::now();
     let pass = BeadPass {
@@ -315,7 +327,7 @@ pub fn fused_euler_step(
         coef,
         hist: pressure.then_some(&*histogram),
         viscous,
-        pairs: pairs.is_some().then_some(&histogram.pairs.force[..]),
+        pairs: pairs.is_some().then(|| histogram.pairs.forces_now()),
         measure,
         new_pos,
         new_vel,
@@ -483,7 +495,7 @@ struct BeadPass<'a> {
     /// The liquid viscosity is on (the histogram holds the cells' flow).
     viscous: bool,
     /// The liquid's pair forces, where a material has them.
-    pairs: Option<&'a [Vec3A]>,
+    pairs: Option<PairForces<'a>>,
     measure: bool,
     new_pos: &'a mut [Vec3A],
     /// The spring forces, which the new velocities replace.
@@ -570,7 +582,7 @@ impl BeadPass<'_> {
                     // The spring force, which the new velocity replaces (and the pairs', as
                     // `pair_bead_acceleration` adds it).
                     let f = match pairs {
-                        Some(p) => *vo + p[i],
+                        Some(p) => *vo + p.at(i),
                         None => *vo,
                     };
                     let a = if viscous {

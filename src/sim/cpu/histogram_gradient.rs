@@ -93,6 +93,7 @@ pub fn histogram_gradient_liquid(
     counts: &[u32],
     rest: f32,
     gradient: &mut Vec<Vec3A>,
+    terms: &mut Vec<[f32; 2]>,
     parallel: bool,
 ) {
     gradient.resize(grid.cells(), Vec3A::ZERO);
@@ -102,11 +103,24 @@ pub fn histogram_gradient_liquid(
     if nx < 3 || ny < 3 || nz < 3 {
         return;
     }
+    // Every cell's α and β once (each cell's differences read six neighbours').
+    terms.clear();
+    terms.resize(counts.len(), [0.0; 2]);
+    let state = |(t, &c): (&mut [f32; 2], &u32)| {
+        let (alpha, beta) = state_terms(c, rest);
+        *t = [alpha, beta];
+    };
+    if parallel {
+        terms.par_iter_mut().zip(counts).for_each(state);
+    } else {
+        terms.iter_mut().zip(counts).for_each(state);
+    }
+    let terms = &terms[..];
     let scale = 1.0 / (SPLAT_ONE as f32 * 2.0 * grid.cell_m);
     let half_inv_cell = 1.0 / (2.0 * grid.cell_m);
     let cell = |i: usize| {
         let d = |a: usize, b: usize| counts[a] as i64 - counts[b] as i64;
-        let beta = |a: usize| state_terms(counts[a], rest).1;
+        let beta = |a: usize| terms[a][1];
         let dn = Vec3A::new(
             d(i + 1, i - 1) as f32,
             d(i + sy, i - sy) as f32,
@@ -117,7 +131,7 @@ pub fn histogram_gradient_liquid(
             beta(i + sy) - beta(i - sy),
             beta(i + sz) - beta(i - sz),
         ) * half_inv_cell;
-        dn * state_terms(counts[i], rest).0 + db
+        dn * terms[i][0] + db
     };
     let slab = |z: usize, out: &mut [Vec3A]| {
         if z == 0 || z == nz - 1 {
@@ -152,12 +166,10 @@ pub fn cell_flow(momentum: &[[u32; 4]], flow: &mut Vec<Vec3A>) {
         if m[3] == 0 {
             return Vec3A::ZERO;
         }
+        // The three divisions in one vector division (each lane's is the scalar's).
         let w = m[3] as f32;
-        Vec3A::new(
-            m[0] as i32 as f32 / w,
-            m[1] as i32 as f32 / w,
-            m[2] as i32 as f32 / w,
-        ) * (1.0 / MOMENTUM_SCALE)
+        Vec3A::new(m[0] as i32 as f32, m[1] as i32 as f32, m[2] as i32 as f32) / Vec3A::splat(w)
+            * (1.0 / MOMENTUM_SCALE)
     }));
 }
 

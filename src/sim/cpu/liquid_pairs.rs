@@ -102,6 +102,31 @@ pub struct LiquidPairs {
     sorted_force: Vec<Vec3A>,
     /// The lanes' buffers, one per chunk of entries.
     scratch: Vec<pair_lanes::Scratch>,
+    /// The last passes left the forces in entry order only ([`LiquidPairs::binned_passes`]):
+    /// `force` and `density` are stale.
+    in_entries: bool,
+}
+
+/// The pair forces as the fused step's bead pass reads them: by bead, or by entry with each
+/// bead's entry.
+#[derive(Clone, Copy)]
+pub(crate) enum PairForces<'a> {
+    Beads(&'a [Vec3A]),
+    Entries {
+        force: &'a [Vec3A],
+        entry: &'a [u32],
+    },
+}
+
+impl PairForces<'_> {
+    /// The pair force on bead `i`.
+    #[inline(always)]
+    pub(crate) fn at(self, i: usize) -> Vec3A {
+        match self {
+            PairForces::Beads(f) => f[i],
+            PairForces::Entries { force, entry } => force[entry[i] as usize],
+        }
+    }
 }
 
 /// How the pair stage takes its density and force passes. Every kernel gives the same
@@ -200,12 +225,39 @@ impl LiquidPairs {
 
     /// The second half of [`LiquidPairs::update`], after [`LiquidPairs::bin_serial`] of the
     /// same beads.
+    /// It leaves the forces in entry order where the lanes ran (see
+    /// [`LiquidPairs::forces_now`]); `force` and `density` are then stale.
     pub(crate) fn binned_passes(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
-        self.passes(pos, material, c, PairKernel::best());
+        self.passes_on(pos, material, c, PairKernel::best(), false);
+    }
+
+    /// The forces of the last passes, as they lie.
+    pub(crate) fn forces_now(&self) -> PairForces<'_> {
+        if self.in_entries {
+            PairForces::Entries {
+                force: &self.sorted_force,
+                entry: &self.slot,
+            }
+        } else {
+            PairForces::Beads(&self.force)
+        }
     }
 
     /// The density and force passes over binned beads.
     fn passes(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants, kernel: PairKernel) {
+        self.passes_on(pos, material, c, kernel, true);
+    }
+
+    /// [`LiquidPairs::passes`], with the lanes' results put in bead order where `by_bead`.
+    fn passes_on(
+        &mut self,
+        pos: &[Vec3A],
+        material: &[u8],
+        c: &PairConstants,
+        kernel: PairKernel,
+        by_bead: bool,
+    ) {
+        self.in_entries = false;
         // The lanes hold entries and cells in floats: exact below 2^24.
         let exact = |(lo, dims): (IVec3, [i32; 3])| {
             let far = lo.abs().max(lo + IVec3::from_array(dims)).max_element();
@@ -221,6 +273,7 @@ impl LiquidPairs {
                     pairs: self,
                     material,
                     c,
+                    by_bead,
                 },
             )
         });
@@ -450,7 +503,13 @@ impl LiquidPairs {
 
     /// The density and force passes in sixteen lanes ([`pair_lanes`]), over the dense box's
     /// entries in chunks, then the results in bead order.
-    fn lane_passes<S: Packed16>(&mut self, s: S, material: &[u8], c: &PairConstants) {
+    fn lane_passes<S: Packed16>(
+        &mut self,
+        s: S,
+        material: &[u8],
+        c: &PairConstants,
+        by_bead: bool,
+    ) {
         let n = self.sorted.len();
         let (lo, dims) = self.dense.expect("the lanes take the dense box");
         self.sorted_density.resize(n, [0.0; 2]);
@@ -474,6 +533,7 @@ impl LiquidPairs {
             scratch,
             density,
             force,
+            in_entries,
             ..
         } = self;
         let sorted = pair_lanes::Sorted {
@@ -524,6 +584,10 @@ impl LiquidPairs {
                     scratch,
                 })
             });
+        if !by_bead {
+            *in_entries = true;
+            return;
+        }
         density.resize(n, [0.0; 2]);
         force.resize(n, Vec3A::ZERO);
         let (sd, sf) = (&*sorted_density, &*sorted_force);
@@ -541,6 +605,7 @@ impl LiquidPairs {
     /// [`LiquidPairs::update`] with the hash table's buckets whatever the beads' box (the
     /// GPU's binning): the same neighbours in the same order, so the same forces.
     pub fn update_hashed(&mut self, pos: &[Vec3A], material: &[u8], c: &PairConstants) {
+        self.in_entries = false;
         self.bin(pos, c.h);
         if self.dense.is_some() {
             self.dense = None;
@@ -566,12 +631,14 @@ struct LanePasses<'a> {
     pairs: &'a mut LiquidPairs,
     material: &'a [u8],
     c: &'a PairConstants,
+    by_bead: bool,
 }
 
 impl Visit for LanePasses<'_> {
     type Out = bool;
     fn sixteen<S: Packed16>(self, s: S) -> bool {
-        self.pairs.lane_passes(s, self.material, self.c);
+        self.pairs
+            .lane_passes(s, self.material, self.c, self.by_bead);
         true
     }
     fn eight<S: Simd<8>>(self, _: S) -> bool {

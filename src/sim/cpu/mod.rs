@@ -66,6 +66,8 @@ pub struct Histogram {
     pub flow: Vec<Vec3A>,
     /// The liquid's pair pressure, where a material has it (see [`liquid_pairs`]).
     pub pairs: liquid_pairs::LiquidPairs,
+    /// The state equation's α and β per cell, the liquid gradient's scratch.
+    pub state_terms: Vec<[f32; 2]>,
 }
 
 impl Default for Histogram {
@@ -78,6 +80,7 @@ impl Default for Histogram {
             momentum: Vec::new(),
             flow: Vec::new(),
             pairs: liquid_pairs::LiquidPairs::default(),
+            state_terms: Vec::new(),
         }
     }
 }
@@ -127,6 +130,7 @@ impl Histogram {
                 &self.counts,
                 self.rest_density,
                 &mut self.gradient,
+                &mut self.state_terms,
                 parallel,
             );
         } else if parallel {
