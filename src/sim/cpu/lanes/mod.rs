@@ -211,12 +211,28 @@ pub(crate) trait Simd<const N: usize>: Copy + Send + Sync {
         self.load(&std::array::from_fn(|l| rests[(l / 4) * g + at + l % 4]))
     }
 
-    /// Writes the lanes of `bits` of `v` to `out[0..]`, in lane order (`bits.count_ones()`
-    /// floats, their bits as they are); `out` must hold `N` floats, as the lanes past those
-    /// may be written too. The pair kernels' hits ([`super::pair_lanes`]).
+    /// The lanes (bit l for slot `j[l]` of bead `i0 + l`) whose spring melts this step, as
+    /// [`crate::sim::cpu::springs::melt_cut`] decides for the scalar rows; empty slots never
+    /// melt.
     #[inline(always)]
-    fn compress(self, bits: u32, v: Self::F, out: &mut [f32]) {
-        let a = self.store(v);
+    fn melted(self, j: Self::I, i0: usize, melt: (u64, u32)) -> u32 {
+        use crate::sim::cpu::springs::melt_cut;
+        let j = self.idx_array(j);
+        let mut bits = 0;
+        for (l, &jl) in j.iter().enumerate() {
+            if jl != crate::model::NO_PARTNER && melt_cut((i0 + l) as u32, jl, melt.0, melt.1) {
+                bits |= 1 << l;
+            }
+        }
+        bits
+    }
+
+    /// Writes the lanes of `bits` of `j` to `out[0..]`, in lane order (`bits.count_ones()`
+    /// indices); `out` must hold `N`, as the lanes past those may be written too. The pair
+    /// kernels' candidates ([`super::pair_lanes`]).
+    #[inline(always)]
+    fn compress_idx(self, bits: u32, j: Self::I, out: &mut [u32]) {
+        let a = self.idx_array(j);
         let out = &mut out[..N];
         let mut n = 0;
         for (l, x) in a.into_iter().enumerate() {
@@ -396,16 +412,34 @@ mod tests {
                 1 << (N - 1),
             ] {
                 let m = m & all_lanes(N);
-                let (mut out, mut want) = ([f32::NAN; N], [f32::NAN; N]);
-                s.compress(m, x, &mut out);
-                p.compress(m, px, &mut want);
                 let n = m.count_ones() as usize;
-                assert_eq!(bits(out)[..n], bits(want)[..n], "compress {m:#x}");
-                let lanes: Vec<u32> = (0..N)
-                    .filter(|l| m & (1 << l) != 0)
-                    .map(|l| a[l].to_bits())
-                    .collect();
-                assert_eq!(bits(want)[..n], lanes[..], "compress {m:#x}");
+                let j: [u32; N] = std::array::from_fn(|l| (l * 7 + 3) as u32 | 0x8000_0000);
+                let (mut out, mut want) = ([0u32; N], [0u32; N]);
+                s.compress_idx(m, s.load_idx(&j), &mut out);
+                p.compress_idx(m, p.load_idx(&j), &mut want);
+                assert_eq!(out[..n], want[..n], "compress_idx {m:#x}");
+                let lanes: Vec<u32> = (0..N).filter(|l| m & (1 << l) != 0).map(|l| j[l]).collect();
+                assert_eq!(want[..n], lanes[..], "compress_idx {m:#x}");
+            }
+            // Melting: partners above and below the bead, empty slots, thresholds of none,
+            // some and all, steps past 2^32.
+            for (k, step) in [0u64, 1, 77, 1 << 33, u64::MAX].into_iter().enumerate() {
+                let i0 = 1000 * k + 3;
+                let j: [u32; N] = std::array::from_fn(|l| match l % 5 {
+                    0 => crate::model::NO_PARTNER,
+                    1 => (i0 + l) as u32 + 17,
+                    2 => (i0 + l) as u32 - 2,
+                    3 => (l * 7919) as u32,
+                    _ => u32::MAX - 1,
+                });
+                for threshold in [1u32, 1 << 20, 1 << 31, u32::MAX] {
+                    let melt = (step, threshold);
+                    assert_eq!(
+                        s.melted(s.load_idx(&j), i0, melt),
+                        p.melted(p.load_idx(&j), i0, melt),
+                        "melted at step {step}, threshold {threshold}"
+                    );
+                }
             }
             let v: Vec<Vec3A> = (0..40)
                 .map(|k| Vec3A::new(k as f32, -(k as f32) * 0.5, 1e-3 * k as f32))
