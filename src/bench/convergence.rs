@@ -36,8 +36,8 @@ use super::events::{self, PokeOutcome, centroid};
 use crate::body::{self, Body};
 use crate::scene::{Scene, registry};
 use crate::session::{FrameSink, Replay, Session};
-use crate::sim::cpu::springs::spring_force_where;
-use crate::sim::{Coefficients, Simulation, cpu};
+use crate::sim::Simulation;
+use crate::sim::terms::TermId;
 
 /// The poke demo, embedded so the bench runs from any folder.
 pub const POKE_REPLAY_TOML: &str = include_str!("../../assets/demos/bunny_poke.toml");
@@ -616,10 +616,7 @@ pub fn sphere_force_n(sim: &Simulation, reach_m: f32) -> Vec3A {
     let Some(sphere) = p.sphere else {
         return Vec3A::ZERO;
     };
-    let (pos, vel) = (&sim.state.pos, &sim.state.vel);
-    let coef = Coefficients::new(&p);
-    let table = sim.table();
-    let histogram = (p.pressure_n_m > 0.0 && sim.steps > 0).then_some(&sim.histogram);
+    let pos = &sim.state.pos;
     let limit = sphere.radius_m + reach_m;
     let mut on_sphere = glam::DVec3::ZERO;
     for i in 0..pos.len() {
@@ -629,20 +626,9 @@ pub fn sphere_force_n(sim: &Simulation, reach_m: f32) -> Vec3A {
             continue;
         }
         let n = d / r;
-        let mi = sim.material[i] as usize;
-        let springs = spring_force_where(table, i, pos, vel, &sim.material, &coef, |_| true);
-        // Springs, pressure and weight: the acceleration times the mass, the drag (a
-        // friction with the surroundings, not the body's) added back.
-        let a = cpu::acceleration_from_spring_force(
-            springs,
-            pos[i],
-            vel[i],
-            sim.material[i],
-            &p,
-            &coef,
-            histogram,
-        );
-        let f = a * coef.mass[mi] + vel[i] * p.drag_n_s_per_m;
+        // Every term but the drag (a friction with the surroundings, not the body's):
+        // springs, pressure, the liquid's terms and weight.
+        let f = sim.force_on(i, None, |t| t.id() != TermId::Drag);
         let normal = (-f.dot(n)).max(0.0);
         on_sphere -= (n * normal).as_dvec3();
     }

@@ -238,7 +238,7 @@ pub fn run(cfg: &SpeedConfig, mut progress: impl FnMut(&str)) -> anyhow::Result<
         ));
         let params = Params::from_scene(&scene, &body);
         let runs = cfg.integrators.iter().flat_map(|&kind| {
-            let fused = crate::sim::cpu::fused_step::supports(kind);
+            let fused = crate::sim::cpu::fused_step::integrator_supported(kind);
             [(kind, "plain", false)]
                 .into_iter()
                 .chain(fused.then_some((kind, "fused", true)))

@@ -12,6 +12,7 @@ pub mod grid;
 pub(crate) mod integrators;
 pub(crate) mod params;
 pub mod stability;
+pub mod terms;
 
 use std::time::Instant;
 
@@ -108,7 +109,9 @@ pub struct Simulation {
     pub steps: u64,
     /// Springs cut so far (each spring counted once).
     pub springs_cut: u64,
-    pub histogram: cpu::Histogram,
+    /// The force terms' buffers (the histogram, the cells' flow, the pairs), as the last
+    /// force evaluation made them.
+    pub terms: terms::TermBuffers,
     integrator: Box<dyn Integrator>,
     initial: (State, NeighborTable, Params),
     /// Wall-clock milliseconds of the steps so far, per stage.
@@ -154,7 +157,7 @@ impl Simulation {
             time_s: 0.0,
             steps: 0,
             springs_cut: 0,
-            histogram: cpu::Histogram::default(),
+            terms: terms::TermBuffers::default(),
             integrator: integrator.create(n),
             times: cpu::StageTimes::default(),
             fused: true,
@@ -308,7 +311,7 @@ impl Simulation {
         let p = self.params;
         let coef = Coefficients::new(&p);
         let mut measured = None;
-        if self.fused && cpu::fused_step::supports(self.integrator.kind()) {
+        if self.fused && cpu::fused_step::supports(self.integrator.kind(), &p) {
             let (cut_slots, m) = cpu::fused_step::fused_euler_step(
                 self.integrator.kind(),
                 &mut self.state,
@@ -319,7 +322,7 @@ impl Simulation {
                 self.fused_kernel,
                 &p,
                 &coef,
-                &mut self.histogram,
+                &mut self.terms,
                 self.steps,
                 self.guard.enabled,
                 &mut self.times,
@@ -580,7 +583,7 @@ impl Simulation {
         let before = self.times;
         self.integrator.configure(&p);
         let mut forces = cpu::CpuForces {
-            histogram: &mut self.histogram,
+            buffers: &mut self.terms,
             times: &mut self.times,
             table: &self.table,
             material: &self.material,
@@ -592,12 +595,9 @@ impl Simulation {
         let in_forces = (self.times.histogram_ms - before.histogram_ms)
             + (self.times.springs_ms - before.springs_ms);
         self.times.integrate_ms += (t2 - t1).as_secs_f64() * 1e3 - in_forces;
-        cpu::obstacles::obstacles(
-            &mut self.state.pos,
-            &mut self.state.vel,
-            p.sphere.as_ref(),
-            p.floor.as_ref(),
-        );
+        for t in terms::Terms::enabled(&p).iter() {
+            t.after_update(&mut self.state, &p);
+        }
         self.times.obstacles_ms += t2.elapsed().as_secs_f64() * 1e3;
     }
 
@@ -716,6 +716,29 @@ impl Simulation {
         )
     }
 
+    /// The force on bead `i` now, N, of the scene's terms that `keep` accepts, as the step
+    /// adds them (the springs at these positions, less those to partners `leave_out` marks;
+    /// the grids as the last step made them, none before the first). Measurements read the
+    /// model's forces here, so they see every term of [`terms::TERMS`].
+    pub fn force_on(
+        &self,
+        i: usize,
+        leave_out: Option<&[bool]>,
+        keep: impl Fn(&dyn terms::ForceTerm) -> bool,
+    ) -> Vec3A {
+        let coef = Coefficients::new(&self.params);
+        let x = terms::Inputs {
+            pos: &self.state.pos,
+            vel: &self.state.vel,
+            material: &self.material,
+            table: &self.table,
+            params: &self.params,
+            coef: &coef,
+            leave_out,
+        };
+        terms::force_where(i, &x, &self.terms, terms::Terms::enabled(&self.params), keep)
+    }
+
     /// Cuts every spring with an end within `reach` of `center` (both slots of each);
     /// returns the springs cut. The viewer's C key and the replays' `cut = "sphere"`.
     pub fn cut_springs_near(&mut self, center: Vec3A, reach: f32) -> u64 {
@@ -801,14 +824,10 @@ impl Simulation {
         let (pos, table, material) = (&self.state.pos, &self.table, &self.material);
         det_sum(self.beads(), 0.0, |i| {
             let mut e = 0.0f64;
-            for slot in table.row(i) {
-                let j = table.partner[slot];
-                // Each spring is in two rows; count it from its lower end.
-                if j == NO_PARTNER || (j as usize) < i {
-                    continue;
-                }
-                let c = coef.pair[material[i] as usize][material[j as usize] as usize];
-                let stretch = (pos[j as usize] - pos[i]).length() - table.rest_m[slot];
+            // Each spring is in two rows; count it from its lower end.
+            for s in cpu::springs::alive_springs(table, i, pos).filter(|s| s.j > i) {
+                let c = coef.pair[material[i] as usize][material[s.j] as usize];
+                let stretch = s.len - table.rest_m[s.slot];
                 e += 0.5 * c.stiffness as f64 * (stretch as f64).powi(2);
             }
             e

@@ -6,8 +6,7 @@
 use glam::Vec3A;
 
 use crate::model::{NO_PARTNER, State};
-use crate::sim::cpu::springs::spring_force_where;
-use crate::sim::{Coefficients, Simulation, cpu};
+use crate::sim::{Coefficients, Simulation};
 
 /// The strain past which the creep test stops: the sample no longer holds the plate.
 pub const CREEP_STRAIN_LIMIT: f64 = 0.5;
@@ -396,36 +395,17 @@ impl Sample {
         self.hold(u, v);
     }
 
-    /// The force (N) on the top plate along the axis: the springs from its beads to beads
-    /// outside it (its own springs cancel within the rigid plate), Hooke and dashpot, and
-    /// the histogram pressure at its beads, read from the histogram of the last step.
+    /// The force (N) on the top plate along the axis: the model's internal forces on its
+    /// beads (every internal term of the term table: the springs to beads outside it, as
+    /// its own springs cancel within the rigid plate, the pressure and the liquid's terms,
+    /// from the grids of the last step).
     pub fn plate_force_n(&self) -> f64 {
-        let sim = &self.sim;
-        let (pos, vel) = (&sim.state.pos, &sim.state.vel);
-        let p = sim.params;
-        let coef = Coefficients::new(&p);
-        let table = sim.table();
-        let histogram = (p.pressure_n_m > 0.0 && sim.steps > 0).then_some(&sim.histogram);
         let mut f = glam::DVec3::ZERO;
         for &i in &self.top {
-            let mi = sim.material[i] as usize;
-            let mut fi = spring_force_where(table, i, pos, vel, &sim.material, &coef, |j| {
-                !self.in_top[j]
-            });
-            if histogram.is_some() {
-                // The pressure: the acceleration without springs, less gravity and drag.
-                let a = cpu::acceleration_from_spring_force(
-                    Vec3A::ZERO,
-                    pos[i],
-                    vel[i],
-                    sim.material[i],
-                    &p,
-                    &coef,
-                    histogram,
-                );
-                fi += (a - p.gravity_m_s2) * coef.mass[mi] + vel[i] * p.drag_n_s_per_m;
-            }
-            f += fi.as_dvec3();
+            f += self
+                .sim
+                .force_on(i, Some(&self.in_top), |t| t.internal())
+                .as_dvec3();
         }
         f.dot(self.axis.as_dvec3())
     }

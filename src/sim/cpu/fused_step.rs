@@ -20,7 +20,8 @@ use super::lanes::{self, Packed16, Simd, Visit, Width};
 use super::liquid_pairs::{PairConstants, PairForces};
 use super::packed_rows::{self, PackedRows};
 use super::spring_lanes::{self, Chunk, Inputs};
-use super::{CHUNK, Histogram, obstacles, springs};
+use super::{CHUNK, CellFlow, Histogram, obstacles, springs};
+use crate::sim::terms::{self, Inputs as TermInputs, TermBuffers, TermId, Terms};
 use crate::model::NeighborTable;
 use crate::model::Params;
 use crate::sim::blowup_guard::{self, ChunkMeasure};
@@ -184,7 +185,13 @@ fn kernel_used(kernel: FusedKernel, one_material: bool) -> FusedKernel {
 }
 
 /// Which of the methods the fused step runs.
-pub fn supports(kind: IntegratorKind) -> bool {
+pub fn supports(kind: IntegratorKind, params: &Params) -> bool {
+    integrator_supported(kind) && Terms::enabled(params).all_fused()
+}
+
+/// Whether the fused step is written for `kind` (explicit or symplectic Euler); a scene also
+/// needs every term on it ([`supports`]).
+pub fn integrator_supported(kind: IntegratorKind) -> bool {
     matches!(
         kind,
         IntegratorKind::ExplicitEuler | IntegratorKind::SymplecticEuler
@@ -210,16 +217,19 @@ pub fn fused_euler_step(
     kernel: FusedKernel,
     params: &Params,
     coef: &Coefficients,
-    histogram: &mut Histogram,
+    buffers: &mut TermBuffers,
     step: u64,
     measure: bool,
     times: &mut super::StageTimes,
 ) -> (u64, Option<(f64, f32, bool)>) {
     let t0 = std::time::Instant::now();
-    let pressure = params.pressure_n_m > 0.0;
-    let viscous = params.has_viscosity();
-    let pairs = params
-        .has_liquid_pairs()
+    // The chains beside the spring pass, as the term table places the scene's terms.
+    let on = Terms::enabled(params);
+    debug_assert!(on.all_fused(), "a term off the fused step: take the plain path");
+    let pressure = on.has(TermId::CellPressure);
+    let viscous = on.has(TermId::Viscosity);
+    let pairs = on
+        .has(TermId::PairPressure)
         .then(|| PairConstants::new(params));
     let n = state.pos.len();
     let kernel = kernel_used(kernel, one_material);
@@ -277,12 +287,12 @@ pub fn fused_euler_step(
     // thread's and whose densities and forces take every thread, runs beside both, so that
     // threads waiting on the one take the other's work.
     let last_cells = guess.take();
-    let hist_chain = |histogram: &mut Histogram| {
+    let hist_chain = |histogram: &mut Histogram, flow: &mut CellFlow| {
         let t = std::time::Instant::now();
         histogram.rest_density = params.rest_density;
         histogram.update_serial(pos, params.cell_m, last_cells);
         if viscous {
-            histogram.flow_stage(pos, vel, material, &coef.viscosity_weight);
+            flow.update(&histogram.grid, pos, vel, material, &coef.viscosity_weight);
         }
         t.elapsed().as_secs_f64() * 1e3
     };
@@ -295,24 +305,28 @@ pub fn fused_euler_step(
     let t_join = std::time::Instant::now();
     let (chains_ms, cuts) = match (pressure, &pairs) {
         (false, None) => (0.0, springs()),
-        (true, None) => rayon::join(|| hist_chain(histogram), springs),
+        (true, None) => rayon::join(
+            || hist_chain(&mut buffers.histogram, &mut buffers.flow),
+            springs,
+        ),
         (_, Some(c)) => {
-            // The pairs' buffers apart from the histogram's, for the two chains.
-            let mut lp = std::mem::take(&mut histogram.pairs);
             let (pairs_ms, (hist_ms, cuts)) = rayon::join(
-                || pair_chain(&mut lp, c),
+                || pair_chain(&mut buffers.pairs, c),
                 || {
                     if pressure {
-                        rayon::join(|| hist_chain(histogram), springs)
+                        rayon::join(
+                            || hist_chain(&mut buffers.histogram, &mut buffers.flow),
+                            springs,
+                        )
                     } else {
                         (0.0, springs())
                     }
                 },
             );
-            histogram.pairs = lp;
             (pairs_ms + hist_ms, cuts)
         }
     };
+    buffers.ready = on;
     // The chains overlap the spring pass and each other: the histogram's time is theirs, to
     // at most the join's.
     let histogram_ms = chains_ms.min(t_join.elapsed().as_secs_f64() * 1e3);
@@ -325,9 +339,12 @@ pub fn fused_euler_step(
         material,
         params,
         coef,
-        hist: pressure.then_some(&*histogram),
+        table,
+        on,
+        buffers,
+        hist: pressure.then_some(&buffers.histogram),
         viscous,
-        pairs: pairs.is_some().then(|| histogram.pairs.forces_now()),
+        pairs: pairs.is_some().then(|| buffers.pairs.forces_now()),
         measure,
         new_pos,
         new_vel,
@@ -491,8 +508,13 @@ struct BeadPass<'a> {
     material: &'a [u8],
     params: &'a Params,
     coef: &'a Coefficients,
+    /// The springs, for the terms' inputs (the spring pass is done).
+    table: &'a NeighborTable,
+    /// The scene's terms.
+    on: Terms,
+    buffers: &'a TermBuffers,
     hist: Option<&'a Histogram>,
-    /// The liquid viscosity is on (the histogram holds the cells' flow).
+    /// The liquid viscosity is on (`buffers.flow` holds the cells' flow).
     viscous: bool,
     /// The liquid's pair forces, where a material has them.
     pairs: Option<PairForces<'a>>,
@@ -514,12 +536,24 @@ impl BeadPass<'_> {
             material,
             params,
             coef,
+            table,
+            on,
+            buffers,
             hist,
             viscous,
             pairs,
             measure,
             ..
         } = self;
+        let inputs = TermInputs {
+            pos,
+            vel,
+            material,
+            table,
+            params,
+            coef,
+            leave_out: None,
+        };
         let h = params.dt_s;
         let symplectic = kind == IntegratorKind::SymplecticEuler;
         let (sphere, floor) = (params.sphere.as_ref(), params.floor.as_ref());
@@ -539,19 +573,9 @@ impl BeadPass<'_> {
             pressure: hist.map(|h| (&h.grid, &h.gradient[..], params.pressure_n_m)),
             viscosity: hist
                 .filter(|_| viscous && coef.viscosity[0] != 0.0)
-                .map(|h| (&h.flow[..], coef.viscosity[0])),
+                .map(|_| (&buffers.flow.flow[..], coef.viscosity[0])),
             pairs,
             inv_cell,
-        };
-        let pressure_on = |i: usize| {
-            hist.map(|h| {
-                super::histogram_pressure::pressure_force(
-                    &h.grid,
-                    &h.gradient,
-                    params.pressure_n_m,
-                    pos[i],
-                )
-            })
         };
         self.new_pos
             .par_chunks_mut(CHUNK)
@@ -585,26 +609,7 @@ impl BeadPass<'_> {
                         Some(p) => *vo + p.at(i),
                         None => *vo,
                     };
-                    let a = if viscous {
-                        super::acceleration_from_spring_force(
-                            f,
-                            pos[i],
-                            vel[i],
-                            material[i],
-                            params,
-                            coef,
-                            hist,
-                        )
-                    } else {
-                        super::acceleration_with_pressure(
-                            f,
-                            pressure_on(i),
-                            vel[i],
-                            material[i],
-                            params,
-                            coef,
-                        )
-                    };
+                    let a = terms::acceleration_after_pairs(on, i, &inputs, buffers, f);
                     let (mut x, mut v) = (pos[i], vel[i]);
                     if symplectic {
                         symplectic_euler::update(&mut x, &mut v, a, h);
@@ -681,7 +686,7 @@ mod tests {
                 vel: vec![Vec3A::ZERO; body.positions.len()],
             };
             let mut table = body.table.clone();
-            let (mut scratch, mut histogram) = (FusedScratch::default(), Histogram::default());
+            let (mut scratch, mut buffers) = (FusedScratch::default(), TermBuffers::default());
             let mut times = super::super::StageTimes::default();
             for step in 0..40 {
                 let (_, measured) = fused_euler_step(
@@ -694,7 +699,7 @@ mod tests {
                     kernel,
                     &params,
                     &coef,
-                    &mut histogram,
+                    &mut buffers,
                     step,
                     true,
                     &mut times,

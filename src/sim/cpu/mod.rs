@@ -42,6 +42,7 @@ pub(crate) use histogram_splat::histogram_splat;
 use super::grid::{self, GridSpec};
 use super::integrators::ForceField;
 use super::params::{Coefficients, Params};
+use super::terms::{self, Inputs, TermBuffers, TermId, Terms};
 use crate::model::NeighborTable;
 
 /// Beads per parallel work item: large enough to amortise scheduling, small enough that two
@@ -59,13 +60,6 @@ pub struct Histogram {
     /// The state equation's rest density (beads per cell); 0: the paper's ∇ρ. Set by the
     /// caller before an update.
     pub rest_density: f32,
-    /// The cells' viscosity-weighted momentum and weight (see
-    /// [`histogram_splat::momentum_splat`]), where the liquid viscosity is on.
-    pub momentum: Vec<[u32; 4]>,
-    /// The cells' mean velocity, m/s, where the liquid viscosity is on (else empty).
-    pub flow: Vec<Vec3A>,
-    /// The liquid's pair pressure, where a material has it (see [`liquid_pairs`]).
-    pub pairs: liquid_pairs::LiquidPairs,
     /// The state equation's α and β per cell, the liquid gradient's scratch.
     pub state_terms: Vec<[f32; 2]>,
 }
@@ -77,9 +71,6 @@ impl Default for Histogram {
             counts: Vec::new(),
             gradient: Vec::new(),
             rest_density: 0.0,
-            momentum: Vec::new(),
-            flow: Vec::new(),
-            pairs: liquid_pairs::LiquidPairs::default(),
             state_terms: Vec::new(),
         }
     }
@@ -93,33 +84,6 @@ impl Histogram {
         histogram_clear(&self.grid, &mut self.counts);
         histogram_splat(&self.grid, pos, &mut self.counts);
         self.gradient_stage(self.grid.cells() >= 1 << 13);
-        self.flow.clear();
-    }
-
-    /// [`Histogram::update`], then stages momentum_splat and cell_flow: the cells' mean
-    /// velocity for the liquid viscosity, with each material's `weight`.
-    pub fn update_with_flow(
-        &mut self,
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        material: &[u8],
-        weight: &[u32; super::params::MAX_MATERIALS],
-        cell_m: f32,
-    ) {
-        self.update(pos, cell_m);
-        self.flow_stage(pos, vel, material, weight);
-    }
-
-    /// Stages momentum_splat and cell_flow on the grid the histogram was made on.
-    pub fn flow_stage(
-        &mut self,
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        material: &[u8],
-        weight: &[u32; super::params::MAX_MATERIALS],
-    ) {
-        histogram_splat::momentum_splat(&self.grid, pos, vel, material, weight, &mut self.momentum);
-        histogram_gradient::cell_flow(&self.momentum, &mut self.flow);
     }
 
     /// Stage histogram_gradient, plain or the liquid's.
@@ -171,7 +135,6 @@ impl Histogram {
             histogram_splat::histogram_splat_fast(&self.grid, pos, &mut self.counts);
         }
         self.gradient_stage(false);
-        self.flow.clear();
     }
 
     /// Sets the grid that covers the cells `(lo, hi)` and clears its counts, for a splat.
@@ -181,119 +144,28 @@ impl Histogram {
     }
 }
 
-/// The whole force on bead `i` divided by its mass. Both the plain and the fused paths call
-/// this, so they add the same terms in the same order (the fused path's sixteen-lane bead
-/// pass, `bead_lanes`, does these operations lane by lane: keep the two in step).
-#[inline]
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-)]
-pub fn bead_acceleration(
-    i: usize,
-    pos: &[Vec3A],
-    vel: &[Vec3A],
-    material: &[u8],
-    table: &NeighborTable,
-    params: &Params,
-    coef: &Coefficients,
-    histogram: Option<&Histogram>,
-) -> Vec3A {
-    let f = row_spring_force(i, pos, vel, material, table, coef);
-    acceleration_from_spring_force(f, pos[i], vel[i], material[i], params, coef, histogram)
+/// The liquid viscosity's buffers: the cells' viscosity-weighted momentum and weight
+/// ([`histogram_splat::momentum_splat`]) and their mean velocity, m/s.
+#[derive(Clone, Debug, Default)]
+pub struct CellFlow {
+    pub momentum: Vec<[u32; 4]>,
+    pub flow: Vec<Vec3A>,
 }
 
-/// The spring force on bead `i` over its row of the table.
-#[inline(always)]
-fn row_spring_force(
-    i: usize,
-    pos: &[Vec3A],
-    vel: &[Vec3A],
-    material: &[u8],
-    table: &NeighborTable,
-    coef: &Coefficients,
-) -> Vec3A {
-    let g = table.width * NeighborTable::GROUP;
-    let row = (i / NeighborTable::GROUP) * g..(i / NeighborTable::GROUP + 1) * g;
-    springs::spring_force(
-        i,
-        pos,
-        vel,
-        material,
-        &table.partner[row.clone()],
-        &table.rest_m[row],
-        coef,
-    )
-}
-
-/// [`bead_acceleration`] with the liquid's pair force `pair` added to the springs' (the
-/// fused step's bead pass adds it to the spring pass's force in the same order).
-#[inline]
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a stage kernel takes its buffers one by one, like its WGSL twin"
-)]
-pub fn pair_bead_acceleration(
-    i: usize,
-    pos: &[Vec3A],
-    vel: &[Vec3A],
-    material: &[u8],
-    table: &NeighborTable,
-    params: &Params,
-    coef: &Coefficients,
-    histogram: Option<&Histogram>,
-    pair: Vec3A,
-) -> Vec3A {
-    let f = row_spring_force(i, pos, vel, material, table, coef) + pair;
-    acceleration_from_spring_force(f, pos[i], vel[i], material[i], params, coef, histogram)
-}
-
-/// Adds pressure, gravity and drag to the spring force of a bead and divides by its mass.
-#[inline(always)]
-pub fn acceleration_from_spring_force(
-    spring_force: Vec3A,
-    x: Vec3A,
-    v: Vec3A,
-    material: u8,
-    params: &Params,
-    coef: &Coefficients,
-    histogram: Option<&Histogram>,
-) -> Vec3A {
-    let pressure = histogram.map(|h| {
-        let Some((base, _, f)) = h.grid.locate(x) else {
-            return Vec3A::ZERO;
-        };
-        let p = histogram_pressure::pressure_at(&h.grid, &h.gradient, params.pressure_n_m, base, f);
-        let mu = coef.viscosity[material as usize];
-        if h.flow.is_empty() || mu == 0.0 {
-            return p;
-        }
-        p + histogram_pressure::viscous_at(&h.grid, &h.flow, mu, base, f, v)
-    });
-    acceleration_with_pressure(spring_force, pressure, v, material, params, coef)
-}
-
-/// [`acceleration_from_spring_force`] with the pressure force already sampled (None: no
-/// pressure term, which differs from adding zero only in the sign of a zero). The fused
-/// step's sixteen-lane bead pass (`bead_lanes`) does these operations lane by lane:
-/// keep the two in step.
-#[inline(always)]
-pub fn acceleration_with_pressure(
-    spring_force: Vec3A,
-    pressure: Option<Vec3A>,
-    v: Vec3A,
-    material: u8,
-    params: &Params,
-    coef: &Coefficients,
-) -> Vec3A {
-    let m = material as usize;
-    let mut f = spring_force;
-    if let Some(p) = pressure {
-        f += p;
+impl CellFlow {
+    /// Stages momentum_splat and cell_flow on `grid` (the histogram's), with each
+    /// material's `weight`.
+    pub fn update(
+        &mut self,
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; super::params::MAX_MATERIALS],
+    ) {
+        histogram_splat::momentum_splat(grid, pos, vel, material, weight, &mut self.momentum);
+        histogram_gradient::cell_flow(&self.momentum, &mut self.flow);
     }
-    f += params.gravity_m_s2 * coef.mass[m];
-    f -= v * params.drag_n_s_per_m;
-    f * coef.inv_mass[m]
 }
 
 /// Wall-clock milliseconds spent in each stage, summed over steps.
@@ -320,9 +192,10 @@ impl StageTimes {
     }
 }
 
-/// The spring-bead model on the CPU, as an integrator sees it.
+/// The spring-bead model on the CPU, as an integrator sees it: the terms of
+/// [`crate::sim::terms::TERMS`] the scene has, prepared and summed in table order.
 pub struct CpuForces<'a> {
-    pub histogram: &'a mut Histogram,
+    pub buffers: &'a mut TermBuffers,
     pub times: &'a mut StageTimes,
     pub table: &'a NeighborTable,
     pub material: &'a [u8],
@@ -331,93 +204,70 @@ pub struct CpuForces<'a> {
 }
 
 impl CpuForces<'_> {
-    /// The histogram of the beads at `pos` (with their velocities `vel` where the liquid
-    /// viscosity is on), as the parameters ask for it.
-    fn update_histogram(&mut self, pos: &[Vec3A], vel: &[Vec3A]) {
-        let t = std::time::Instant::now();
-        self.histogram.rest_density = self.params.rest_density;
-        if self.params.has_viscosity() {
-            self.histogram.update_with_flow(
-                pos,
-                vel,
-                self.material,
-                &self.coef.viscosity_weight,
-                self.params.cell_m,
-            );
-        } else {
-            self.histogram.update(pos, self.params.cell_m);
+    fn inputs<'b>(&'b self, pos: &'b [Vec3A], vel: &'b [Vec3A]) -> Inputs<'b> {
+        Inputs {
+            pos,
+            vel,
+            material: self.material,
+            table: self.table,
+            params: self.params,
+            coef: self.coef,
+            leave_out: None,
         }
-        self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
     }
-}
 
-impl CpuForces<'_> {
-    /// The liquid's pair forces at `pos` where a material has them (stage liquid_pairs).
-    fn update_pairs(&mut self, pos: &[Vec3A]) -> bool {
-        if !self.params.has_liquid_pairs() {
-            return false;
-        }
+    /// Prepares the enabled terms at `pos`, `vel` (their grids and bins); returns them.
+    fn prepare(&mut self, pos: &[Vec3A], vel: &[Vec3A]) -> Terms {
         let t = std::time::Instant::now();
-        let c = liquid_pairs::PairConstants::new(self.params);
-        self.histogram.pairs.update(pos, self.material, &c);
+        let on = Terms::enabled(self.params);
+        let x = Inputs {
+            pos,
+            vel,
+            material: self.material,
+            table: self.table,
+            params: self.params,
+            coef: self.coef,
+            leave_out: None,
+        };
+        terms::prepare(on, self.buffers, &x);
         self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
-        true
+        on
+    }
+
+    /// out[i] = the acceleration of bead i from the terms `on`.
+    fn per_bead(&self, on: Terms, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
+        let x = self.inputs(pos, vel);
+        let b = &*self.buffers;
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, a) in chunk.iter_mut().enumerate() {
+                    *a = terms::bead_acceleration(on, c * CHUNK + k, &x, b);
+                }
+            });
     }
 }
 
 impl ForceField for CpuForces<'_> {
     fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
-        // A scene without pressure pays nothing for the histogram.
-        let pressure = self.params.pressure_n_m > 0.0;
-        if pressure {
-            self.update_histogram(pos, vel);
-        }
-        let pairs = self.update_pairs(pos);
+        let on = self.prepare(pos, vel);
         let t = std::time::Instant::now();
-        let histogram = pressure.then_some(&*self.histogram);
-        let pairs = pairs.then_some(&self.histogram.pairs.force[..]);
-        let (material, table, params, coef) = (self.material, self.table, self.params, self.coef);
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, a) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *a = match pairs {
-                        Some(pair) => pair_bead_acceleration(
-                            i, pos, vel, material, table, params, coef, histogram, pair[i],
-                        ),
-                        None => {
-                            bead_acceleration(i, pos, vel, material, table, params, coef, histogram)
-                        }
-                    };
-                }
-            });
+        self.per_bead(on, pos, vel, out);
         self.times.springs_ms += t.elapsed().as_secs_f64() * 1e3;
     }
 
     fn external_accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
-        let pressure = self.params.pressure_n_m > 0.0;
-        if pressure {
-            self.update_histogram(pos, vel);
-        }
-        let pairs = self.update_pairs(pos);
-        let histogram = pressure.then_some(&*self.histogram);
-        let pairs = pairs.then_some(&self.histogram.pairs.force[..]);
-        let (material, params, coef) = (self.material, self.params, self.coef);
+        let on = self.prepare(pos, vel);
+        let x = self.inputs(pos, vel);
+        let b = &*self.buffers;
+        let rest = Terms(on.0 & !TermId::Springs.bit());
         out.par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, chunk)| {
                 for (k, a) in chunk.iter_mut().enumerate() {
                     let i = c * CHUNK + k;
-                    *a = acceleration_from_spring_force(
-                        pairs.map_or(Vec3A::ZERO, |p| p[i]),
-                        pos[i],
-                        vel[i],
-                        material[i],
-                        params,
-                        coef,
-                        histogram,
-                    );
+                    let f = terms::force_sum(rest, i, &x, b, Some(Vec3A::ZERO));
+                    *a = f.unwrap_or(Vec3A::ZERO) * x.coef.inv_mass[x.material[i] as usize];
                 }
             });
     }

@@ -31,41 +31,72 @@ pub fn over_strained(len: f32, rest_m: f32, threshold: f32) -> bool {
     len > rest_m * (1.0 + threshold)
 }
 
-/// The spring force on bead `i`, N. `partner` and `rest_m` are the slots of bead `i`'s
-/// group (see [`NeighborTable`]); the bead's own slots are every `GROUP`-th from its lane.
+/// One alive spring of a bead i, as [`alive_springs`] finds it.
+#[derive(Clone, Copy, Debug)]
+pub struct Spring {
+    /// Its slot in the table.
+    pub slot: usize,
+    /// The partner.
+    pub j: usize,
+    /// x_j - x_i, m.
+    pub d: Vec3A,
+    /// |d|, m.
+    pub len: f32,
+}
+
+/// The alive springs of bead `i` over its row of `table`, in slot order: the one loop over a
+/// bead's partners for every method (the forces, the Jacobian, XPBD's constraints, the
+/// energy). The fused step's lanes read the same slots in the same order.
+#[inline(always)]
+pub fn alive_springs<'a>(
+    table: &'a NeighborTable,
+    i: usize,
+    pos: &'a [Vec3A],
+) -> impl Iterator<Item = Spring> + 'a {
+    let xi = pos[i];
+    table.row(i).filter_map(move |slot| {
+        let j = table.partner[slot];
+        if j == NO_PARTNER {
+            return None;
+        }
+        let j = j as usize;
+        let d = pos[j] - xi;
+        Some(Spring {
+            slot,
+            j,
+            d,
+            len: d.length_squared().sqrt(),
+        })
+    })
+}
+
+/// [`alive_springs`] of a length that gives them a direction (longer than [`MIN_LENGTH_M`]):
+/// those that exert a force.
+#[inline(always)]
+pub fn springs_of<'a>(
+    table: &'a NeighborTable,
+    i: usize,
+    pos: &'a [Vec3A],
+) -> impl Iterator<Item = Spring> + 'a {
+    alive_springs(table, i, pos).filter(|s| s.len > MIN_LENGTH_M)
+}
+
+/// The spring force on bead `i`, N: Hooke and dashpot over its row of the table.
 #[inline]
 pub fn spring_force(
     i: usize,
     pos: &[Vec3A],
     vel: &[Vec3A],
     material: &[u8],
-    partner: &[u32],
-    rest_m: &[f32],
+    table: &NeighborTable,
     coef: &Coefficients,
 ) -> Vec3A {
-    let xi = pos[i];
-    let vi = vel[i];
-    let pair = &coef.pair[material[i] as usize];
-    let mut f = Vec3A::ZERO;
-    let lane = i % GROUP;
-    let slots = partner.iter().skip(lane).step_by(GROUP);
-    for (&j, &rest) in slots.zip(rest_m.iter().skip(lane).step_by(GROUP)) {
-        if j == NO_PARTNER {
-            continue;
-        }
-        let j = j as usize;
-        let d = pos[j] - xi;
-        let len = d.length_squared().sqrt();
-        if len <= MIN_LENGTH_M {
-            continue;
-        }
-        f += spring_term(d, len, vel[j] - vi, rest, pair[material[j] as usize]);
-    }
-    f
+    spring_force_where(table, i, pos, vel, material, coef, |_| true)
 }
 
-/// The force on bead `i` of those of its springs whose partner `keep` accepts, N, read from
-/// the whole table (for measurements: the rheometer's plate, the force on the sphere).
+/// The force on bead `i` of those of its springs whose partner `keep` accepts, N (the
+/// rheometer's plate leaves its own beads out).
+#[inline]
 pub fn spring_force_where(
     table: &NeighborTable,
     i: usize,
@@ -76,25 +107,18 @@ pub fn spring_force_where(
     keep: impl Fn(usize) -> bool,
 ) -> Vec3A {
     let pair = &coef.pair[material[i] as usize];
+    let vi = vel[i];
     let mut f = Vec3A::ZERO;
-    for slot in table.row(i) {
-        let j = table.partner[slot];
-        if j == NO_PARTNER || !keep(j as usize) {
-            continue;
+    for s in springs_of(table, i, pos) {
+        if keep(s.j) {
+            f += spring_term(
+                s.d,
+                s.len,
+                vel[s.j] - vi,
+                table.rest_m[s.slot],
+                pair[material[s.j] as usize],
+            );
         }
-        let j = j as usize;
-        let d = pos[j] - pos[i];
-        let len = d.length();
-        if len <= MIN_LENGTH_M {
-            continue;
-        }
-        f += spring_term(
-            d,
-            len,
-            vel[j] - vel[i],
-            table.rest_m[slot],
-            pair[material[j] as usize],
-        );
     }
     f
 }

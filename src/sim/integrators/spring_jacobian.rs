@@ -10,8 +10,8 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::Network;
-use crate::model::NO_PARTNER;
 use crate::sim::cpu::CHUNK;
+use crate::sim::cpu::springs::springs_of;
 use crate::sim::params::PairCoef;
 
 /// out[i] = f(i) for every bead, in parallel chunks.
@@ -35,22 +35,12 @@ pub(crate) fn for_each_spring(
 ) {
     let t = net.table;
     let pair = &net.coef.pair[net.material[i] as usize];
-    for slot in t.row(i) {
-        let j = t.partner[slot];
-        if j == NO_PARTNER {
-            continue;
-        }
-        let j = j as usize;
-        let d = pos[j] - pos[i];
-        let l = d.length();
-        if l <= 1e-9 {
-            continue;
-        }
+    for s in springs_of(t, i, pos) {
         f(
-            j,
-            d / l,
-            (1.0 - t.rest_m[slot] / l).max(0.0),
-            pair[net.material[j] as usize],
+            s.j,
+            s.d / s.len,
+            (1.0 - t.rest_m[s.slot] / s.len).max(0.0),
+            pair[net.material[s.j] as usize],
         );
     }
 }

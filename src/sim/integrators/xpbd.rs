@@ -26,6 +26,7 @@ use super::{ForceField, Integrator, IntegratorKind, State};
 use crate::model::NO_PARTNER;
 use crate::model::Params;
 use crate::sim::cpu::CHUNK;
+use crate::sim::cpu::springs::springs_of;
 
 pub struct Xpbd {
     substeps: u32,
@@ -122,23 +123,14 @@ impl Integrator for Xpbd {
                         let wi = 1.0 / mass[i];
                         let pair = &net.coef.pair[net.material[i] as usize];
                         let mut sum = Vec3A::ZERO;
-                        for slot in t.row(i) {
-                            let j = t.partner[slot];
-                            if j == NO_PARTNER {
-                                continue;
-                            }
-                            let ju = j as usize;
-                            let d = pred[ju] - pred[i];
-                            let l = d.length();
-                            if l <= 1e-9 {
-                                continue;
-                            }
-                            let nrm = d / l;
+                        for s in springs_of(t, i, pred) {
+                            let (ju, l) = (s.j, s.len);
+                            let nrm = s.d / l;
                             let pc = pair[net.material[ju] as usize];
                             let wj = 1.0 / mass[ju];
                             let (_, gamma, denominator) =
                                 constraint_share(pc.stiffness, pc.damping, wi, wj, hs);
-                            let c_val = l - t.rest_m[slot];
+                            let c_val = l - t.rest_m[s.slot];
                             // The predicted relative displacement of this substep, v h.
                             let grad_dx = nrm.dot(vel[ju] - vel[i]) * hs;
                             let dlambda = -(c_val + gamma * grad_dx) / denominator;

@@ -1,0 +1,642 @@
+//! The force terms of the model, each a unit behind [`ForceTerm`], listed once in [`TERMS`].
+//!
+//! A term says whether a scene has it, what it makes before the bead pass (a grid, the
+//! pairs' bins), its force on one bead, where the fused step does it, and its GPU stage and
+//! passes. Every path reads this table:
+//! - the plain CPU path ([`super::cpu::CpuForces`]) prepares the enabled terms in table
+//!   order and sums their forces per bead in table order ([`bead_force`]);
+//! - the fused step ([`super::cpu::fused_step`]) runs only where every enabled term has a
+//!   place on it ([`Fused`]), and takes which chains to run from the table;
+//! - the GPU solver dispatches the enabled terms' passes in table order
+//!   ([`GpuPlan::before_forces`]), and refuses a scene with a term that has no GPU stage;
+//! - measurements (the rheometer's plate, the force on the sphere) sum the same forces
+//!   ([`force_where`]), so a new term cannot be missed there.
+//!
+//! The table's order is the sum's order, which the fused step's lanes and the WGSL force
+//! pass (`shaders/springs.wgsl`) keep, so the paths agree bit for bit. A term that
+//! [`Join::Previous`] joins the term before it: the two are added together before their sum
+//! joins the total (the viscosity joins the cell pressure's sample, as the lanes do).
+//!
+//! A new term: a file per backend (`cpu/NAME.rs`, `shaders/NAME.wgsl`), a unit struct here
+//! implementing [`ForceTerm`], its row in [`TERMS`] and its [`TermId`].
+
+use glam::Vec3A;
+
+use super::cpu::liquid_pairs::{LiquidPairs, PairConstants};
+use super::cpu::{CellFlow, Histogram, histogram_pressure, obstacles, springs};
+use super::params::{Coefficients, Params};
+use crate::model::{NeighborTable, State};
+
+/// Each term's place in [`TERMS`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TermId {
+    Springs,
+    PairPressure,
+    CellPressure,
+    Viscosity,
+    Gravity,
+    Drag,
+    Obstacles,
+}
+
+impl TermId {
+    /// The term's bit in a [`Terms`] set.
+    pub const fn bit(self) -> u32 {
+        1 << self as u32
+    }
+}
+
+/// The model's terms, in the order their forces are summed.
+pub static TERMS: [&dyn ForceTerm; 7] = [
+    &SpringTerm,
+    &PairPressureTerm,
+    &CellPressureTerm,
+    &ViscosityTerm,
+    &GravityTerm,
+    &DragTerm,
+    &ObstacleTerm,
+];
+
+/// A set of terms (bit k: `TERMS[k]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Terms(pub u32);
+
+impl Terms {
+    /// The terms a scene with these parameters has.
+    pub fn enabled(p: &Params) -> Self {
+        Self(
+            TERMS
+                .iter()
+                .filter(|t| t.enabled(p))
+                .fold(0, |a, t| a | t.id().bit()),
+        )
+    }
+
+    pub fn has(self, id: TermId) -> bool {
+        self.0 & id.bit() != 0
+    }
+
+    /// The terms of this set, in table order.
+    pub fn iter(self) -> impl Iterator<Item = &'static dyn ForceTerm> {
+        TERMS.iter().copied().filter(move |t| self.has(t.id()))
+    }
+
+    /// Whether the fused step has a place for every term of the set.
+    pub fn all_fused(self) -> bool {
+        self.iter().all(|t| t.fused() != Fused::No)
+    }
+}
+
+/// How a term's force joins the running sum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Join {
+    /// Added to the total.
+    Total,
+    /// Added to the previous term's force first (the two are one sample).
+    Previous,
+}
+
+/// Where the fused step does a term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fused {
+    /// In the spring pass's lanes (which also cut).
+    SpringPass,
+    /// In the named chain beside the spring pass, its force read in the bead pass.
+    Beside(&'static str),
+    /// In the bead pass's lanes.
+    BeadPass,
+    /// Not on the fused step: a scene with it takes the plain path.
+    No,
+}
+
+/// How many workgroups a GPU pass dispatches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Over {
+    /// One thread per bead.
+    Beads,
+    /// One per histogram cell of the solver's capacity.
+    Cells,
+    /// One per bucket of the pairs' hash table.
+    Buckets,
+    /// One workgroup.
+    One,
+}
+
+/// A term on the GPU: its WGSL file and the passes it dispatches before the force pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GpuPlan {
+    /// `shaders/<stage>.wgsl` (the term's per-bead force is in the force pass,
+    /// `shaders/springs.wgsl`, in table order).
+    pub stage: &'static str,
+    /// The pipelines (entry points) it dispatches before each force evaluation, in order.
+    /// A name ending in `?` reads the estimated velocities in the second evaluation of
+    /// velocity Verlet (the solver picks the `_estimated` twin).
+    pub before_forces: &'static [(&'static str, Over)],
+}
+
+/// What a term reads to prepare and to compute a bead's force.
+#[derive(Clone, Copy)]
+pub struct Inputs<'a> {
+    pub pos: &'a [Vec3A],
+    pub vel: &'a [Vec3A],
+    pub material: &'a [u8],
+    pub table: &'a NeighborTable,
+    pub params: &'a Params,
+    pub coef: &'a Coefficients,
+    /// Partners whose springs are left out (a rheometer plate's own beads: their forces
+    /// cancel within the rigid plate). Only the springs honour it.
+    pub leave_out: Option<&'a [bool]>,
+}
+
+/// The buffers the terms make before the bead pass, kept between steps so no step
+/// allocates once warm.
+#[derive(Clone, Debug, Default)]
+pub struct TermBuffers {
+    /// The cell pressure's histogram and gradient.
+    pub histogram: Histogram,
+    /// The viscosity's cell momentum and flow.
+    pub flow: CellFlow,
+    /// The pair pressure's bins, densities and forces.
+    pub pairs: LiquidPairs,
+    /// The terms whose buffers hold the last force evaluation's (none before the first).
+    pub ready: Terms,
+}
+
+/// One force term of the model.
+pub trait ForceTerm: Sync {
+    fn id(&self) -> TermId;
+    /// Its name in tables and errors.
+    fn name(&self) -> &'static str;
+    /// Whether a scene with these parameters has it.
+    fn enabled(&self, p: &Params) -> bool;
+    /// Whether its forces are internal (they sum to zero over the body, as Newton's third
+    /// law asks) rather than external (gravity, drag).
+    fn internal(&self) -> bool;
+    fn joins(&self) -> Join {
+        Join::Total
+    }
+    /// Makes its buffers from the state (the plain path's; the fused step has its own
+    /// chains, [`Fused`]).
+    fn prepare(&self, _b: &mut TermBuffers, _x: &Inputs<'_>) {}
+    /// Its force on bead `i`, N (None: none, which differs from zero only in the sign of
+    /// a zero).
+    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A>;
+    /// Applied to the state after the integrator's update (the obstacles' projection).
+    fn after_update(&self, _state: &mut State, _p: &Params) {}
+    fn fused(&self) -> Fused;
+    /// Its GPU stage (None: none yet, so the GPU solver refuses a scene with it).
+    fn gpu(&self) -> Option<GpuPlan>;
+}
+
+/// Prepares the `terms`' buffers, in table order; marks them ready.
+pub fn prepare(terms: Terms, b: &mut TermBuffers, x: &Inputs<'_>) {
+    for t in terms.iter() {
+        t.prepare(b, x);
+    }
+    b.ready = terms;
+}
+
+/// The sum of the forces of `terms` on bead `i`, in table order (see [`Join`]), added to
+/// `start` where given.
+#[inline]
+pub fn force_sum(
+    terms: Terms,
+    i: usize,
+    x: &Inputs<'_>,
+    b: &TermBuffers,
+    start: Option<Vec3A>,
+) -> Option<Vec3A> {
+    let mut total = start;
+    let mut open: Option<Vec3A> = None;
+    for t in terms.iter() {
+        let Some(f) = t.force(i, x, b) else {
+            continue;
+        };
+        match t.joins() {
+            Join::Previous => open = Some(open.map_or(f, |o| o + f)),
+            Join::Total => {
+                if let Some(o) = open.take() {
+                    total = Some(total.map_or(o, |s| s + o));
+                }
+                open = Some(f);
+            }
+        }
+    }
+    match open {
+        Some(o) => Some(total.map_or(o, |s| s + o)),
+        None => total,
+    }
+}
+
+/// The acceleration of bead `i` from `terms`, m/s²: their force sum over its mass.
+#[inline]
+pub fn bead_acceleration(terms: Terms, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Vec3A {
+    let f = force_sum(terms, i, x, b, None).unwrap_or(Vec3A::ZERO);
+    f * x.coef.inv_mass[x.material[i] as usize]
+}
+
+/// The acceleration of bead `i` from the terms of `terms` after the springs and the pairs,
+/// given their force `springs_and_pairs` (the fused step's scalar tail: its spring pass and
+/// pair chain made those).
+#[inline]
+pub fn acceleration_after_pairs(
+    terms: Terms,
+    i: usize,
+    x: &Inputs<'_>,
+    b: &TermBuffers,
+    springs_and_pairs: Vec3A,
+) -> Vec3A {
+    let rest = Terms(terms.0 & !(TermId::Springs.bit() | TermId::PairPressure.bit()));
+    let f = force_sum(rest, i, x, b, Some(springs_and_pairs)).unwrap_or(Vec3A::ZERO);
+    f * x.coef.inv_mass[x.material[i] as usize]
+}
+
+/// The force on bead `i`, N, of the terms of `b.ready` that `keep` accepts: what the step
+/// would add for them at this state (the springs at these positions, the grids as the last
+/// evaluation made them). The rheometer's plate and the force on the sphere read this.
+pub fn force_where(
+    i: usize,
+    x: &Inputs<'_>,
+    b: &TermBuffers,
+    enabled: Terms,
+    keep: impl Fn(&dyn ForceTerm) -> bool,
+) -> Vec3A {
+    let springs = TermId::Springs.bit();
+    let on = Terms(
+        TERMS
+            .iter()
+            .filter(|t| keep(**t))
+            .fold(0, |a, t| a | t.id().bit())
+            & enabled.0
+            // The springs need no buffer; the others need this state's.
+            & (b.ready.0 | springs),
+    );
+    force_sum(on, i, x, b, None).unwrap_or(Vec3A::ZERO)
+}
+
+/// Hooke springs with a dashpot along each (stage `springs`).
+pub struct SpringTerm;
+
+impl ForceTerm for SpringTerm {
+    fn id(&self) -> TermId {
+        TermId::Springs
+    }
+    fn name(&self) -> &'static str {
+        "springs"
+    }
+    fn enabled(&self, _p: &Params) -> bool {
+        true
+    }
+    fn internal(&self) -> bool {
+        true
+    }
+    #[inline]
+    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        Some(match x.leave_out {
+            None => springs::spring_force(i, x.pos, x.vel, x.material, x.table, x.coef),
+            Some(out) => springs::spring_force_where(
+                x.table,
+                i,
+                x.pos,
+                x.vel,
+                x.material,
+                x.coef,
+                |j| !out[j],
+            ),
+        })
+    }
+    fn fused(&self) -> Fused {
+        Fused::SpringPass
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "springs",
+            before_forces: &[],
+        })
+    }
+}
+
+/// The liquid's pair pressure between beads closer than a cell (stage `liquid_pairs`).
+pub struct PairPressureTerm;
+
+impl ForceTerm for PairPressureTerm {
+    fn id(&self) -> TermId {
+        TermId::PairPressure
+    }
+    fn name(&self) -> &'static str {
+        "pair pressure"
+    }
+    fn enabled(&self, p: &Params) -> bool {
+        p.has_liquid_pairs()
+    }
+    fn internal(&self) -> bool {
+        true
+    }
+    fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
+        let c = PairConstants::new(x.params);
+        b.pairs.update(x.pos, x.material, &c);
+    }
+    #[inline]
+    fn force(&self, i: usize, _x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        Some(b.pairs.forces_now().at(i))
+    }
+    fn fused(&self) -> Fused {
+        Fused::Beside("pairs")
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "liquid_pairs",
+            before_forces: &[
+                ("pair_clear", Over::Buckets),
+                ("pair_count", Over::Beads),
+                ("pair_scan", Over::One),
+                ("pair_scatter", Over::Beads),
+                ("pair_sort", Over::Buckets),
+                ("pair_density", Over::Beads),
+                ("pair_force", Over::Beads),
+            ],
+        })
+    }
+}
+
+/// The paper's pressure, -k_p ∇ρ of the histogram, or the liquid's state equation
+/// (stages `histogram_clear`, `histogram_splat`, `histogram_gradient`).
+pub struct CellPressureTerm;
+
+impl ForceTerm for CellPressureTerm {
+    fn id(&self) -> TermId {
+        TermId::CellPressure
+    }
+    fn name(&self) -> &'static str {
+        "cell pressure"
+    }
+    fn enabled(&self, p: &Params) -> bool {
+        p.pressure_n_m > 0.0
+    }
+    fn internal(&self) -> bool {
+        true
+    }
+    fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
+        b.histogram.rest_density = x.params.rest_density;
+        b.histogram.update(x.pos, x.params.cell_m);
+    }
+    #[inline]
+    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        let h = &b.histogram;
+        Some(histogram_pressure::pressure_force(
+            &h.grid,
+            &h.gradient,
+            x.params.pressure_n_m,
+            x.pos[i],
+        ))
+    }
+    fn fused(&self) -> Fused {
+        Fused::Beside("histogram")
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "histogram_splat",
+            before_forces: &[
+                ("bounds_reset", Over::One),
+                ("bounds_beads", Over::Beads),
+                ("grid_finish", Over::One),
+                ("histogram_clear", Over::Cells),
+                ("histogram_splat", Over::Beads),
+                ("histogram_gradient", Over::Cells),
+            ],
+        })
+    }
+}
+
+/// The liquid viscosity: a pull toward the cells' mean velocity, on the cell pressure's
+/// grid (stages `momentum_splat`, `cell_flow`).
+pub struct ViscosityTerm;
+
+impl ForceTerm for ViscosityTerm {
+    fn id(&self) -> TermId {
+        TermId::Viscosity
+    }
+    fn name(&self) -> &'static str {
+        "viscosity"
+    }
+    fn enabled(&self, p: &Params) -> bool {
+        p.has_viscosity()
+    }
+    fn internal(&self) -> bool {
+        true
+    }
+    fn joins(&self) -> Join {
+        Join::Previous
+    }
+    fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
+        b.flow.update(
+            &b.histogram.grid,
+            x.pos,
+            x.vel,
+            x.material,
+            &x.coef.viscosity_weight,
+        );
+    }
+    #[inline]
+    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        let mu = x.coef.viscosity[x.material[i] as usize];
+        if mu == 0.0 {
+            return None;
+        }
+        let grid = &b.histogram.grid;
+        let (base, _, f) = grid.locate(x.pos[i])?;
+        Some(histogram_pressure::viscous_at(
+            grid,
+            &b.flow.flow,
+            mu,
+            base,
+            f,
+            x.vel[i],
+        ))
+    }
+    fn fused(&self) -> Fused {
+        Fused::Beside("histogram")
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "histogram_splat",
+            before_forces: &[("momentum_splat?", Over::Beads), ("cell_flow", Over::Cells)],
+        })
+    }
+}
+
+/// Gravity, m g.
+pub struct GravityTerm;
+
+impl ForceTerm for GravityTerm {
+    fn id(&self) -> TermId {
+        TermId::Gravity
+    }
+    fn name(&self) -> &'static str {
+        "gravity"
+    }
+    fn enabled(&self, _p: &Params) -> bool {
+        true
+    }
+    fn internal(&self) -> bool {
+        false
+    }
+    #[inline]
+    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        Some(x.params.gravity_m_s2 * x.coef.mass[x.material[i] as usize])
+    }
+    fn fused(&self) -> Fused {
+        Fused::BeadPass
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "springs",
+            before_forces: &[],
+        })
+    }
+}
+
+/// Rouse's drag against the surroundings, -ζ v.
+pub struct DragTerm;
+
+impl ForceTerm for DragTerm {
+    fn id(&self) -> TermId {
+        TermId::Drag
+    }
+    fn name(&self) -> &'static str {
+        "drag"
+    }
+    fn enabled(&self, _p: &Params) -> bool {
+        true
+    }
+    fn internal(&self) -> bool {
+        false
+    }
+    #[inline]
+    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        // Added as a negation: f + (-d) is f - d to the bit.
+        Some(-(x.vel[i] * x.params.drag_n_s_per_m))
+    }
+    fn fused(&self) -> Fused {
+        Fused::BeadPass
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "springs",
+            before_forces: &[],
+        })
+    }
+}
+
+/// The solid sphere and the floor: not a force, a projection after the update (stage
+/// `obstacles`).
+pub struct ObstacleTerm;
+
+impl ForceTerm for ObstacleTerm {
+    fn id(&self) -> TermId {
+        TermId::Obstacles
+    }
+    fn name(&self) -> &'static str {
+        "obstacles"
+    }
+    fn enabled(&self, p: &Params) -> bool {
+        p.sphere.is_some() || p.floor.is_some()
+    }
+    fn internal(&self) -> bool {
+        false
+    }
+    fn force(&self, _i: usize, _x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        None
+    }
+    fn after_update(&self, state: &mut State, p: &Params) {
+        obstacles::obstacles(
+            &mut state.pos,
+            &mut state.vel,
+            p.sphere.as_ref(),
+            p.floor.as_ref(),
+        );
+    }
+    fn fused(&self) -> Fused {
+        Fused::BeadPass
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        Some(GpuPlan {
+            stage: "obstacles",
+            before_forces: &[],
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_term_sits_at_its_ids_place() {
+        for (k, t) in TERMS.iter().enumerate() {
+            assert_eq!(t.id() as usize, k, "{}", t.name());
+        }
+    }
+
+    /// The viscosity joins the pressure's sample before the sum joins the total, as the
+    /// fused lanes and the WGSL force pass add them: the table's sum equals the stage
+    /// functions added in that order, bit for bit, and differs from a plain running sum
+    /// somewhere on the body (else the grouping would not need saying).
+    #[test]
+    fn the_table_sums_in_its_order_with_the_viscosity_joined_to_the_pressure() {
+        let mut scene = crate::scene::registry::scene("bunny").expect("bunny scene");
+        scene.beads = 1500;
+        let body = crate::body::build(&scene).expect("bunny body");
+        let mut params = Params::from_scene(&scene, &body);
+        params.materials[0].viscosity_n_s_per_m = 0.3;
+        assert!(params.pressure_n_m > 0.0 && params.has_viscosity());
+        let coef = Coefficients::new(&params);
+        let n = body.positions.len();
+        let vel: Vec<Vec3A> = (0..n)
+            .map(|i| Vec3A::new((i % 7) as f32 - 3.0, (i % 5) as f32 - 2.0, 0.5) * 0.01)
+            .collect();
+        let x = Inputs {
+            pos: &body.positions,
+            vel: &vel,
+            material: &body.material,
+            table: &body.table,
+            params: &params,
+            coef: &coef,
+            leave_out: None,
+        };
+        let on = Terms::enabled(&params);
+        for id in [TermId::Springs, TermId::CellPressure, TermId::Viscosity] {
+            assert!(on.has(id), "{id:?}");
+        }
+        assert!(!on.has(TermId::PairPressure));
+        let mut b = TermBuffers::default();
+        prepare(on, &mut b, &x);
+        let mut regrouped = 0;
+        for i in 0..n {
+            let table = force_sum(on, i, &x, &b, None).expect("a force");
+            let spring = springs::spring_force(i, x.pos, x.vel, x.material, x.table, &coef);
+            let h = &b.histogram;
+            let (base, _, f) = h.grid.locate(x.pos[i]).expect("inside the grid");
+            let p =
+                histogram_pressure::pressure_at(&h.grid, &h.gradient, params.pressure_n_m, base, f);
+            let mu = coef.viscosity[0];
+            let v = histogram_pressure::viscous_at(&h.grid, &b.flow.flow, mu, base, f, vel[i]);
+            let g = params.gravity_m_s2 * coef.mass[0];
+            let drag = vel[i] * params.drag_n_s_per_m;
+            let expected = spring + (p + v) + g - drag;
+            let bits = |a: Vec3A| a.to_array().map(f32::to_bits);
+            assert_eq!(bits(table), bits(expected), "bead {i}");
+            regrouped += usize::from(bits(spring + p + v + g - drag) != bits(expected));
+        }
+        assert!(regrouped > 0, "no bead tells the groupings apart");
+    }
+
+    /// Every term the model has now runs on the fused step and on the GPU.
+    #[test]
+    fn every_term_has_a_place_on_the_fused_step_and_a_gpu_stage() {
+        assert!(Terms(u32::MAX >> (32 - TERMS.len())).all_fused());
+        for t in TERMS {
+            assert!(t.gpu().is_some(), "{}", t.name());
+        }
+    }
+}
