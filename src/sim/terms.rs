@@ -208,11 +208,14 @@ pub fn force_sum(
 ) -> Option<Vec3A> {
     let mut total = start;
     let mut open: Option<Vec3A> = None;
-    for t in terms.iter() {
-        let Some(f) = t.force(i, x, b) else {
+    for k in 0..TERMS.len() {
+        if terms.0 & (1 << k) == 0 {
+            continue;
+        }
+        let (Some(f), joins) = force_of(k, i, x, b) else {
             continue;
         };
-        match t.joins() {
+        match joins {
             Join::Previous => open = Some(open.map_or(f, |o| o + f)),
             Join::Total => {
                 if let Some(o) = open.take() {
@@ -225,6 +228,30 @@ pub fn force_sum(
     match open {
         Some(o) => Some(total.map_or(o, |s| s + o)),
         None => total,
+    }
+}
+
+/// `TERMS[k]`'s force on bead i and its join, called on the term's own type so the per-bead sum inlines (a
+/// term missing here is a compile error: the match is over every [`TermId`]).
+#[inline(always)]
+fn force_of(k: usize, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> (Option<Vec3A>, Join) {
+    const IDS: [TermId; 7] = [
+        TermId::Springs,
+        TermId::PairPressure,
+        TermId::CellPressure,
+        TermId::Viscosity,
+        TermId::Gravity,
+        TermId::Drag,
+        TermId::Obstacles,
+    ];
+    match IDS[k] {
+        TermId::Springs => (SpringTerm.force(i, x, b), SpringTerm.joins()),
+        TermId::PairPressure => (PairPressureTerm.force(i, x, b), PairPressureTerm.joins()),
+        TermId::CellPressure => (CellPressureTerm.force(i, x, b), CellPressureTerm.joins()),
+        TermId::Viscosity => (ViscosityTerm.force(i, x, b), ViscosityTerm.joins()),
+        TermId::Gravity => (GravityTerm.force(i, x, b), GravityTerm.joins()),
+        TermId::Drag => (DragTerm.force(i, x, b), DragTerm.joins()),
+        TermId::Obstacles => (ObstacleTerm.force(i, x, b), ObstacleTerm.joins()),
     }
 }
 
