@@ -74,7 +74,7 @@ struct Grid {
 }
 
 // Where the pair stage's parts start in its buffer, in u32 words (liquid_layout in
-// src/sim/gpu/mod.rs): starts (B + 1), cursors (B), order (n), cells (4 n, from a multiple
+// src/sim/gpu/buffers.rs): starts (B + 1), cursors (B), order (n), cells (4 n, from a multiple
 // of 4), densities (2 n), forces (4 n).
 fn liquid_order_at(mask: u32) -> u32 {
     return 2u * (mask + 1u) + 1u;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 const LAYERS: &[&[&str]] = &[
     &["input_file"],
     &["model", "output"],
+    &["gpu"],
     &["scene"],
     &["body"],
     &["sim"],
@@ -190,6 +191,37 @@ fn the_checker_finds_an_upward_import() {
     assert!(violations("scene", &commented).is_empty());
     assert_eq!(violations("bench", "crate::viewer::x").len(), 1);
     assert!(violations("body", "crate::scene::Scene; crate::model::State").is_empty());
+}
+
+/// The renderer draws what the solvers compute without naming them: it takes plain data
+/// (`render::BeadView`: positions, materials, `model::Params`) and, for the GPU solver,
+/// the `gpu::GpuBody` trait (its buffers and counts), which the solver implements. Its
+/// layer is above sim's, so the layer order alone would let it import sim.
+#[test]
+fn render_does_not_name_sim() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    rust_files(&src.join("render"), &mut files);
+    files.sort();
+    assert!(files.len() > 5, "found only {} render files", files.len());
+    let found: Vec<String> = files
+        .iter()
+        .filter(|f| {
+            let code = code_of(&std::fs::read_to_string(f).expect("read source"));
+            named_modules(&code).contains("sim")
+        })
+        .map(|f| {
+            f.strip_prefix(&src)
+                .expect("under src")
+                .display()
+                .to_string()
+        })
+        .collect();
+    assert!(
+        found.is_empty(),
+        "render must not name `crate::sim` (pass plain data or a `crate::gpu` trait instead): {}",
+        found.join(", ")
+    );
 }
 
 /// The one outer frame loop: outside `session`, frames are stepped only through

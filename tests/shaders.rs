@@ -7,9 +7,8 @@
 use std::collections::BTreeSet;
 
 use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
-use springbead::sim::gpu::stages::{
-    Binding, BindingKind, Form, MIRRORS, Mirror, SOLVER_BINDINGS, Stage,
-};
+use springbead::gpu::stages::{Binding, BindingKind, Form, Mirror, Stage};
+use springbead::sim::gpu::stages::{MIRRORS, SOLVER_BINDINGS};
 
 const SHADERS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders");
 
@@ -226,7 +225,20 @@ fn check_stage(stage: &Stage, declared_solver: &mut BTreeSet<&'static str>) -> u
             .unwrap_or_else(|| panic!("{at}: not in the table"));
         assert_eq!(b.name, name, "{at}: the table's name");
         assert_eq!(as_declared(b.kind), kind_of(&m, var), "{at}: kind");
-        if let Some(mirror) = b.mirror {
+        // A stage on common.wgsl that binds one of the solver's buffers (the GPU-made
+        // volume) names it as the solver does and has its type: the solver's mirror.
+        let solver_mirror = || {
+            SOLVER_BINDINGS
+                .iter()
+                .find(|s| s.name == b.name)
+                .and_then(|s| s.mirror)
+        };
+        let mirror = b.mirror.or_else(|| {
+            (stage.common && !stage.shared_layout)
+                .then(solver_mirror)
+                .flatten()
+        });
+        if let Some(mirror) = mirror {
             check_mirror(&m, &layouter, mirrored_type(&m, var.ty), mirror, &at);
         }
         // Every entry point using it is in its visibility and has its form.
@@ -323,7 +335,7 @@ fn every_mirror_matches_its_wgsl_struct() {
 
 #[test]
 fn a_missing_stage_entry_or_binding_is_an_error() {
-    use springbead::sim::gpu::GpuError;
+    use springbead::gpu::GpuError;
     let stages = springbead::render::stages::STAGES;
     let e = Stage::find(stages, "nope").expect_err("no such stage");
     assert!(matches!(e, GpuError::Stage { .. }), "{e}");

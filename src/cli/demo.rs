@@ -5,10 +5,10 @@ use std::path::Path;
 use super::render::{RenderJob, render};
 use super::sim::{SimJob, print_summary, simulate};
 use super::view::open;
+use crate::gpu::GpuContext;
 use crate::output::OutputError;
 use crate::scene::registry;
 use crate::session::{Backend, Setup};
-use crate::sim::gpu::GpuContext;
 use crate::viewer::app::ViewOptions;
 
 /// The sphere's speed towards the bunny, m/s.

@@ -14,11 +14,11 @@ use super::{
     BACKEND_HELP, BodyArgs, OutArgs, SolverArgs, check_frame_time, check_ranges, check_sphere_push,
     load_scene,
 };
+use crate::gpu::GpuContext;
 use crate::output::OutputDir;
 use crate::render::{Offscreen, RenderSettings, save_png};
 use crate::scene::Scene;
 use crate::session::{Backend, Picture, PictureKind, Session, Setup};
-use crate::sim::gpu::GpuContext;
 
 #[derive(Args)]
 pub(super) struct RenderArgs {

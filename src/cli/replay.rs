@@ -8,10 +8,10 @@ use clap::Args;
 
 use super::render::FrameFiles;
 use super::{BACKEND_HELP, check_ranges};
+use crate::gpu::GpuContext;
 use crate::output::OutputDir;
 use crate::render::{Offscreen, RenderSettings};
 use crate::session::{Backend, Picture, PictureKind, Replay, Session, gpu_for};
-use crate::sim::gpu::GpuContext;
 
 #[derive(Args)]
 pub(super) struct ReplayArgs {

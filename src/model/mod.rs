@@ -1,9 +1,11 @@
 //! The types every layer shares: the neighbour table and its empty-slot marker, the state,
-//! the integrator kind, the parameters and the obstacles.
+//! the integrator kind, the parameters and the obstacles, and the histogram's grid
+//! ([`grid`], pure geometry).
 //!
 //! A leaf: it imports nothing from the crate, so `scene`, `body`, `sim` and everything above
 //! them can name these types without depending on one another (tests/layers.rs checks it).
 
+pub mod grid;
 mod integrator;
 mod params;
 mod state;

@@ -1,15 +1,15 @@
 //! The density volume made on the GPU when the GPU simulates: the GPU backend's positions
 //! and grid go straight into the renderer's 3D texture, with no positions read back
 //! (`shaders/render/render_volume.wgsl`). Only the grid (48 bytes) comes back, to size the
-//! texture and the dispatch.
+//! texture and the dispatch. The solver is a [`GpuBody`] here: its buffers and counts.
 
 use glam::Vec3;
 
 use super::VolumeRenderer;
 use super::stages::STAGES;
 use super::volume::{RANGE, SOLID_LEVEL};
-use crate::sim::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
-use crate::sim::gpu::{GpuContext, GpuError, GpuSolver, Needs};
+use crate::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
+use crate::gpu::{GpuBody, GpuContext, GpuError, Needs};
 
 /// Keep in sync with `VolumeUniforms` in shaders/render/render_volume.wgsl.
 #[repr(C)]
@@ -39,7 +39,7 @@ pub struct GpuVolume {
 }
 
 impl GpuVolume {
-    pub fn new(ctx: &GpuContext, solver: &GpuSolver) -> Result<Self, GpuError> {
+    pub fn new(ctx: &GpuContext, solver: &dyn GpuBody) -> Result<Self, GpuError> {
         ctx.require(&Needs::GPU_VOLUME)?;
         let d = &ctx.device;
         let staged = super::staged_3d_writes(ctx);
@@ -82,14 +82,14 @@ impl GpuVolume {
     pub fn build(
         &self,
         ctx: &GpuContext,
-        solver: &GpuSolver,
+        solver: &dyn GpuBody,
         renderer: &mut VolumeRenderer,
         spacing_m: f32,
     ) -> Result<(), GpuError> {
-        let grid = solver.refresh_grid()?;
-        let dims = [grid.dims[0], grid.dims[1], grid.dims[2]];
+        let grid = solver.grid()?;
+        let dims = grid.dims;
         let cell = solver.params().cell_m;
-        let origin = Vec3::new(grid.origin[0], grid.origin[1], grid.origin[2]);
+        let origin = Vec3::from(grid.origin);
         let box_max = origin + Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) * cell;
         let Some(target) = renderer.gpu_volume_target(ctx, dims, origin, box_max, SOLID_LEVEL)?
         else {
@@ -134,7 +134,7 @@ impl GpuVolume {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_bind_group(0, &bind, &[]);
                 pass.set_pipeline(&self.clear);
-                pass.dispatch_workgroups((2 * grid.dims[3]).div_ceil(64).max(1), 1, 1);
+                pass.dispatch_workgroups((2 * grid.cells).div_ceil(64).max(1), 1, 1);
                 pass.set_pipeline(&self.splat);
                 pass.dispatch_workgroups(solver.beads().div_ceil(64).max(1), 1, 1);
                 pass.set_pipeline(&self.write);

@@ -12,13 +12,13 @@ use std::time::Instant;
 use glam::{Mat4, Vec3};
 
 use super::stages::STAGES;
-use super::{Camera, DEPTH, FORMAT, Offscreen, RenderSettings, Solids, Vertex};
+use super::{BeadView, Camera, DEPTH, FORMAT, Offscreen, RenderSettings, Solids, Vertex};
+use crate::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
+use crate::gpu::{GpuContext, GpuError, Needs};
 use crate::scene::MAX_MATERIALS;
-use crate::sim::gpu::stages::{Mirror, Stage, mirror, pipeline_layout};
-use crate::sim::gpu::{GpuContext, GpuError, Needs};
 use crate::surface::{FieldSettings, SurfaceMesh};
 
-pub use crate::sim::gpu::SHADOW_SIZE;
+pub use crate::gpu::SHADOW_SIZE;
 const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The sphere, the floor, then one mesh per material.
 const INSTANCES: usize = 2 + MAX_MATERIALS;
@@ -465,18 +465,19 @@ impl MeshCapture {
         })
     }
 
-    /// Extracts the simulation's surfaces as they are now (`spacing_m`: the body's bead
-    /// spacing), renders them and reads the picture back.
-    pub fn frame(
+    /// Extracts the surfaces of the beads as they are now (a simulation's: `&sim`;
+    /// `spacing_m`: the body's bead spacing), renders them and reads the picture back.
+    pub fn frame<'a>(
         &mut self,
         ctx: &GpuContext,
-        sim: &crate::sim::Simulation,
+        beads: impl Into<BeadView<'a>>,
         spacing_m: f32,
     ) -> Result<(image::RgbaImage, MeshFrameTimes), GpuError> {
         let t = Instant::now();
+        let beads = beads.into();
         let surfaces = crate::surface::surfaces(
-            &sim.state.pos,
-            &sim.material,
+            beads.pos,
+            beads.material,
             self.colors.len(),
             spacing_m,
             &self.field,
@@ -493,11 +494,11 @@ impl MeshCapture {
             })
             .collect();
         let solids = Solids {
-            sphere: sim
+            sphere: beads
                 .params
                 .sphere
                 .map(|s| (Vec3::from(s.center_m), s.radius_m)),
-            floor: sim.params.floor.map(|f| f.height_m),
+            floor: beads.params.floor.map(|f| f.height_m),
         };
         self.renderer
             .update(ctx, &meshes, &self.camera, &solids, &self.settings);

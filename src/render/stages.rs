@@ -1,11 +1,9 @@
-//! The renderer's GPU stages, declared once (see [`crate::sim::gpu::stages`]): each file of
+//! The renderer's GPU stages, declared once (see [`crate::gpu::stages`]): each file of
 //! `shaders/render/` with its entry points and bindings. The renderer's pipelines, bind
 //! group layouts and bind groups are made from this table; `tests/shaders.rs` checks the
 //! WGSL against it.
 
-use crate::sim::gpu::stages::{
-    Binding, BindingKind, Entry, Form, GRID, Mirror, SIM_PARAMS, Stage, VEC4,
-};
+use crate::gpu::stages::{Binding, BindingKind, Entry, Form, Mirror, Stage, VEC4};
 
 use BindingKind::{StorageRead as Read, StorageReadWrite as ReadWrite, Uniform};
 use wgpu::ShaderStages as S;
@@ -18,14 +16,14 @@ const VF: S = S::VERTEX.union(S::FRAGMENT);
 
 /// Every `#[repr(C)]` struct of the renderer that mirrors a WGSL struct.
 pub const MIRRORS: &[&Mirror] = &[
-    &super::SLICE_UNIFORMS,
-    &super::SOLID_UNIFORMS,
-    &super::SOLID_INSTANCE,
-    &super::CONTACT_UNIFORMS,
+    &super::uniforms::SLICE_UNIFORMS,
+    &super::uniforms::SOLID_UNIFORMS,
+    &super::uniforms::SOLID_INSTANCE,
+    &super::contact::CONTACT_UNIFORMS,
     &super::mesh::MESH_UNIFORMS,
     &super::mesh::MESH_INSTANCE,
     &super::gpu_volume::VOLUME_UNIFORMS,
-    &super::BLIT_UNIFORMS,
+    &super::uniforms::BLIT_UNIFORMS,
 ];
 
 macro_rules! render {
@@ -81,7 +79,7 @@ pub const STAGES: &[Stage] = &[
         common: false,
         [Entry::new("vs_slice"), Entry::new("fs_slice")],
         [&[
-            Binding::new("u", 0, Uniform, VF).mirrors(&super::SLICE_UNIFORMS),
+            Binding::new("u", 0, Uniform, VF).mirrors(&super::uniforms::SLICE_UNIFORMS),
             Binding::new(
                 "density",
                 1,
@@ -114,8 +112,8 @@ pub const STAGES: &[Stage] = &[
             Entry::new("fs_solid_shadow"),
         ],
         [&[
-            Binding::new("u", 0, Uniform, VF).mirrors(&super::SOLID_UNIFORMS),
-            Binding::new("instances", 1, Read, V).mirrors(&super::SOLID_INSTANCE),
+            Binding::new("u", 0, Uniform, VF).mirrors(&super::uniforms::SOLID_UNIFORMS),
+            Binding::new("instances", 1, Read, V).mirrors(&super::uniforms::SOLID_INSTANCE),
             Binding::new(
                 "contact",
                 2,
@@ -135,7 +133,7 @@ pub const STAGES: &[Stage] = &[
         common: false,
         [Entry::new("vs_contact"), Entry::new("fs_contact")],
         [&[
-            Binding::new("u", 0, Uniform, F).mirrors(&super::CONTACT_UNIFORMS),
+            Binding::new("u", 0, Uniform, F).mirrors(&super::contact::CONTACT_UNIFORMS),
             Binding::new(
                 "density",
                 1,
@@ -163,7 +161,7 @@ pub const STAGES: &[Stage] = &[
             Entry::new("fs_frame_sharp"),
         ],
         [&[
-            Binding::new("u", 0, Uniform, F).mirrors(&super::BLIT_UNIFORMS),
+            Binding::new("u", 0, Uniform, F).mirrors(&super::uniforms::BLIT_UNIFORMS),
             Binding::new(
                 "frame",
                 1,
@@ -194,7 +192,10 @@ pub const STAGES: &[Stage] = &[
             ),
         ]]
     ),
-    // The density volume made from the GPU solver's buffers.
+    // The density volume made from the GPU solver's buffers: `params`, `grid` and `pos` are
+    // the solver's, in its layout (common.wgsl); their Rust mirrors are the solver's, which
+    // tests/shaders.rs checks these bindings against by name (the renderer does not name
+    // the solver).
     render!(
         "render_volume",
         common: true,
@@ -205,8 +206,8 @@ pub const STAGES: &[Stage] = &[
             Entry::only("volume_write_staged", Form::Staged),
         ],
         [&[
-            Binding::new("params", 0, Uniform, C).mirrors(&SIM_PARAMS),
-            Binding::new("grid", 1, Read, C).mirrors(&GRID),
+            Binding::new("params", 0, Uniform, C),
+            Binding::new("grid", 1, Read, C),
             Binding::new("pos", 2, Read, C).mirrors(&VEC4),
             Binding::new("material", 3, Read, C),
             Binding::new("accum", 4, ReadWrite, C),

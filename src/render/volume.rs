@@ -3,6 +3,19 @@
 
 use glam::{Vec3, Vec3A};
 
+use crate::model::Params;
+
+/// The beads a picture is made of, borrowed: their positions, material ids and the
+/// parameters (the histogram's cell size, the sphere, the floor). A session or a test makes
+/// one from a simulation (`From<&Simulation>`, in `session`: the renderer does not name the
+/// solver).
+#[derive(Clone, Copy, Debug)]
+pub struct BeadView<'a> {
+    pub pos: &'a [Vec3A],
+    pub material: &'a [u8],
+    pub params: &'a Params,
+}
+
 /// Density volume ready for upload: `texels` is RGBA8, x fastest.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
@@ -23,7 +36,7 @@ impl Volume {
     /// The volume of beads at `pos` (material ids in `material`) on cells of `cell_m`, for a
     /// body whose rest density is `beads_per_cell` beads per cell.
     pub fn from_beads(pos: &[Vec3A], material: &[u8], cell_m: f32, beads_per_cell: f32) -> Self {
-        let (lo, hi) = crate::sim::grid::cell_bounds(pos, 1.0 / cell_m);
+        let (lo, hi) = crate::model::grid::cell_bounds(pos, 1.0 / cell_m);
         let (lo, hi) = if lo[0] > hi[0] {
             ([0; 3], [0; 3])
         } else {
@@ -91,10 +104,10 @@ impl Volume {
     /// The volume the slices show of a simulation's beads: on the simulation's histogram
     /// cells (`Params::cell_m`), as the GPU makes it ([`super::gpu_volume`]), for a body of
     /// bead spacing `spacing_m` (one bead per spacing³ at rest).
-    pub fn of_beads(sim: &crate::sim::Simulation, spacing_m: f32) -> Self {
-        let cell = sim.params.cell_m;
+    pub fn of_beads(beads: &BeadView<'_>, spacing_m: f32) -> Self {
+        let cell = beads.params.cell_m;
         let per_cell = (cell / spacing_m.max(1e-9)).powi(3);
-        Self::from_beads(&sim.state.pos, &sim.material, cell, per_cell)
+        Self::from_beads(beads.pos, beads.material, cell, per_cell)
     }
 }
 

@@ -36,9 +36,10 @@ use anyhow::Context as _;
 use glam::{Vec3, Vec3A};
 
 use crate::body::{self, Body};
+use crate::gpu::{GpuContext, GpuError};
 use crate::render::camera::Camera;
 use crate::scene::Scene;
-use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
+use crate::sim::gpu::GpuSolver;
 pub use crate::sim::{IntegratorKind, Simulation};
 use crate::sim::{SphereObstacle, Summary};
 pub use driver::{FrameSink, FromFrame, RunEnd};
@@ -89,7 +90,7 @@ impl Backend {
                     );
                     return false;
                 }
-                match ctx.require(&crate::sim::gpu::Needs::SOLVER) {
+                match ctx.require(&crate::gpu::Needs::SOLVER) {
                     Ok(()) => true,
                     Err(e) => {
                         log::warn!("backend auto: {e}; simulating on the CPU");

@@ -12,13 +12,14 @@ use anyhow::Context as _;
 use glam::{Vec3, Vec3A};
 
 use super::Session;
+use crate::gpu::{GpuContext, GpuError};
 use crate::render::camera::Camera;
 use crate::render::gpu_volume::GpuVolume;
 use crate::render::mesh::MeshRenderer;
 use crate::render::volume::Volume;
 use crate::render::{Offscreen, RenderSettings, Solids, VolumeRenderer};
-use crate::sim::Params;
-use crate::sim::gpu::{GpuContext, GpuError, GpuSolver};
+use crate::sim::gpu::GpuSolver;
+use crate::sim::{Params, Simulation};
 use crate::surface::{FieldSettings, SurfaceMesh};
 
 /// How a session draws its frames.
@@ -165,6 +166,17 @@ fn bead_volume(pos: &[Vec3A], material: &[u8], params: &Params, spacing_m: f32) 
     let cell = params.cell_m;
     let per_cell = (cell / spacing_m.max(1e-9)).powi(3);
     Volume::from_beads(pos, material, cell, per_cell)
+}
+
+/// What the renderer draws of a simulation: its positions, materials and parameters.
+impl<'a> From<&'a Simulation> for crate::render::BeadView<'a> {
+    fn from(sim: &'a Simulation) -> Self {
+        Self {
+            pos: &sim.state.pos,
+            material: &sim.material,
+            params: &sim.params,
+        }
+    }
 }
 
 /// Bead positions and what colours them, borrowed from a session.

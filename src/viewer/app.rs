@@ -19,10 +19,10 @@ use winit::window::{Window, WindowId};
 
 use super::script::{FrameRecord, Script};
 use super::{AdaptiveQuality, Viewer};
+use crate::gpu::stages::{Stage, pipeline_layout};
+use crate::gpu::{GpuContext, GpuError};
 use crate::render::{BlitUniforms, FORMAT, LINEAR_FORMAT, Offscreen, RenderSettings, save_png};
 use crate::session::{Picture, PictureKind, Replay, Session, Setup};
-use crate::sim::gpu::stages::{Stage, pipeline_layout};
-use crate::sim::gpu::{GpuContext, GpuError};
 
 /// Shortest time between two redraws: the window draws at most 60 frames a second, and
 /// leaves the rest of the machine to the simulation.

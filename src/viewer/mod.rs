@@ -27,9 +27,9 @@ use std::time::Instant;
 use glam::Vec3A;
 use parking_lot::{Mutex, MutexGuard};
 
+use crate::gpu::GpuContext;
 use crate::render::RenderSettings;
 use crate::session::{Backend, CutWhat, Event, Picture, Replay, Session, Setup, Snapshot};
-use crate::sim::gpu::GpuContext;
 use crate::sim::stability::StabilityBound;
 
 pub use controls::{Action, Controls};
