@@ -736,7 +736,13 @@ impl Simulation {
             coef: &coef,
             leave_out,
         };
-        terms::force_where(i, &x, &self.terms, terms::Terms::enabled(&self.params), keep)
+        terms::force_where(
+            i,
+            &x,
+            &self.terms,
+            terms::Terms::enabled(&self.params),
+            keep,
+        )
     }
 
     /// Cuts every spring with an end within `reach` of `center` (both slots of each);

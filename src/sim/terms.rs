@@ -321,15 +321,11 @@ impl ForceTerm for SpringTerm {
     fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         Some(match x.leave_out {
             None => springs::spring_force(i, x.pos, x.vel, x.material, x.table, x.coef),
-            Some(out) => springs::spring_force_where(
-                x.table,
-                i,
-                x.pos,
-                x.vel,
-                x.material,
-                x.coef,
-                |j| !out[j],
-            ),
+            Some(out) => {
+                springs::spring_force_where(x.table, i, x.pos, x.vel, x.material, x.coef, |j| {
+                    !out[j]
+                })
+            }
         })
     }
     fn fused(&self) -> Fused {

@@ -21,13 +21,13 @@ use super::liquid_pairs::{PairConstants, PairForces};
 use super::packed_rows::{self, PackedRows};
 use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, CellFlow, Histogram, obstacles, springs};
-use crate::sim::terms::{self, Inputs as TermInputs, TermBuffers, TermId, Terms};
 use crate::model::NeighborTable;
 use crate::model::Params;
 use crate::sim::blowup_guard::{self, ChunkMeasure};
 use crate::sim::grid::{Cells, ScaledBounds};
 use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
 use crate::sim::params::Coefficients;
+use crate::sim::terms::{self, Inputs as TermInputs, TermBuffers, TermId, Terms};
 
 /// Buffers the fused step keeps between steps.
 #[derive(Default)]
@@ -225,7 +225,10 @@ pub fn fused_euler_step(
     let t0 = std::time::Instant::now();
     // The chains beside the spring pass, as the term table places the scene's terms.
     let on = Terms::enabled(params);
-    debug_assert!(on.all_fused(), "a term off the fused step: take the plain path");
+    debug_assert!(
+        on.all_fused(),
+        "a term off the fused step: take the plain path"
+    );
     let pressure = on.has(TermId::CellPressure);
     let viscous = on.has(TermId::Viscosity);
     let pairs = on

@@ -120,7 +120,7 @@ impl GpuSolver {
             let pipelines = Pipelines::new(&ctx.device, &layout)?;
             Ok::<_, GpuError>((buffers, bind_group, pipelines))
         })??;
-        Ok(Self {
+        let solver = Self {
             ctx,
             kind,
             beads,
@@ -134,7 +134,16 @@ impl GpuSolver {
             springs_cut_before: sim.springs_cut,
             steps: sim.steps,
             time_s: sim.time_s,
-        })
+        };
+        // Every term the scene has runs here, from the term table, or the solver refuses.
+        if let Some(problem) = solver.terms_missing(crate::sim::terms::Terms::enabled(&sim.params))
+        {
+            return Err(GpuError::Stage {
+                stage: "the term table".into(),
+                problem,
+            });
+        }
+        Ok(solver)
     }
 
     /// Cells the GPU grid may hold.

@@ -6,78 +6,106 @@ use super::layout::WORKGROUP;
 use super::pipelines::Kernel;
 use crate::gpu::GpuError;
 use crate::model::IntegratorKind;
+use crate::sim::terms::{Over, TermId, Terms};
 
 impl GpuSolver {
     pub(super) fn groups(&self, n: u32) -> u32 {
         n.div_ceil(WORKGROUP).max(1)
     }
 
-    /// The dispatches of the histogram: the grid, then the counts and their gradient, and
-    /// where the liquid viscosity is on the momentum (of the estimated velocities with
-    /// `estimated`) and the cells' flow.
-    fn histogram_dispatches(&self, estimated: bool) -> Vec<(&Kernel, u32)> {
+    /// The pipeline of entry point `entry` (a term's pass, [`GpuPlan::before_forces`]); a
+    /// name ending in `?` takes its `_estimated` twin with `estimated`.
+    fn term_kernel(&self, entry: &str, estimated: bool) -> Option<&Kernel> {
         let p = &self.pipelines;
-        let beads = self.groups(self.beads);
-        let cells = self.groups(self.capacity);
-        let mut d = vec![
-            (&p.bounds_reset, 1),
-            (&p.bounds_beads, beads),
-            (&p.grid_finish, 1),
-            (&p.histogram_clear, cells),
-            (&p.histogram_splat, beads),
-        ];
-        let viscous = self.params.has_viscosity();
-        if viscous {
-            let splat = if estimated {
-                &p.momentum_splat_estimated
-            } else {
-                &p.momentum_splat
-            };
-            d.push((splat, beads));
-        }
-        d.push((&p.histogram_gradient, cells));
-        if viscous {
-            d.push((&p.cell_flow, cells));
-        }
-        d
+        let (entry, twin) = match entry.strip_suffix('?') {
+            Some(e) => (e, estimated),
+            None => (entry, false),
+        };
+        Some(match (entry, twin) {
+            ("bounds_reset", _) => &p.bounds_reset,
+            ("bounds_beads", _) => &p.bounds_beads,
+            ("grid_finish", _) => &p.grid_finish,
+            ("histogram_clear", _) => &p.histogram_clear,
+            ("histogram_splat", _) => &p.histogram_splat,
+            ("histogram_gradient", _) => &p.histogram_gradient,
+            ("momentum_splat", false) => &p.momentum_splat,
+            ("momentum_splat", true) => &p.momentum_splat_estimated,
+            ("cell_flow", _) => &p.cell_flow,
+            ("pair_clear", _) => &p.pair_clear,
+            ("pair_count", _) => &p.pair_count,
+            ("pair_scan", _) => &p.pair_scan,
+            ("pair_scatter", _) => &p.pair_scatter,
+            ("pair_sort", _) => &p.pair_sort,
+            ("pair_density", _) => &p.pair_density,
+            ("pair_force", _) => &p.pair_force,
+            _ => return None,
+        })
     }
 
+    /// Workgroups for a pass over `over`.
+    fn groups_over(&self, over: Over) -> u32 {
+        match over {
+            Over::Beads => self.groups(self.beads),
+            Over::Cells => self.groups(self.capacity),
+            // The bucket passes loop over what one dispatch does not cover.
+            Over::Buckets => self
+                .groups(crate::sim::cpu::liquid_pairs::table_mask(self.beads as usize) + 2)
+                .min(65_535),
+            Over::One => 1,
+        }
+    }
+
+    /// The passes the terms `on` dispatch before a force evaluation, in the term table's
+    /// order (the estimated velocities' twins with `estimated`).
+    fn term_dispatches(&self, on: Terms, estimated: bool) -> Vec<(&Kernel, u32)> {
+        on.iter()
+            .filter_map(|t| t.gpu())
+            .flat_map(|plan| plan.before_forces.iter())
+            .map(|&(entry, over)| {
+                let kernel = self
+                    .term_kernel(entry, estimated)
+                    .expect("every term's pass has a pipeline (checked at start)");
+                (kernel, self.groups_over(over))
+            })
+            .collect()
+    }
+
+    /// The histogram's passes alone: the grid, the counts and their gradient.
     pub(super) fn histogram(&self, pass: &mut wgpu::ComputePass<'_>, estimated: bool) {
-        for (kernel, groups) in self.histogram_dispatches(estimated) {
+        let on = Terms(TermId::CellPressure.bit());
+        for (kernel, groups) in self.term_dispatches(on, estimated) {
             self.dispatch(pass, kernel, groups);
         }
     }
 
-    /// The dispatches of the liquid's pair stage where a material has it (else none): the
-    /// counting sort of the beads into the hash table's buckets, their densities and forces.
-    fn pair_dispatches(&self) -> Vec<(&Kernel, u32)> {
-        if !self.params.has_liquid_pairs() {
-            return Vec::new();
-        }
-        let p = &self.pipelines;
-        let beads = self.groups(self.beads);
-        let buckets = crate::sim::cpu::liquid_pairs::table_mask(self.beads as usize) + 2;
-        // The bucket passes loop over what one dispatch does not cover.
-        let per_bucket = self.groups(buckets).min(65_535);
-        vec![
-            (&p.pair_clear, per_bucket),
-            (&p.pair_count, beads),
-            (&p.pair_scan, 1),
-            (&p.pair_scatter, beads),
-            (&p.pair_sort, per_bucket),
-            (&p.pair_density, beads),
-            (&p.pair_force, beads),
-        ]
-    }
-
-    /// The forces' grids: the histogram where there is pressure, then the pair stage.
+    /// The forces' grids and bins: every enabled term's passes, in table order.
     fn force_grids(&self, pass: &mut wgpu::ComputePass<'_>, estimated: bool) {
-        if self.params.pressure_n_m > 0.0 {
-            self.histogram(pass, estimated);
-        }
-        for (kernel, groups) in self.pair_dispatches() {
+        for (kernel, groups) in self.term_dispatches(Terms::enabled(&self.params), estimated) {
             self.dispatch(pass, kernel, groups);
         }
+    }
+
+    /// Why the solver cannot run a scene with the terms `on`: a term without a GPU stage,
+    /// or a pass without a pipeline.
+    pub(super) fn terms_missing(&self, on: Terms) -> Option<String> {
+        for t in on.iter() {
+            let Some(plan) = t.gpu() else {
+                return Some(format!(
+                    "the {} term has no GPU stage (run the scene with --backend cpu)",
+                    t.name()
+                ));
+            };
+            for (entry, _) in plan.before_forces {
+                if self.term_kernel(entry, false).is_none() {
+                    return Some(format!(
+                        "the {} term's pass {entry} has no pipeline in stage {}",
+                        t.name(),
+                        plan.stage
+                    ));
+                }
+            }
+        }
+        None
     }
 
     /// The dispatches of `stage` (`histogram`, `cut`, `springs`, `integrate` or
@@ -88,18 +116,15 @@ impl GpuSolver {
         let p = &self.pipelines;
         let n = self.groups(self.beads);
         let verlet = self.kind == IntegratorKind::VelocityVerlet;
-        let pressure = self.params.pressure_n_m > 0.0;
+        let on = Terms::enabled(&self.params);
         let cuts = self.params.cutting || self.params.melt_rate_per_s > 0.0;
         let obstacles = self.params.sphere.is_some() || self.params.floor.is_some();
         match stage {
             // Verlet evaluates the forces (and so the histogram) twice a step.
-            "histogram" if pressure || self.params.has_liquid_pairs() => {
+            "histogram" => {
                 let mut d = Vec::new();
                 for estimated in [false, true].into_iter().take(if verlet { 2 } else { 1 }) {
-                    if pressure {
-                        d.extend(self.histogram_dispatches(estimated));
-                    }
-                    d.extend(self.pair_dispatches());
+                    d.extend(self.term_dispatches(on, estimated));
                 }
                 d
             }
