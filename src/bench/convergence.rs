@@ -619,8 +619,8 @@ pub fn sphere_force_n(sim: &Simulation, reach_m: f32) -> Vec3A {
     let pos = &sim.state.pos;
     let limit = sphere.radius_m + reach_m;
     let mut on_sphere = glam::DVec3::ZERO;
-    for i in 0..pos.len() {
-        let d = pos[i] - sphere.center_m;
+    for (i, &x) in pos.iter().enumerate() {
+        let d = x - sphere.center_m;
         let r = d.length();
         if r > limit || r <= 0.0 {
             continue;

@@ -635,7 +635,7 @@ mod tests {
         let mut b = TermBuffers::default();
         prepare(on, &mut b, &x);
         let mut regrouped = 0;
-        for i in 0..n {
+        for (i, &vi) in vel.iter().enumerate() {
             let table = force_sum(on, i, &x, &b, None).expect("a force");
             let spring = springs::spring_force(i, x.pos, x.vel, x.material, x.table, &coef);
             let h = &b.histogram;
@@ -643,9 +643,9 @@ mod tests {
             let p =
                 histogram_pressure::pressure_at(&h.grid, &h.gradient, params.pressure_n_m, base, f);
             let mu = coef.viscosity[0];
-            let v = histogram_pressure::viscous_at(&h.grid, &b.flow.flow, mu, base, f, vel[i]);
+            let v = histogram_pressure::viscous_at(&h.grid, &b.flow.flow, mu, base, f, vi);
             let g = params.gravity_m_s2 * coef.mass[0];
-            let drag = vel[i] * params.drag_n_s_per_m;
+            let drag = vi * params.drag_n_s_per_m;
             let expected = spring + (p + v) + g - drag;
             let bits = |a: Vec3A| a.to_array().map(f32::to_bits);
             assert_eq!(bits(table), bits(expected), "bead {i}");
