@@ -148,6 +148,15 @@ pub struct Inputs<'a> {
     pub leave_out: Option<&'a [bool]>,
 }
 
+/// The bead a term's force is asked for: its index, and where the cell terms' grid has it
+/// (found once for all of them: [`crate::model::grid::GridSpec::locate`]'s cell and offsets; None outside it or
+/// without a grid).
+#[derive(Clone, Copy, Debug)]
+pub struct Bead {
+    pub i: usize,
+    pub cell: Option<(usize, Vec3A)>,
+}
+
 /// The buffers the terms make before the bead pass, kept between steps so no step
 /// allocates once warm.
 #[derive(Clone, Debug, Default)]
@@ -180,7 +189,7 @@ pub trait ForceTerm: Sync {
     fn prepare(&self, _b: &mut TermBuffers, _x: &Inputs<'_>) {}
     /// Its force on bead `i`, N (None: none, which differs from zero only in the sign of
     /// a zero).
-    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A>;
+    fn force(&self, bead: Bead, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A>;
     /// Applied to the state after the integrator's update (the obstacles' projection).
     fn after_update(&self, _state: &mut State, _p: &Params) {}
     fn fused(&self) -> Fused;
@@ -198,7 +207,7 @@ pub fn prepare(terms: Terms, b: &mut TermBuffers, x: &Inputs<'_>) {
 
 /// The sum of the forces of `terms` on bead `i`, in table order (see [`Join`]), added to
 /// `start` where given.
-#[inline]
+#[inline(always)]
 pub fn force_sum(
     terms: Terms,
     i: usize,
@@ -208,11 +217,23 @@ pub fn force_sum(
 ) -> Option<Vec3A> {
     let mut total = start;
     let mut open: Option<Vec3A> = None;
+    let on_grid = terms.0 & (TermId::CellPressure.bit() | TermId::Viscosity.bit()) != 0;
+    let bead = Bead {
+        i,
+        cell: if on_grid {
+            b.histogram
+                .grid
+                .locate(x.pos[i])
+                .map(|(base, _, f)| (base, f))
+        } else {
+            None
+        },
+    };
     for k in 0..TERMS.len() {
         if terms.0 & (1 << k) == 0 {
             continue;
         }
-        let (Some(f), joins) = force_of(k, i, x, b) else {
+        let (Some(f), joins) = force_of(k, bead, x, b) else {
             continue;
         };
         match joins {
@@ -234,7 +255,7 @@ pub fn force_sum(
 /// `TERMS[k]`'s force on bead i and its join, called on the term's own type so the per-bead sum inlines (a
 /// term missing here is a compile error: the match is over every [`TermId`]).
 #[inline(always)]
-fn force_of(k: usize, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> (Option<Vec3A>, Join) {
+fn force_of(k: usize, i: Bead, x: &Inputs<'_>, b: &TermBuffers) -> (Option<Vec3A>, Join) {
     const IDS: [TermId; 7] = [
         TermId::Springs,
         TermId::PairPressure,
@@ -256,7 +277,7 @@ fn force_of(k: usize, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> (Option<Vec3
 }
 
 /// The acceleration of bead `i` from `terms`, m/s²: their force sum over its mass.
-#[inline]
+#[inline(always)]
 pub fn bead_acceleration(terms: Terms, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Vec3A {
     let f = force_sum(terms, i, x, b, None).unwrap_or(Vec3A::ZERO);
     f * x.coef.inv_mass[x.material[i] as usize]
@@ -265,7 +286,7 @@ pub fn bead_acceleration(terms: Terms, i: usize, x: &Inputs<'_>, b: &TermBuffers
 /// The acceleration of bead `i` from the terms of `terms` after the springs and the pairs,
 /// given their force `springs_and_pairs` (the fused step's scalar tail: its spring pass and
 /// pair chain made those).
-#[inline]
+#[inline(always)]
 pub fn acceleration_after_pairs(
     terms: Terms,
     i: usize,
@@ -317,8 +338,9 @@ impl ForceTerm for SpringTerm {
     fn internal(&self) -> bool {
         true
     }
-    #[inline]
-    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+    #[inline(always)]
+    fn force(&self, bead: Bead, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        let i = bead.i;
         Some(match x.leave_out {
             None => springs::spring_force(i, x.pos, x.vel, x.material, x.table, x.coef),
             Some(out) => {
@@ -359,9 +381,9 @@ impl ForceTerm for PairPressureTerm {
         let c = PairConstants::new(x.params);
         b.pairs.update(x.pos, x.material, &c);
     }
-    #[inline]
-    fn force(&self, i: usize, _x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
-        Some(b.pairs.forces_now().at(i))
+    #[inline(always)]
+    fn force(&self, bead: Bead, _x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        Some(b.pairs.forces_now().at(bead.i))
     }
     fn fused(&self) -> Fused {
         Fused::Beside("pairs")
@@ -403,15 +425,13 @@ impl ForceTerm for CellPressureTerm {
         b.histogram.rest_density = x.params.rest_density;
         b.histogram.update(x.pos, x.params.cell_m);
     }
-    #[inline]
-    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+    #[inline(always)]
+    fn force(&self, bead: Bead, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        // Zero outside the grid, as `histogram_pressure::pressure_force`.
         let h = &b.histogram;
-        Some(histogram_pressure::pressure_force(
-            &h.grid,
-            &h.gradient,
-            x.params.pressure_n_m,
-            x.pos[i],
-        ))
+        Some(bead.cell.map_or(Vec3A::ZERO, |(base, f)| {
+            histogram_pressure::pressure_at(&h.grid, &h.gradient, x.params.pressure_n_m, base, f)
+        }))
     }
     fn fused(&self) -> Fused {
         Fused::Beside("histogram")
@@ -460,21 +480,20 @@ impl ForceTerm for ViscosityTerm {
             &x.coef.viscosity_weight,
         );
     }
-    #[inline]
-    fn force(&self, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
-        let mu = x.coef.viscosity[x.material[i] as usize];
+    #[inline(always)]
+    fn force(&self, bead: Bead, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
+        let mu = x.coef.viscosity[x.material[bead.i] as usize];
         if mu == 0.0 {
             return None;
         }
-        let grid = &b.histogram.grid;
-        let (base, _, f) = grid.locate(x.pos[i])?;
+        let (base, f) = bead.cell?;
         Some(histogram_pressure::viscous_at(
-            grid,
+            &b.histogram.grid,
             &b.flow.flow,
             mu,
             base,
             f,
-            x.vel[i],
+            x.vel[bead.i],
         ))
     }
     fn fused(&self) -> Fused {
@@ -504,9 +523,9 @@ impl ForceTerm for GravityTerm {
     fn internal(&self) -> bool {
         false
     }
-    #[inline]
-    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
-        Some(x.params.gravity_m_s2 * x.coef.mass[x.material[i] as usize])
+    #[inline(always)]
+    fn force(&self, bead: Bead, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+        Some(x.params.gravity_m_s2 * x.coef.mass[x.material[bead.i] as usize])
     }
     fn fused(&self) -> Fused {
         Fused::BeadPass
@@ -535,10 +554,10 @@ impl ForceTerm for DragTerm {
     fn internal(&self) -> bool {
         false
     }
-    #[inline]
-    fn force(&self, i: usize, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+    #[inline(always)]
+    fn force(&self, bead: Bead, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         // Added as a negation: f + (-d) is f - d to the bit.
-        Some(-(x.vel[i] * x.params.drag_n_s_per_m))
+        Some(-(x.vel[bead.i] * x.params.drag_n_s_per_m))
     }
     fn fused(&self) -> Fused {
         Fused::BeadPass
@@ -568,7 +587,7 @@ impl ForceTerm for ObstacleTerm {
     fn internal(&self) -> bool {
         false
     }
-    fn force(&self, _i: usize, _x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
+    fn force(&self, _bead: Bead, _x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         None
     }
     fn after_update(&self, state: &mut State, p: &Params) {

@@ -101,7 +101,7 @@ fn trilinear<const N: usize, S: Simd<N>>(
 
 /// `pressure_force` of `N` beads at `p` (zero for a bead outside the grid), with the liquid
 /// viscosity's `(flow - v) mu` added where `viscosity` gives the cells' flow and mu, as
-/// `acceleration_from_spring_force` adds it. (No closures here: one that LLVM does not
+/// the term table adds it (the viscosity joins the pressure's sample, `sim/terms.rs`). (No closures here: one that LLVM does not
 /// inline leaves its operations calls.)
 #[inline(always)]
 fn pressure<const N: usize, S: Simd<N>>(
@@ -209,8 +209,8 @@ impl Block<'_> {
             }
         }
         let (mut x, mut v) = (s.load3(&self.pos[i0..]), s.load3(&self.vel[i0..]));
-        // pair_bead_acceleration and acceleration_with_pressure: (((f + pair) + p) + g m -
-        // v drag) / m, term by term.
+        // The term table's sum (`terms::force_sum`): ((((f + pair) + (p + viscosity)) + g m)
+        // - v drag) / m, term by term.
         let mut f = s.load3(vs);
         if let Some(pairs) = self.pairs {
             let p = match pairs {

@@ -607,7 +607,7 @@ impl BeadPass<'_> {
                 for (k, (xo, vo)) in xs.iter_mut().zip(vs.iter_mut()).enumerate().skip(k) {
                     let i = c * CHUNK + k;
                     // The spring force, which the new velocity replaces (and the pairs', as
-                    // `pair_bead_acceleration` adds it).
+                    // the term table adds them, springs first).
                     let f = match pairs {
                         Some(p) => *vo + p.at(i),
                         None => *vo,
