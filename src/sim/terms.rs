@@ -122,16 +122,38 @@ pub enum Over {
     One,
 }
 
-/// A term on the GPU: its WGSL file and the passes it dispatches before the force pass.
+/// A term on the GPU: its WGSL file and the passes it dispatches before the force pass. The
+/// solver builds a pipeline for every pass of every term from this (`sim/gpu/pipelines.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GpuPlan {
-    /// `shaders/<stage>.wgsl` (the term's per-bead force is in the force pass,
-    /// `shaders/springs.wgsl`, in table order).
+    /// `shaders/<stage>.wgsl`, its main stage (the term's per-bead force is in the force
+    /// pass, `shaders/springs.wgsl`, in table order).
     pub stage: &'static str,
-    /// The pipelines (entry points) it dispatches before each force evaluation, in order.
-    /// A name ending in `?` reads the estimated velocities in the second evaluation of
-    /// velocity Verlet (the solver picks the `_estimated` twin).
-    pub before_forces: &'static [(&'static str, Over)],
+    /// The passes it dispatches before each force evaluation, in order.
+    pub before_forces: &'static [GpuPass],
+}
+
+/// One compute pass of a term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GpuPass {
+    /// The stage (WGSL file) and entry point.
+    pub stage: &'static str,
+    pub entry: &'static str,
+    pub over: Over,
+    /// Whether it has an `<entry>_estimated` twin that reads the estimated velocities, for
+    /// the second force evaluation of velocity Verlet.
+    pub estimated_twin: bool,
+}
+
+impl GpuPass {
+    const fn new(stage: &'static str, entry: &'static str, over: Over) -> Self {
+        Self {
+            stage,
+            entry,
+            over,
+            estimated_twin: false,
+        }
+    }
 }
 
 /// What a term reads to prepare and to compute a bead's force.
@@ -361,6 +383,17 @@ impl ForceTerm for SpringTerm {
     }
 }
 
+/// The pair pressure's passes: the counting sort into the hash buckets, densities, forces.
+const PAIR_PASSES: &[GpuPass] = &[
+    GpuPass::new("liquid_pairs", "pair_clear", Over::Buckets),
+    GpuPass::new("liquid_pairs", "pair_count", Over::Beads),
+    GpuPass::new("liquid_pairs", "pair_scan", Over::One),
+    GpuPass::new("liquid_pairs", "pair_scatter", Over::Beads),
+    GpuPass::new("liquid_pairs", "pair_sort", Over::Buckets),
+    GpuPass::new("liquid_pairs", "pair_density", Over::Beads),
+    GpuPass::new("liquid_pairs", "pair_force", Over::Beads),
+];
+
 /// The liquid's pair pressure between beads closer than a cell (stage `liquid_pairs`).
 pub struct PairPressureTerm;
 
@@ -391,18 +424,20 @@ impl ForceTerm for PairPressureTerm {
     fn gpu(&self) -> Option<GpuPlan> {
         Some(GpuPlan {
             stage: "liquid_pairs",
-            before_forces: &[
-                ("pair_clear", Over::Buckets),
-                ("pair_count", Over::Beads),
-                ("pair_scan", Over::One),
-                ("pair_scatter", Over::Beads),
-                ("pair_sort", Over::Buckets),
-                ("pair_density", Over::Beads),
-                ("pair_force", Over::Beads),
-            ],
+            before_forces: PAIR_PASSES,
         })
     }
 }
+
+/// The cell pressure's passes: the grid, the counts and their gradient.
+const CELL_PASSES: &[GpuPass] = &[
+    GpuPass::new("grid", "bounds_reset", Over::One),
+    GpuPass::new("grid", "bounds_beads", Over::Beads),
+    GpuPass::new("grid", "grid_finish", Over::One),
+    GpuPass::new("histogram_clear", "histogram_clear", Over::Cells),
+    GpuPass::new("histogram_splat", "histogram_splat", Over::Beads),
+    GpuPass::new("histogram_gradient", "histogram_gradient", Over::Cells),
+];
 
 /// The paper's pressure, -k_p ∇ρ of the histogram, or the liquid's state equation
 /// (stages `histogram_clear`, `histogram_splat`, `histogram_gradient`).
@@ -439,17 +474,20 @@ impl ForceTerm for CellPressureTerm {
     fn gpu(&self) -> Option<GpuPlan> {
         Some(GpuPlan {
             stage: "histogram_splat",
-            before_forces: &[
-                ("bounds_reset", Over::One),
-                ("bounds_beads", Over::Beads),
-                ("grid_finish", Over::One),
-                ("histogram_clear", Over::Cells),
-                ("histogram_splat", Over::Beads),
-                ("histogram_gradient", Over::Cells),
-            ],
+            before_forces: CELL_PASSES,
         })
     }
 }
+
+/// The viscosity's passes: the momentum splat (of the estimated velocities in Verlet's
+/// second evaluation) and the cells' flow.
+const FLOW_PASSES: &[GpuPass] = &[
+    GpuPass {
+        estimated_twin: true,
+        ..GpuPass::new("histogram_splat", "momentum_splat", Over::Beads)
+    },
+    GpuPass::new("histogram_gradient", "cell_flow", Over::Cells),
+];
 
 /// The liquid viscosity: a pull toward the cells' mean velocity, on the cell pressure's
 /// grid (stages `momentum_splat`, `cell_flow`).
@@ -502,7 +540,7 @@ impl ForceTerm for ViscosityTerm {
     fn gpu(&self) -> Option<GpuPlan> {
         Some(GpuPlan {
             stage: "histogram_splat",
-            before_forces: &[("momentum_splat?", Over::Beads), ("cell_flow", Over::Cells)],
+            before_forces: FLOW_PASSES,
         })
     }
 }

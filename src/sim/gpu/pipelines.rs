@@ -3,6 +3,7 @@
 use super::stages::STAGES;
 use crate::gpu::GpuError;
 use crate::gpu::stages::{index, pipeline_layout};
+use crate::sim::terms::{GpuPass, TERMS};
 
 /// A compute pipeline and its entry point.
 pub(super) struct Kernel {
@@ -10,24 +11,12 @@ pub(super) struct Kernel {
     pub(super) pipeline: wgpu::ComputePipeline,
 }
 
-/// The compute pipelines, by entry point.
+/// The compute pipelines: the force terms' passes, built from the term table, and the
+/// step's own by entry point.
 pub(super) struct Pipelines {
-    pub(super) bounds_reset: Kernel,
-    pub(super) bounds_beads: Kernel,
-    pub(super) grid_finish: Kernel,
-    pub(super) histogram_clear: Kernel,
-    pub(super) histogram_splat: Kernel,
-    pub(super) histogram_gradient: Kernel,
-    pub(super) momentum_splat: Kernel,
-    pub(super) momentum_splat_estimated: Kernel,
-    pub(super) cell_flow: Kernel,
-    pub(super) pair_clear: Kernel,
-    pub(super) pair_count: Kernel,
-    pub(super) pair_scan: Kernel,
-    pub(super) pair_scatter: Kernel,
-    pub(super) pair_sort: Kernel,
-    pub(super) pair_density: Kernel,
-    pub(super) pair_force: Kernel,
+    /// Each term's passes (`terms[id as usize]`, in its `GpuPlan` order): the pipeline and,
+    /// where the pass has one, its estimated velocities' twin.
+    pub(super) terms: Vec<Vec<(Kernel, Option<Kernel>, GpuPass)>>,
     pub(super) cut: Kernel,
     pub(super) forces: Kernel,
     pub(super) forces_estimated: Kernel,
@@ -53,23 +42,21 @@ impl Pipelines {
                 pipeline: stage.compute_pipeline(d, &pipeline_layout, &modules[i], entry, false)?,
             })
         };
+        let mut terms = Vec::with_capacity(TERMS.len());
+        for t in TERMS {
+            let mut passes = Vec::new();
+            for &pass in t.gpu().map_or(&[][..], |plan| plan.before_forces) {
+                let twin = if pass.estimated_twin {
+                    Some(pipe(pass.stage, &format!("{}_estimated", pass.entry))?)
+                } else {
+                    None
+                };
+                passes.push((pipe(pass.stage, pass.entry)?, twin, pass));
+            }
+            terms.push(passes);
+        }
         Ok(Pipelines {
-            bounds_reset: pipe("grid", "bounds_reset")?,
-            bounds_beads: pipe("grid", "bounds_beads")?,
-            grid_finish: pipe("grid", "grid_finish")?,
-            histogram_clear: pipe("histogram_clear", "histogram_clear")?,
-            histogram_splat: pipe("histogram_splat", "histogram_splat")?,
-            histogram_gradient: pipe("histogram_gradient", "histogram_gradient")?,
-            momentum_splat: pipe("histogram_splat", "momentum_splat")?,
-            momentum_splat_estimated: pipe("histogram_splat", "momentum_splat_estimated")?,
-            cell_flow: pipe("histogram_gradient", "cell_flow")?,
-            pair_clear: pipe("liquid_pairs", "pair_clear")?,
-            pair_count: pipe("liquid_pairs", "pair_count")?,
-            pair_scan: pipe("liquid_pairs", "pair_scan")?,
-            pair_scatter: pipe("liquid_pairs", "pair_scatter")?,
-            pair_sort: pipe("liquid_pairs", "pair_sort")?,
-            pair_density: pipe("liquid_pairs", "pair_density")?,
-            pair_force: pipe("liquid_pairs", "pair_force")?,
+            terms,
             cut: pipe("springs", "cut")?,
             forces: pipe("springs", "forces")?,
             forces_estimated: pipe("springs", "forces_estimated")?,
@@ -81,5 +68,17 @@ impl Pipelines {
             obstacles: pipe("obstacles", "obstacles")?,
             advance: pipe("obstacles", "advance")?,
         })
+    }
+}
+
+impl Pipelines {
+    /// The terms' pass of entry point `entry` (the grid's passes, which the solver also runs
+    /// alone).
+    pub(super) fn term_pass(&self, entry: &str) -> Option<&Kernel> {
+        self.terms
+            .iter()
+            .flatten()
+            .find(|(k, _, _)| k.entry == entry)
+            .map(|(k, _, _)| k)
     }
 }

@@ -13,15 +13,26 @@ impl GpuSolver {
     /// Computes the grid of the current positions on the GPU and reads it back (48 bytes).
     pub fn refresh_grid(&self) -> Result<Grid, GpuError> {
         let ctx = &self.ctx;
+        let p = &self.pipelines;
+        let pass_of = |entry: &str| {
+            p.term_pass(entry).ok_or_else(|| GpuError::Stage {
+                stage: "grid".into(),
+                problem: format!("the cell pressure's passes have no {entry}"),
+            })
+        };
+        let (reset, beads, finish) = (
+            pass_of("bounds_reset")?,
+            pass_of("bounds_beads")?,
+            pass_of("grid_finish")?,
+        );
         ctx.scoped("computing the grid", || {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_bind_group(0, &self.bind_group, &[]);
-                let p = &self.pipelines;
-                self.dispatch(&mut pass, &p.bounds_reset, 1);
-                self.dispatch(&mut pass, &p.bounds_beads, self.groups(self.beads));
-                self.dispatch(&mut pass, &p.grid_finish, 1);
+                self.dispatch(&mut pass, reset, 1);
+                self.dispatch(&mut pass, beads, self.groups(self.beads));
+                self.dispatch(&mut pass, finish, 1);
             }
             ctx.queue.submit([encoder.finish()]);
         })?;

@@ -13,35 +13,6 @@ impl GpuSolver {
         n.div_ceil(WORKGROUP).max(1)
     }
 
-    /// The pipeline of entry point `entry` (a term's pass, [`GpuPlan::before_forces`]); a
-    /// name ending in `?` takes its `_estimated` twin with `estimated`.
-    fn term_kernel(&self, entry: &str, estimated: bool) -> Option<&Kernel> {
-        let p = &self.pipelines;
-        let (entry, twin) = match entry.strip_suffix('?') {
-            Some(e) => (e, estimated),
-            None => (entry, false),
-        };
-        Some(match (entry, twin) {
-            ("bounds_reset", _) => &p.bounds_reset,
-            ("bounds_beads", _) => &p.bounds_beads,
-            ("grid_finish", _) => &p.grid_finish,
-            ("histogram_clear", _) => &p.histogram_clear,
-            ("histogram_splat", _) => &p.histogram_splat,
-            ("histogram_gradient", _) => &p.histogram_gradient,
-            ("momentum_splat", false) => &p.momentum_splat,
-            ("momentum_splat", true) => &p.momentum_splat_estimated,
-            ("cell_flow", _) => &p.cell_flow,
-            ("pair_clear", _) => &p.pair_clear,
-            ("pair_count", _) => &p.pair_count,
-            ("pair_scan", _) => &p.pair_scan,
-            ("pair_scatter", _) => &p.pair_scatter,
-            ("pair_sort", _) => &p.pair_sort,
-            ("pair_density", _) => &p.pair_density,
-            ("pair_force", _) => &p.pair_force,
-            _ => return None,
-        })
-    }
-
     /// Workgroups for a pass over `over`.
     fn groups_over(&self, over: Over) -> u32 {
         match over {
@@ -56,16 +27,17 @@ impl GpuSolver {
     }
 
     /// The passes the terms `on` dispatch before a force evaluation, in the term table's
-    /// order (the estimated velocities' twins with `estimated`).
+    /// order (the estimated velocities' twins with `estimated`), from the pipelines the
+    /// solver built from the same table.
     fn term_dispatches(&self, on: Terms, estimated: bool) -> Vec<(&Kernel, u32)> {
         on.iter()
-            .filter_map(|t| t.gpu())
-            .flat_map(|plan| plan.before_forces.iter())
-            .map(|&(entry, over)| {
-                let kernel = self
-                    .term_kernel(entry, estimated)
-                    .expect("every term's pass has a pipeline (checked at start)");
-                (kernel, self.groups_over(over))
+            .flat_map(|t| self.pipelines.terms[t.id() as usize].iter())
+            .map(|(kernel, twin, pass)| {
+                let kernel = match twin {
+                    Some(twin) if estimated => twin,
+                    _ => kernel,
+                };
+                (kernel, self.groups_over(pass.over))
             })
             .collect()
     }
@@ -85,27 +57,16 @@ impl GpuSolver {
         }
     }
 
-    /// Why the solver cannot run a scene with the terms `on`: a term without a GPU stage,
-    /// or a pass without a pipeline.
+    /// Why the solver cannot run a scene with the terms `on`: a term without a GPU stage
+    /// (the pipelines of the others' passes were built from the table, or the solver did not
+    /// start).
     pub(super) fn terms_missing(&self, on: Terms) -> Option<String> {
-        for t in on.iter() {
-            let Some(plan) = t.gpu() else {
-                return Some(format!(
-                    "the {} term has no GPU stage (run the scene with --backend cpu)",
-                    t.name()
-                ));
-            };
-            for (entry, _) in plan.before_forces {
-                if self.term_kernel(entry, false).is_none() {
-                    return Some(format!(
-                        "the {} term's pass {entry} has no pipeline in stage {}",
-                        t.name(),
-                        plan.stage
-                    ));
-                }
-            }
-        }
-        None
+        on.iter().find(|t| t.gpu().is_none()).map(|t| {
+            format!(
+                "the {} term has no GPU stage (run the scene with --backend cpu)",
+                t.name()
+            )
+        })
     }
 
     /// The dispatches of `stage` (`histogram`, `cut`, `springs`, `integrate` or
