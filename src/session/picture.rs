@@ -160,12 +160,15 @@ impl Snapshot {
     }
 }
 
-/// The slices' density volume of beads at `spacing_m` on the histogram's cells: each cell
-/// counts the beads in it over the beads a cell of the spacing holds.
+/// The slices' density volume of beads at `spacing_m` on the histogram's cells
+/// ([`Volume::of_beads`]).
 fn bead_volume(pos: &[Vec3A], material: &[u8], params: &Params, spacing_m: f32) -> Volume {
-    let cell = params.cell_m;
-    let per_cell = (cell / spacing_m.max(1e-9)).powi(3);
-    Volume::from_beads(pos, material, cell, per_cell)
+    let beads = crate::render::BeadView {
+        pos,
+        material,
+        params,
+    };
+    Volume::of_beads(&beads, spacing_m)
 }
 
 /// What the renderer draws of a simulation: its positions, materials and parameters.
