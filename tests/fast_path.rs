@@ -202,7 +202,7 @@ fn liquid(p: &mut Params, pos: &[Vec3A]) {
     let mut h = springbead::sim::cpu::Histogram::default();
     h.update(pos, p.cell_m);
     let (s1, s2) = h.counts.iter().fold((0.0f64, 0.0f64), |(a, b), &c| {
-        let rho = c as f64 / springbead::sim::grid::SPLAT_ONE as f64;
+        let rho = c as f64 / springbead::model::grid::SPLAT_ONE as f64;
         (a + rho, b + rho * rho)
     });
     p.rest_density = (s2 / s1) as f32;

@@ -45,7 +45,7 @@ fn bunny(beads: u32) -> (Body, Params) {
 }
 
 fn size(b: &Body) -> f32 {
-    let (lo, hi) = springbead::sim::grid::bounds(&b.positions);
+    let (lo, hi) = springbead::model::grid::bounds(&b.positions);
     (hi - lo).max_element()
 }
 

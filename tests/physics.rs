@@ -3,9 +3,9 @@
 use glam::Vec3A;
 use rand::{Rng as _, SeedableRng as _};
 use springbead::body::{self, Body, NO_PARTNER};
+use springbead::model::grid::SPLAT_ONE;
 use springbead::scene::registry;
 use springbead::sim::cpu::Histogram;
-use springbead::sim::grid::SPLAT_ONE;
 use springbead::sim::{IntegratorKind, Params, Simulation};
 
 fn bunny(beads: u32) -> (springbead::scene::Scene, Body) {

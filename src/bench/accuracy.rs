@@ -374,7 +374,7 @@ pub mod bunny {
     }
 
     pub fn size(body: &Body) -> f32 {
-        let (lo, hi) = crate::sim::grid::bounds(&body.positions);
+        let (lo, hi) = crate::model::grid::bounds(&body.positions);
         (hi - lo).max_element()
     }
 }

@@ -617,6 +617,9 @@ pub fn sphere_force_n(sim: &Simulation, reach_m: f32) -> Vec3A {
         return Vec3A::ZERO;
     };
     let pos = &sim.state.pos;
+    // Every term but the drag (a friction with the surroundings, not the body's):
+    // springs, pressure, the liquid's terms and weight.
+    let force = sim.forces_on(None, |t| t.id() != TermId::Drag);
     let limit = sphere.radius_m + reach_m;
     let mut on_sphere = glam::DVec3::ZERO;
     for (i, &x) in pos.iter().enumerate() {
@@ -626,9 +629,7 @@ pub fn sphere_force_n(sim: &Simulation, reach_m: f32) -> Vec3A {
             continue;
         }
         let n = d / r;
-        // Every term but the drag (a friction with the surroundings, not the body's):
-        // springs, pressure, the liquid's terms and weight.
-        let f = sim.force_on(i, None, |t| t.id() != TermId::Drag);
+        let f = force(i);
         let normal = (-f.dot(n)).max(0.0);
         on_sphere -= (n * normal).as_dvec3();
     }

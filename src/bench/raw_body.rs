@@ -32,7 +32,7 @@ struct RawBody {
     mass_kg: f32,
     floor_height_m: Option<f32>,
     floor_friction: Option<f32>,
-    /// The histogram's fixed-point steps per cell and axis (see `sim::grid::SPLAT_AXIS`).
+    /// The histogram's fixed-point steps per cell and axis (see `model::grid::SPLAT_AXIS`).
     splat_axis: u32,
     materials: Vec<RawMaterial>,
 }
@@ -126,7 +126,7 @@ pub fn write(dir: &Path, sim: &Simulation, scene: &Scene) -> anyhow::Result<()> 
         mass_kg: c.mass[0],
         floor_height_m: p.floor.map(|f| f.height_m),
         floor_friction: p.floor.map(|f| f.friction),
-        splat_axis: crate::sim::grid::SPLAT_AXIS,
+        splat_axis: crate::model::grid::SPLAT_AXIS,
         materials,
     };
     write_bytes(

@@ -5,7 +5,7 @@
 use glam::{Mat4, Vec3};
 
 use super::contact::contact_uniforms;
-use super::passes::{clear_pass, clear_pass_transparent, timed_submit};
+use super::passes::{clear_pass, clear_pass_transparent, color_pass, timed_submit};
 use super::uniforms::{SliceUniforms, SolidInstance, SolidUniforms};
 use super::{
     Camera, FrameTimes, MIN_RENDER_SCALE, RenderSettings, Solids, Volume, VolumeRenderer,
@@ -175,22 +175,8 @@ impl VolumeRenderer {
         }
         times.slices_ms = timed_submit(ctx, "drawing the slices", |enc| {
             if contact {
-                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("contact shadow"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &self.contact_map,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
+                let mut pass =
+                    color_pass(enc, "contact shadow", &self.contact_map, wgpu::Color::BLACK);
                 pass.set_pipeline(&self.contact_pipeline);
                 pass.set_bind_group(0, &v.contact_bind, &[]);
                 pass.draw(0..3, 0..1);

@@ -32,7 +32,7 @@ pub use uniforms::BlitUniforms;
 pub use volume::{BeadView, Volume};
 
 pub(crate) use geometry::{Vertex, geometry_buffers, meshes};
-pub(crate) use passes::{clear_pass, timed_submit};
+pub(crate) use passes::{clear_pass, color_pass, timed_submit};
 pub(crate) use textures::{copy_staged, depth_view, staged_3d_writes, staged_buffer, texture_2d};
 
 /// Colour format of every render target.

@@ -14,7 +14,23 @@ pub(crate) fn clear_pass_transparent<'e>(
     view: &wgpu::TextureView,
     depth: &wgpu::TextureView,
 ) -> wgpu::RenderPass<'e> {
-    clear_pass_to(enc, label, Some((view, wgpu::Color::TRANSPARENT)), depth)
+    clear_pass_to(
+        enc,
+        label,
+        Some((view, wgpu::Color::TRANSPARENT)),
+        Some(depth),
+    )
+}
+
+/// A render pass that clears `view` to `color` and has no depth (a blit, an overlay, the
+/// contact map).
+pub(crate) fn color_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    view: &wgpu::TextureView,
+    color: wgpu::Color,
+) -> wgpu::RenderPass<'e> {
+    clear_pass_to(enc, label, Some((view, color)), None)
 }
 
 /// Records `record` into one submission inside an error scope, waits for the GPU, and
@@ -51,15 +67,15 @@ pub(crate) fn clear_pass<'e>(
         };
         (view, c)
     });
-    clear_pass_to(enc, label, color, depth)
+    clear_pass_to(enc, label, color, Some(depth))
 }
 
-/// [`clear_pass`] with the colour as given (alpha too).
+/// [`clear_pass`] with the colour as given (alpha too), and the depth where given.
 fn clear_pass_to<'e>(
     enc: &'e mut wgpu::CommandEncoder,
     label: &str,
     color: Option<(&wgpu::TextureView, wgpu::Color)>,
-    depth: &wgpu::TextureView,
+    depth: Option<&wgpu::TextureView>,
 ) -> wgpu::RenderPass<'e> {
     let attachment = color.map(|(view, c)| wgpu::RenderPassColorAttachment {
         view,
@@ -76,8 +92,8 @@ fn clear_pass_to<'e>(
     enc.begin_render_pass(&wgpu::RenderPassDescriptor {
         label: Some(label),
         color_attachments: &attachments[..n],
-        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-            view: depth,
+        depth_stencil_attachment: depth.map(|view| wgpu::RenderPassDepthStencilAttachment {
+            view,
             depth_ops: Some(wgpu::Operations {
                 load: wgpu::LoadOp::Clear(1.0),
                 store: wgpu::StoreOp::Store,

@@ -201,7 +201,7 @@ impl BlowupGuard {
 
 /// The energy scale of a body: mass × (g × extent + (1 m/s)²).
 pub fn energy_scale(pos: &[Vec3A], total_mass_kg: f64, gravity: Vec3A) -> f64 {
-    let (lo, hi) = super::grid::bounds(pos);
+    let (lo, hi) = crate::model::grid::bounds(pos);
     let extent = if lo.x <= hi.x {
         (hi - lo).max_element() as f64
     } else {

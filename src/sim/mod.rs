@@ -8,7 +8,6 @@
 pub(crate) mod blowup_guard;
 pub mod cpu;
 pub mod gpu;
-pub mod grid;
 pub(crate) mod integrators;
 pub(crate) mod params;
 pub mod stability;
@@ -27,6 +26,7 @@ pub use integrators::{ForceField, Integrator};
 pub use params::Coefficients;
 
 use crate::body::Body;
+use crate::model::grid;
 use crate::model::{NO_PARTNER, NeighborTable};
 
 /// Σ f(i) for i in 0..n, summed in fixed chunks in parallel and the chunk sums added in
@@ -716,33 +716,30 @@ impl Simulation {
         )
     }
 
-    /// The force on bead `i` now, N, of the scene's terms that `keep` accepts, as the step
-    /// adds them (the springs at these positions, less those to partners `leave_out` marks;
-    /// the grids as the last step made them, none before the first). Measurements read the
-    /// model's forces here, so they see every term of [`terms::TERMS`].
-    pub fn force_on(
-        &self,
-        i: usize,
-        leave_out: Option<&[bool]>,
+    /// The force on a bead now, N (the returned function of its index), of the scene's
+    /// terms that `keep` accepts, as the step adds them (the springs at these positions,
+    /// less those to partners `leave_out` marks; the grids as the last step made them, none
+    /// before the first). Measurements read the model's forces here, so they see every term
+    /// of [`terms::TERMS`].
+    pub fn forces_on<'s>(
+        &'s self,
+        leave_out: Option<&'s [bool]>,
         keep: impl Fn(&dyn terms::ForceTerm) -> bool,
-    ) -> Vec3A {
+    ) -> impl Fn(usize) -> Vec3A + 's {
         let coef = Coefficients::new(&self.params);
-        let x = terms::Inputs {
-            pos: &self.state.pos,
-            vel: &self.state.vel,
-            material: &self.material,
-            table: &self.table,
-            params: &self.params,
-            coef: &coef,
-            leave_out,
-        };
-        terms::force_where(
-            i,
-            &x,
-            &self.terms,
-            terms::Terms::enabled(&self.params),
-            keep,
-        )
+        let on = terms::measured(terms::Terms::enabled(&self.params), &self.terms, keep);
+        move |i| {
+            let x = terms::Inputs {
+                pos: &self.state.pos,
+                vel: &self.state.vel,
+                material: &self.material,
+                table: &self.table,
+                params: &self.params,
+                coef: &coef,
+                leave_out,
+            };
+            terms::force_sum(on, i, &x, &self.terms, None).unwrap_or(Vec3A::ZERO)
+        }
     }
 
     /// Cuts every spring with an end within `reach` of `center` (both slots of each);

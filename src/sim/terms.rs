@@ -4,13 +4,13 @@
 //! pairs' bins), its force on one bead, where the fused step does it, and its GPU stage and
 //! passes. Every path reads this table:
 //! - the plain CPU path ([`super::cpu::CpuForces`]) prepares the enabled terms in table
-//!   order and sums their forces per bead in table order ([`bead_force`]);
+//!   order and sums their forces per bead in table order ([`force_sum`]);
 //! - the fused step ([`super::cpu::fused_step`]) runs only where every enabled term has a
 //!   place on it ([`Fused`]), and takes which chains to run from the table;
 //! - the GPU solver dispatches the enabled terms' passes in table order
 //!   ([`GpuPlan::before_forces`]), and refuses a scene with a term that has no GPU stage;
 //! - measurements (the rheometer's plate, the force on the sphere) sum the same forces
-//!   ([`force_where`]), so a new term cannot be missed there.
+//!   ([`measured`]), so a new term cannot be missed there.
 //!
 //! The table's order is the sum's order, which the fused step's lanes and the WGSL force
 //! pass (`shaders/springs.wgsl`) keep, so the paths agree bit for bit. A term that
@@ -156,6 +156,13 @@ impl GpuPass {
     }
 }
 
+/// The plan of a term that is all in the force pass (`shaders/springs.wgsl`), with no pass
+/// of its own.
+const IN_FORCE_PASS: GpuPlan = GpuPlan {
+    stage: "springs",
+    before_forces: &[],
+};
+
 /// What a term reads to prepare and to compute a bead's force.
 #[derive(Clone, Copy)]
 pub struct Inputs<'a> {
@@ -298,10 +305,17 @@ fn force_of(k: usize, i: Bead, x: &Inputs<'_>, b: &TermBuffers) -> (Option<Vec3A
     }
 }
 
-/// The acceleration of bead `i` from `terms`, m/s²: their force sum over its mass.
+/// The acceleration of bead `i` from `terms`, m/s²: their force sum (added to `start`
+/// where given) over its mass.
 #[inline(always)]
-pub fn bead_acceleration(terms: Terms, i: usize, x: &Inputs<'_>, b: &TermBuffers) -> Vec3A {
-    let f = force_sum(terms, i, x, b, None).unwrap_or(Vec3A::ZERO);
+pub fn acceleration(
+    terms: Terms,
+    i: usize,
+    x: &Inputs<'_>,
+    b: &TermBuffers,
+    start: Option<Vec3A>,
+) -> Vec3A {
+    let f = force_sum(terms, i, x, b, start).unwrap_or(Vec3A::ZERO);
     f * x.coef.inv_mass[x.material[i] as usize]
 }
 
@@ -317,31 +331,18 @@ pub fn acceleration_after_pairs(
     springs_and_pairs: Vec3A,
 ) -> Vec3A {
     let rest = Terms(terms.0 & !(TermId::Springs.bit() | TermId::PairPressure.bit()));
-    let f = force_sum(rest, i, x, b, Some(springs_and_pairs)).unwrap_or(Vec3A::ZERO);
-    f * x.coef.inv_mass[x.material[i] as usize]
+    acceleration(rest, i, x, b, Some(springs_and_pairs))
 }
 
-/// The force on bead `i`, N, of the terms of `b.ready` that `keep` accepts: what the step
-/// would add for them at this state (the springs at these positions, the grids as the last
-/// evaluation made them). The rheometer's plate and the force on the sphere read this.
-pub fn force_where(
-    i: usize,
-    x: &Inputs<'_>,
-    b: &TermBuffers,
-    enabled: Terms,
-    keep: impl Fn(&dyn ForceTerm) -> bool,
-) -> Vec3A {
-    let springs = TermId::Springs.bit();
-    let on = Terms(
-        TERMS
-            .iter()
-            .filter(|t| keep(**t))
-            .fold(0, |a, t| a | t.id().bit())
-            & enabled.0
-            // The springs need no buffer; the others need this state's.
-            & (b.ready.0 | springs),
-    );
-    force_sum(on, i, x, b, None).unwrap_or(Vec3A::ZERO)
+/// The terms of `enabled` that `keep` accepts and whose buffers hold the last force
+/// evaluation's (the springs need none): what a measurement of the step's forces at this
+/// state sums ([`crate::sim::Simulation::forces_on`]).
+pub fn measured(enabled: Terms, b: &TermBuffers, keep: impl Fn(&dyn ForceTerm) -> bool) -> Terms {
+    let kept = TERMS
+        .iter()
+        .filter(|t| keep(**t))
+        .fold(0, |a, t| a | t.id().bit());
+    Terms(kept & enabled.0 & (b.ready.0 | TermId::Springs.bit()))
 }
 
 /// Hooke springs with a dashpot along each (stage `springs`).
@@ -376,10 +377,7 @@ impl ForceTerm for SpringTerm {
         Fused::SpringPass
     }
     fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "springs",
-            before_forces: &[],
-        })
+        Some(IN_FORCE_PASS)
     }
 }
 
@@ -569,10 +567,7 @@ impl ForceTerm for GravityTerm {
         Fused::BeadPass
     }
     fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "springs",
-            before_forces: &[],
-        })
+        Some(IN_FORCE_PASS)
     }
 }
 
@@ -601,10 +596,7 @@ impl ForceTerm for DragTerm {
         Fused::BeadPass
     }
     fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "springs",
-            before_forces: &[],
-        })
+        Some(IN_FORCE_PASS)
     }
 }
 

@@ -21,7 +21,9 @@ use super::script::{FrameRecord, Script};
 use super::{AdaptiveQuality, Viewer};
 use crate::gpu::stages::{Stage, pipeline_layout};
 use crate::gpu::{GpuContext, GpuError};
-use crate::render::{BlitUniforms, FORMAT, LINEAR_FORMAT, Offscreen, RenderSettings, save_png};
+use crate::render::{
+    BlitUniforms, FORMAT, LINEAR_FORMAT, Offscreen, RenderSettings, color_pass, save_png,
+};
 use crate::session::{Picture, PictureKind, Replay, Session, Setup};
 
 /// Shortest time between two redraws: the window draws at most 60 frames a second, and
@@ -325,22 +327,7 @@ impl Blit {
         )?;
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: target,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = color_pass(&mut enc, "blit", target, wgpu::Color::BLACK);
             pass.set_bind_group(0, &bind, &[]);
             let (fw, fh) = (frame.width, frame.height);
             // Left of the panel and under it; layered, the solids everywhere and then the
@@ -909,22 +896,12 @@ impl Gfx {
                 .egui_renderer
                 .update_buffers(d, q, &mut enc, &prims, &screen);
             {
-                let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("panel"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &self.overlay.view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
+                let pass = color_pass(
+                    &mut enc,
+                    "panel",
+                    &self.overlay.view,
+                    wgpu::Color::TRANSPARENT,
+                );
                 self.egui_renderer
                     .render(&mut pass.forget_lifetime(), &prims, &screen);
             }

@@ -400,13 +400,8 @@ impl Sample {
     /// its own springs cancel within the rigid plate, the pressure and the liquid's terms,
     /// from the grids of the last step).
     pub fn plate_force_n(&self) -> f64 {
-        let mut f = glam::DVec3::ZERO;
-        for &i in &self.top {
-            f += self
-                .sim
-                .force_on(i, Some(&self.in_top), |t| t.internal())
-                .as_dvec3();
-        }
+        let force = self.sim.forces_on(Some(&self.in_top), |t| t.internal());
+        let f: glam::DVec3 = self.top.iter().map(|&i| force(i).as_dvec3()).sum();
         f.dot(self.axis.as_dvec3())
     }
 

@@ -9,9 +9,9 @@ use glam::Vec3A;
 use super::lanes::{Kernel, Simd, V3, add3, all_lanes, dot, finite_bits, scale3, splat3, sub3};
 use super::liquid_pairs::PairForces;
 use super::obstacles;
+use crate::model::grid::{GridSpec, ScaledBounds};
 use crate::model::{FloorObstacle, SphereObstacle};
 use crate::sim::blowup_guard::ChunkMeasure;
-use crate::sim::grid::{GridSpec, ScaledBounds};
 
 /// [`GridSpec::locate`] of `N` beads at `p`, lane by lane (keep the two in step): the lower
 /// corner's index, the lanes it locates, and the offsets in cells (the index and offsets of
@@ -339,7 +339,7 @@ mod tests {
     fn locate_as_the_grid_does<const N: usize, S: Simd<N>>(s: S) {
         let size = Vec3A::new(0.2, 0.15, 0.1);
         let grid = GridSpec::covering(Vec3A::ZERO, size, 0.01);
-        let mut pos = crate::sim::grid::scattered_points(Vec3A::ZERO, size, 0.03, 4096, 11);
+        let mut pos = crate::model::grid::scattered_points(Vec3A::ZERO, size, 0.03, 4096, 11);
         pos[5] = Vec3A::NAN;
         pos[17] = Vec3A::new(f32::INFINITY, 0.0, 0.0);
         pos[40] = Vec3A::new(0.0, -1e30, 0.0);

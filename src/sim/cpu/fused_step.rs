@@ -23,8 +23,8 @@ use super::spring_lanes::{self, Chunk, Inputs};
 use super::{CHUNK, CellFlow, Histogram, obstacles, springs};
 use crate::model::NeighborTable;
 use crate::model::Params;
+use crate::model::grid::{Cells, ScaledBounds};
 use crate::sim::blowup_guard::{self, ChunkMeasure};
-use crate::sim::grid::{Cells, ScaledBounds};
 use crate::sim::integrators::{IntegratorKind, State, explicit_euler, symplectic_euler};
 use crate::sim::params::Coefficients;
 use crate::sim::terms::{self, Inputs as TermInputs, TermBuffers, TermId, Terms};
@@ -713,7 +713,7 @@ mod tests {
                 assert_eq!(ke.to_bits(), gke.to_bits(), "{kernel:?} step {step}");
                 assert_eq!(vmax.to_bits(), gvmax.to_bits(), "{kernel:?} step {step}");
                 assert_eq!(finite, gfinite, "{kernel:?} step {step}");
-                let cells = crate::sim::grid::cell_bounds(&state.pos, 1.0 / params.cell_m);
+                let cells = crate::model::grid::cell_bounds(&state.pos, 1.0 / params.cell_m);
                 assert_eq!(scratch.guess, Some(cells), "{kernel:?} step {step}");
             }
         }

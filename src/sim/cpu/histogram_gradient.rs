@@ -4,7 +4,7 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
-use crate::sim::grid::{GridSpec, SPLAT_ONE};
+use crate::model::grid::{GridSpec, SPLAT_ONE};
 
 /// Writes ∇ρ at every interior cell centre (the border layer stays zero: no bead samples it,
 /// see [`GridSpec::locate`]).
@@ -270,7 +270,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     use super::gradient_into;
-    use crate::sim::grid::GridSpec;
+    use crate::model::grid::GridSpec;
 
     #[test]
     fn every_cell_is_the_differences_or_zero_on_the_border_whatever_was_there() {
@@ -305,7 +305,7 @@ mod tests {
                 gradient_into(&grid, &counts, &mut gradient, parallel);
                 let [nx, ny, nz] = dims.map(|d| d as usize);
                 let [_, sy, sz] = grid.strides();
-                let scale = 1.0 / (crate::sim::grid::SPLAT_ONE as f32 * 2.0 * grid.cell_m);
+                let scale = 1.0 / (crate::model::grid::SPLAT_ONE as f32 * 2.0 * grid.cell_m);
                 assert_eq!(gradient.len(), grid.cells());
                 for z in 0..nz {
                     for y in 0..ny {

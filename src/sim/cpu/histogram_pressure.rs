@@ -6,7 +6,7 @@
 
 use glam::Vec3A;
 
-use crate::sim::grid::GridSpec;
+use crate::model::grid::GridSpec;
 
 /// -k_p ∇ρ at `p`; zero outside the grid.
 #[inline(always)]

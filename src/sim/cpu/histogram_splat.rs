@@ -7,7 +7,7 @@
 
 use glam::Vec3A;
 
-use crate::sim::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
+use crate::model::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
 
 /// The 8 cloud-in-cell weights (corner order of [`GridSpec::corner_offsets`]) of a bead
 /// `q` 64ths of a cell past its lower corner ([`GridSpec::locate`]).
@@ -69,16 +69,22 @@ pub const MOMENTUM_SCALE: f32 = 1.0 / 256.0;
 /// cannot overflow its 32 bits (a faster bead has blown up; the blow-up guard stops it).
 pub const MOMENTUM_MAX_M_S: f32 = 100.0;
 
+/// A velocity component as the momentum splat counts it: NaN as zero, clamped to
+/// ±[`MOMENTUM_MAX_M_S`].
+#[inline(always)]
+pub fn momentum_velocity(v: f32) -> f32 {
+    if v.is_nan() {
+        0.0
+    } else {
+        v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
+    }
+}
+
 /// One bead's fixed-point momentum for a corner of weight `w` (its cloud-in-cell weight
 /// times its material's viscosity weight): round(v w / 256), NaN as zero.
 #[inline(always)]
 pub fn momentum_count(v: f32, w: u32) -> u32 {
-    let v = if v.is_nan() {
-        0.0
-    } else {
-        v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
-    };
-    floor_i32(v * w as f32 * MOMENTUM_SCALE + 0.5) as u32
+    floor_i32(momentum_velocity(v) * w as f32 * MOMENTUM_SCALE + 0.5) as u32
 }
 
 /// `x.floor() as i32` for a number (not NaN), without the library call `floor` is where the
@@ -163,13 +169,7 @@ fn momentum_splat_sse(
     use safe_arch::*;
     let offsets = grid.corner_offsets();
     let (scale, half) = (set_splat_m128(MOMENTUM_SCALE), set_splat_m128(0.5));
-    let clamp = |v: f32| {
-        if v.is_nan() {
-            0.0
-        } else {
-            v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
-        }
-    };
+    let clamp = momentum_velocity;
     for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
         let wm = weight[m as usize];
         if wm == 0 {
@@ -236,8 +236,8 @@ mod lanes8 {
     use glam::Vec3A;
 
     use super::splat_one;
+    use crate::model::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
     use crate::sim::cpu::avx2::{self, transpose};
-    use crate::sim::grid::{GridSpec, SPLAT_AXIS, ScaledBounds};
 
     /// See [`super::histogram_splat_fast`]; with `BOUNDS`, also the beads' bounds with
     /// `inv_cell` ([`super::histogram_splat_fast_bounded`]; else the default bounds).
@@ -292,17 +292,11 @@ mod lanes8 {
         weight: &[u32; crate::model::MAX_MATERIALS],
         momentum: &mut [[u32; 4]],
     ) {
-        use super::{MOMENTUM_MAX_M_S, MOMENTUM_SCALE, corner_weights};
+        use super::{MOMENTUM_SCALE, corner_weights, momentum_velocity};
         let offsets = grid.corner_offsets();
         debug_assert!((0..4).all(|p| offsets[2 * p + 1] == offsets[2 * p] + 1));
         let (scale, half) = (_mm256_set1_ps(MOMENTUM_SCALE), _mm256_set1_ps(0.5));
-        let clamp = |v: f32| {
-            if v.is_nan() {
-                0.0
-            } else {
-                v.clamp(-MOMENTUM_MAX_M_S, MOMENTUM_MAX_M_S)
-            }
-        };
+        let clamp = momentum_velocity;
         for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
             let wm = weight[m as usize];
             if wm == 0 {
@@ -339,7 +333,7 @@ mod lanes8 {
         }
     }
 
-    /// `floor(v)` per lane as integers, as [`crate::sim::grid::floor_i32`] does it.
+    /// `floor(v)` per lane as integers, as [`crate::model::grid::floor_i32`] does it.
     #[inline]
     #[target_feature(enable = "avx2")]
     fn floor_i32(v: __m256) -> __m256i {
@@ -489,7 +483,7 @@ mod tests {
     use glam::Vec3A;
 
     use super::*;
-    use crate::sim::grid::SPLAT_ONE;
+    use crate::model::grid::SPLAT_ONE;
 
     /// The momentum splat gives the counts of the scalar one, with beads outside the grid,
     /// velocities past the clamp, not finite, and a material of no weight.
@@ -497,7 +491,8 @@ mod tests {
     fn the_momentum_splat_is_the_scalar_one() {
         use rand::{Rng, SeedableRng};
         let grid = GridSpec::covering(Vec3A::ZERO, Vec3A::splat(0.2), 0.01);
-        let pos = crate::sim::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 9);
+        let pos =
+            crate::model::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 9);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let mut vel: Vec<Vec3A> = (0..pos.len())
             .map(|_| {
@@ -562,7 +557,8 @@ mod tests {
         let cell_m = 0.01;
         let grid = GridSpec::covering(Vec3A::ZERO, Vec3A::splat(0.2), cell_m);
         // Some beads land past the interior (and outside the grid entirely).
-        let pos = crate::sim::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 7);
+        let pos =
+            crate::model::grid::scattered_points(Vec3A::ZERO, Vec3A::splat(0.2), 0.03, 5003, 7);
         let cells = grid.cells();
         let mut plain = vec![0u32; cells];
         histogram_splat(&grid, &pos, &mut plain);

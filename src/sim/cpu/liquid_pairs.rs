@@ -37,7 +37,7 @@ pub fn cell_hash(c: IVec3, mask: u32) -> u32 {
 /// The cell of a point, for cells of edge `h` (`inv_h` = 1/h).
 #[inline]
 pub fn cell_of(p: Vec3A, inv_h: f32) -> IVec3 {
-    super::super::grid::floor_i32(p * inv_h)
+    crate::model::grid::floor_i32(p * inv_h)
 }
 
 /// Each material's pair constants, from [`Params`].

@@ -39,11 +39,11 @@ pub(crate) use histogram_clear::histogram_clear;
 pub(crate) use histogram_gradient::histogram_gradient;
 pub(crate) use histogram_splat::histogram_splat;
 
-use super::grid::{self, GridSpec};
 use super::integrators::ForceField;
 use super::params::{Coefficients, Params};
 use super::terms::{self, Inputs, TermBuffers, TermId, Terms};
 use crate::model::NeighborTable;
+use crate::model::grid::{self, GridSpec};
 
 /// Beads per parallel work item: large enough to amortise scheduling, small enough that two
 /// cores share the work evenly.
@@ -203,8 +203,12 @@ pub struct CpuForces<'a> {
     pub coef: &'a Coefficients,
 }
 
-impl CpuForces<'_> {
-    fn inputs<'b>(&'b self, pos: &'b [Vec3A], vel: &'b [Vec3A]) -> Inputs<'b> {
+impl<'a> CpuForces<'a> {
+    /// What the terms read at `pos`, `vel` (borrowing the model's parts, not `self`).
+    fn inputs<'b>(&self, pos: &'b [Vec3A], vel: &'b [Vec3A]) -> Inputs<'b>
+    where
+        'a: 'b,
+    {
         Inputs {
             pos,
             vel,
@@ -220,29 +224,29 @@ impl CpuForces<'_> {
     fn prepare(&mut self, pos: &[Vec3A], vel: &[Vec3A]) -> Terms {
         let t = std::time::Instant::now();
         let on = Terms::enabled(self.params);
-        let x = Inputs {
-            pos,
-            vel,
-            material: self.material,
-            table: self.table,
-            params: self.params,
-            coef: self.coef,
-            leave_out: None,
-        };
+        let x = self.inputs(pos, vel);
         terms::prepare(on, self.buffers, &x);
         self.times.histogram_ms += t.elapsed().as_secs_f64() * 1e3;
         on
     }
 
-    /// out[i] = the acceleration of bead i from the terms `on`.
-    fn per_bead(&self, on: Terms, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
+    /// out[i] = the acceleration of bead i from the terms `on` (their sum added to `start`
+    /// where given).
+    fn per_bead(
+        &self,
+        on: Terms,
+        start: Option<Vec3A>,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        out: &mut [Vec3A],
+    ) {
         let x = self.inputs(pos, vel);
         let b = &*self.buffers;
         out.par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, chunk)| {
                 for (k, a) in chunk.iter_mut().enumerate() {
-                    *a = terms::bead_acceleration(on, c * CHUNK + k, &x, b);
+                    *a = terms::acceleration(on, c * CHUNK + k, &x, b, start);
                 }
             });
     }
@@ -252,24 +256,14 @@ impl ForceField for CpuForces<'_> {
     fn accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
         let on = self.prepare(pos, vel);
         let t = std::time::Instant::now();
-        self.per_bead(on, pos, vel, out);
+        self.per_bead(on, None, pos, vel, out);
         self.times.springs_ms += t.elapsed().as_secs_f64() * 1e3;
     }
 
     fn external_accelerations(&mut self, pos: &[Vec3A], vel: &[Vec3A], out: &mut [Vec3A]) {
         let on = self.prepare(pos, vel);
-        let x = self.inputs(pos, vel);
-        let b = &*self.buffers;
         let rest = Terms(on.0 & !TermId::Springs.bit());
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, a) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    let f = terms::force_sum(rest, i, &x, b, Some(Vec3A::ZERO));
-                    *a = f.unwrap_or(Vec3A::ZERO) * x.coef.inv_mass[x.material[i] as usize];
-                }
-            });
+        self.per_bead(rest, Some(Vec3A::ZERO), pos, vel, out);
     }
 
     fn masses(&self, out: &mut [f32]) {

@@ -11,7 +11,7 @@ use super::layout::{
 use super::stages::STAGES;
 use crate::gpu::{GpuError, Stage};
 use crate::model::MAX_MATERIALS;
-use crate::sim::grid::SPLAT_ONE;
+use crate::model::grid::SPLAT_ONE;
 use crate::sim::{Coefficients, Params, Simulation};
 
 /// Buffers of one body on the GPU.

@@ -20,8 +20,9 @@ use glam::Vec3A;
 
 use super::Params;
 use super::Simulation;
-use super::grid::MAX_CELLS;
 use super::integrators::IntegratorKind;
+use super::terms::Terms;
+use crate::model::grid::MAX_CELLS;
 use buffers::{Buffers, liquid_words, sim_params};
 use layout::{Clock, WORKGROUP};
 use pipelines::Pipelines;
@@ -75,6 +76,19 @@ impl GpuSolver {
         if !Self::supports(kind) {
             return Err(GpuError::Unsupported { integrator: kind });
         }
+        // Every term the scene has runs here, from the term table, or the solver refuses.
+        if let Some(t) = Terms::enabled(&sim.params)
+            .iter()
+            .find(|t| t.gpu().is_none())
+        {
+            return Err(GpuError::Stage {
+                stage: "the term table".into(),
+                problem: format!(
+                    "the {} term has no GPU stage (run the scene with --backend cpu)",
+                    t.name()
+                ),
+            });
+        }
         ctx.require(&Needs::SOLVER)?;
         let beads = sim.beads() as u32;
         let width = sim.table().width as u32;
@@ -120,7 +134,7 @@ impl GpuSolver {
             let pipelines = Pipelines::new(&ctx.device, &layout)?;
             Ok::<_, GpuError>((buffers, bind_group, pipelines))
         })??;
-        let solver = Self {
+        Ok(Self {
             ctx,
             kind,
             beads,
@@ -134,16 +148,7 @@ impl GpuSolver {
             springs_cut_before: sim.springs_cut,
             steps: sim.steps,
             time_s: sim.time_s,
-        };
-        // Every term the scene has runs here, from the term table, or the solver refuses.
-        if let Some(problem) = solver.terms_missing(crate::sim::terms::Terms::enabled(&sim.params))
-        {
-            return Err(GpuError::Stage {
-                stage: "the term table".into(),
-                problem,
-            });
-        }
-        Ok(solver)
+        })
     }
 
     /// Cells the GPU grid may hold.

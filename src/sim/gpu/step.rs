@@ -57,18 +57,6 @@ impl GpuSolver {
         }
     }
 
-    /// Why the solver cannot run a scene with the terms `on`: a term without a GPU stage
-    /// (the pipelines of the others' passes were built from the table, or the solver did not
-    /// start).
-    pub(super) fn terms_missing(&self, on: Terms) -> Option<String> {
-        on.iter().find(|t| t.gpu().is_none()).map(|t| {
-            format!(
-                "the {} term has no GPU stage (run the scene with --backend cpu)",
-                t.name()
-            )
-        })
-    }
-
     /// The dispatches of `stage` (`histogram`, `cut`, `springs`, `integrate` or
     /// `obstacles`) in one step of this solver's integrator, as [`Self::encode_step`]
     /// records them once the start-of-step acceleration is known; empty where the step
