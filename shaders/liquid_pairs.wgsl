@@ -173,7 +173,7 @@ fn pair_density(@builtin(global_invocation_id) id: vec3<u32>) {
                     }
                     let r = xi - pos[j].xyz;
                     if dot3(r) < h * h {
-                        let q = 1.0 - sqrt(dot3(r)) / h;
+                        let q = 1.0 - sqrt(dot3(r)) * params.liquid_inv_h;
                         let q2 = q * q;
                         rho += q2;
                         near += q2 * q;
@@ -223,9 +223,10 @@ fn pair_force(@builtin(global_invocation_id) id: vec3<u32>) {
                         let len = sqrt(dot3(r));
                         if len > 0.0 {
                             let other = pressures(j);
-                            let q = 1.0 - len / h;
+                            let inv_len = 1.0 / len;
+                            let q = 1.0 - len * params.liquid_inv_h;
                             let push = 0.5 * (own.x + other.x) * q + 0.5 * (own.y + other.y) * (q * q);
-                            sum += r * (push / len);
+                            sum += r * (push * inv_len);
                         }
                     }
                 }

@@ -126,9 +126,14 @@ fn per_bead_demos_give_the_same_body_and_parameters_as_before() {
         replay_fingerprint("egg_drop.toml"),
         0x0c96d26fdf4c3c92,
     );
+    // Re-taken at the commit after 987f0b3, the only hash not from fcec6eb: this demo's
+    // `rest_density = "body"` is its beads' mean pair density as built, measured with the
+    // pair kernel, whose rounding changed there (q = 1 - r·(1/h) where it divided by h; see
+    // doc/decisions.md, #34). With the kernel's old division this test gave the fcec6eb
+    // hash, 0xfe5baa9d17aa196b, on the same code.
     check(
         "bunny_melt.toml",
         replay_fingerprint("bunny_melt.toml"),
-        0xfe5baa9d17aa196b,
+        0xdfcacfdf26de31c8,
     );
 }

@@ -421,6 +421,7 @@ impl LiquidPairs {
     }
 
     fn densities(&mut self, pos: &[Vec3A], h: f32) {
+        let inv_h = 1.0 / h;
         let mut density = std::mem::take(&mut self.density);
         density.resize(pos.len(), [0.0; 2]);
         let mut lists = std::mem::take(&mut self.lists);
@@ -436,7 +437,7 @@ impl LiquidPairs {
                     let (mut rho, mut near) = (0.0f32, 0.0f32);
                     list.start.push(list.index.len() as u32);
                     self.neighbours(k * CHUNK + o, pos, h, |j, r| {
-                        let q = 1.0 - r.dot(r).sqrt() / h;
+                        let q = 1.0 - r.dot(r).sqrt() * inv_h;
                         let q2 = q * q;
                         rho += q2;
                         near += q2 * q;
@@ -457,6 +458,7 @@ impl LiquidPairs {
             let [rho, near] = self.density[i];
             (c.pressure[m] * (rho - c.rest[m]), c.near[m] * near)
         };
+        let inv_h = 1.0 / c.h;
         let mut force = std::mem::take(&mut self.force);
         force.resize(pos.len(), Vec3A::ZERO);
         force
@@ -475,9 +477,12 @@ impl LiquidPairs {
                         let len = r.dot(r).sqrt();
                         if len > 0.0 {
                             let (pj, nj) = pressure(j);
-                            let q = 1.0 - len / c.h;
+                            // One division a pair: q takes r·(1/h) and the push 1/r, in
+                            // these steps in the lanes and the shader too.
+                            let inv_len = 1.0 / len;
+                            let q = 1.0 - len * inv_h;
                             let push = 0.5 * (pi + pj) * q + 0.5 * (ni + nj) * (q * q);
-                            sum += r * (push / len);
+                            sum += r * (push * inv_len);
                         }
                     }
                     *f = sum;

@@ -219,7 +219,7 @@ impl<S: Simd<16>> Kernel for Densities<'_, S> {
             scratch,
         } = self;
         let h = t.h;
-        let (h2, hs, one, zero) = (s.splat(h * h), s.splat(h), s.splat(1.0), s.splat(0.0));
+        let (h2, inv_h, one, zero) = (s.splat(h * h), s.splat(1.0 / h), s.splat(1.0), s.splat(0.0));
         let end = k0 + out.len();
         scratch.groups.clear();
         let mut used = 0;
@@ -249,7 +249,7 @@ impl<S: Simd<16>> Kernel for Densities<'_, S> {
                 (lanes[kept], entry[kept]) = (pushed, e);
                 kept += (pushed != 0) as usize;
                 let hit = s.mask(near_bits);
-                let q = s.sub(one, s.div(s.sqrt(d2), hs));
+                let q = s.sub(one, s.mul(s.sqrt(d2), inv_h));
                 let q2 = s.mul(q, q);
                 rho = s.select(hit, s.add(rho, q2), rho);
                 rho_near = s.select(hit, s.add(rho_near, s.mul(q2, q)), rho_near);
@@ -297,7 +297,7 @@ impl<S: Simd<16>> Kernel for Forces<'_, S> {
             scratch,
         } = self;
         let h = t.h;
-        let (hs, one, zero, half) = (s.splat(h), s.splat(1.0), s.splat(0.0), s.splat(0.5));
+        let (inv_h, one, zero, half) = (s.splat(1.0 / h), s.splat(1.0), s.splat(0.0), s.splat(0.5));
         let [pressure, near] = pn;
         for &[g0, g1, c0, c1] in &scratch.groups {
             let (k, g1) = (g0 as usize, g1 as usize);
@@ -320,12 +320,13 @@ impl<S: Simd<16>> Kernel for Forces<'_, S> {
                 // direction: the scalar path skips them), as it found them.
                 let hit = s.mask(m);
                 let len = s.sqrt(d2);
-                let q = s.sub(one, s.div(len, hs));
+                let inv_len = s.div(one, len);
+                let q = s.sub(one, s.mul(len, inv_h));
                 let push = s.add(
                     s.mul(s.mul(half, s.add(pi, s.splat(pressure[e]))), q),
                     s.mul(s.mul(half, s.add(ni, s.splat(near[e]))), s.mul(q, q)),
                 );
-                let scale = s.div(push, len);
+                let scale = s.mul(push, inv_len);
                 for ax in 0..3 {
                     sum[ax] = s.select(hit, s.add(sum[ax], s.mul(r[ax], scale)), sum[ax]);
                 }
