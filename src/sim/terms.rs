@@ -202,17 +202,11 @@ pub struct TermBuffers {
 
 /// One force term of the model.
 pub trait ForceTerm: Sync {
-    fn id(&self) -> TermId;
-    /// Its name in tables and errors.
-    fn name(&self) -> &'static str;
+    /// Its row of the table: what it is and where each path does it (every field asked,
+    /// so a new term cannot leave its fused place or its GPU stage out by default).
+    fn row(&self) -> TermRow;
     /// Whether a scene with these parameters has it.
     fn enabled(&self, p: &Params) -> bool;
-    /// Whether its forces are internal (they sum to zero over the body, as Newton's third
-    /// law asks) rather than external (gravity, drag).
-    fn internal(&self) -> bool;
-    fn joins(&self) -> Join {
-        Join::Total
-    }
     /// Makes its buffers from the state (the plain path's; the fused step has its own
     /// chains, [`Fused`]).
     fn prepare(&self, _b: &mut TermBuffers, _x: &Inputs<'_>) {}
@@ -221,9 +215,41 @@ pub trait ForceTerm: Sync {
     fn force(&self, bead: Bead, x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A>;
     /// Applied to the state after the integrator's update (the obstacles' projection).
     fn after_update(&self, _state: &mut State, _p: &Params) {}
-    fn fused(&self) -> Fused;
+    fn id(&self) -> TermId {
+        self.row().id
+    }
+    fn name(&self) -> &'static str {
+        self.row().name
+    }
+    fn internal(&self) -> bool {
+        self.row().internal
+    }
+    fn joins(&self) -> Join {
+        self.row().joins
+    }
+    fn fused(&self) -> Fused {
+        self.row().fused
+    }
+    fn gpu(&self) -> Option<GpuPlan> {
+        self.row().gpu
+    }
+}
+
+/// A term's row of the table ([`ForceTerm::row`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TermRow {
+    pub id: TermId,
+    /// Its name in tables and errors.
+    pub name: &'static str,
+    /// Whether its forces are internal (they sum to zero over the body, as Newton's third
+    /// law asks) rather than external (gravity, drag).
+    pub internal: bool,
+    /// Where its force joins the sum.
+    pub joins: Join,
+    /// Its place on the fused step.
+    pub fused: Fused,
     /// Its GPU stage (None: none yet, so the GPU solver refuses a scene with it).
-    fn gpu(&self) -> Option<GpuPlan>;
+    pub gpu: Option<GpuPlan>,
 }
 
 /// Prepares the `terms`' buffers, in table order; marks them ready.
@@ -349,16 +375,17 @@ pub fn measured(enabled: Terms, b: &TermBuffers, keep: impl Fn(&dyn ForceTerm) -
 pub struct SpringTerm;
 
 impl ForceTerm for SpringTerm {
-    fn id(&self) -> TermId {
-        TermId::Springs
-    }
-    fn name(&self) -> &'static str {
-        "springs"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::Springs,
+            name: "springs",
+            internal: true,
+            joins: Join::Total,
+            fused: Fused::SpringPass,
+            gpu: Some(IN_FORCE_PASS),
+        }
     }
     fn enabled(&self, _p: &Params) -> bool {
-        true
-    }
-    fn internal(&self) -> bool {
         true
     }
     #[inline(always)]
@@ -372,12 +399,6 @@ impl ForceTerm for SpringTerm {
                 })
             }
         })
-    }
-    fn fused(&self) -> Fused {
-        Fused::SpringPass
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(IN_FORCE_PASS)
     }
 }
 
@@ -396,17 +417,21 @@ const PAIR_PASSES: &[GpuPass] = &[
 pub struct PairPressureTerm;
 
 impl ForceTerm for PairPressureTerm {
-    fn id(&self) -> TermId {
-        TermId::PairPressure
-    }
-    fn name(&self) -> &'static str {
-        "pair pressure"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::PairPressure,
+            name: "pair pressure",
+            internal: true,
+            joins: Join::Total,
+            fused: Fused::Beside("pairs"),
+            gpu: Some(GpuPlan {
+                stage: "liquid_pairs",
+                before_forces: PAIR_PASSES,
+            }),
+        }
     }
     fn enabled(&self, p: &Params) -> bool {
         p.has_liquid_pairs()
-    }
-    fn internal(&self) -> bool {
-        true
     }
     fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
         let c = PairConstants::new(x.params);
@@ -415,15 +440,6 @@ impl ForceTerm for PairPressureTerm {
     #[inline(always)]
     fn force(&self, bead: Bead, _x: &Inputs<'_>, b: &TermBuffers) -> Option<Vec3A> {
         Some(b.pairs.forces_now().at(bead.i))
-    }
-    fn fused(&self) -> Fused {
-        Fused::Beside("pairs")
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "liquid_pairs",
-            before_forces: PAIR_PASSES,
-        })
     }
 }
 
@@ -442,17 +458,21 @@ const CELL_PASSES: &[GpuPass] = &[
 pub struct CellPressureTerm;
 
 impl ForceTerm for CellPressureTerm {
-    fn id(&self) -> TermId {
-        TermId::CellPressure
-    }
-    fn name(&self) -> &'static str {
-        "cell pressure"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::CellPressure,
+            name: "cell pressure",
+            internal: true,
+            joins: Join::Total,
+            fused: Fused::Beside("histogram"),
+            gpu: Some(GpuPlan {
+                stage: "histogram_splat",
+                before_forces: CELL_PASSES,
+            }),
+        }
     }
     fn enabled(&self, p: &Params) -> bool {
         p.pressure_n_m > 0.0
-    }
-    fn internal(&self) -> bool {
-        true
     }
     fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
         b.histogram.rest_density = x.params.rest_density;
@@ -465,15 +485,6 @@ impl ForceTerm for CellPressureTerm {
         Some(bead.cell.map_or(Vec3A::ZERO, |(base, f)| {
             histogram_pressure::pressure_at(&h.grid, &h.gradient, x.params.pressure_n_m, base, f)
         }))
-    }
-    fn fused(&self) -> Fused {
-        Fused::Beside("histogram")
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "histogram_splat",
-            before_forces: CELL_PASSES,
-        })
     }
 }
 
@@ -492,20 +503,21 @@ const FLOW_PASSES: &[GpuPass] = &[
 pub struct ViscosityTerm;
 
 impl ForceTerm for ViscosityTerm {
-    fn id(&self) -> TermId {
-        TermId::Viscosity
-    }
-    fn name(&self) -> &'static str {
-        "viscosity"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::Viscosity,
+            name: "viscosity",
+            internal: true,
+            joins: Join::Previous,
+            fused: Fused::Beside("histogram"),
+            gpu: Some(GpuPlan {
+                stage: "histogram_splat",
+                before_forces: FLOW_PASSES,
+            }),
+        }
     }
     fn enabled(&self, p: &Params) -> bool {
         p.has_viscosity()
-    }
-    fn internal(&self) -> bool {
-        true
-    }
-    fn joins(&self) -> Join {
-        Join::Previous
     }
     fn prepare(&self, b: &mut TermBuffers, x: &Inputs<'_>) {
         b.flow.update(
@@ -532,42 +544,28 @@ impl ForceTerm for ViscosityTerm {
             x.vel[bead.i],
         ))
     }
-    fn fused(&self) -> Fused {
-        Fused::Beside("histogram")
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "histogram_splat",
-            before_forces: FLOW_PASSES,
-        })
-    }
 }
 
 /// Gravity, m g.
 pub struct GravityTerm;
 
 impl ForceTerm for GravityTerm {
-    fn id(&self) -> TermId {
-        TermId::Gravity
-    }
-    fn name(&self) -> &'static str {
-        "gravity"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::Gravity,
+            name: "gravity",
+            internal: false,
+            joins: Join::Total,
+            fused: Fused::BeadPass,
+            gpu: Some(IN_FORCE_PASS),
+        }
     }
     fn enabled(&self, _p: &Params) -> bool {
         true
     }
-    fn internal(&self) -> bool {
-        false
-    }
     #[inline(always)]
     fn force(&self, bead: Bead, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         Some(x.params.gravity_m_s2 * x.coef.mass[x.material[bead.i] as usize])
-    }
-    fn fused(&self) -> Fused {
-        Fused::BeadPass
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(IN_FORCE_PASS)
     }
 }
 
@@ -575,28 +573,23 @@ impl ForceTerm for GravityTerm {
 pub struct DragTerm;
 
 impl ForceTerm for DragTerm {
-    fn id(&self) -> TermId {
-        TermId::Drag
-    }
-    fn name(&self) -> &'static str {
-        "drag"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::Drag,
+            name: "drag",
+            internal: false,
+            joins: Join::Total,
+            fused: Fused::BeadPass,
+            gpu: Some(IN_FORCE_PASS),
+        }
     }
     fn enabled(&self, _p: &Params) -> bool {
         true
-    }
-    fn internal(&self) -> bool {
-        false
     }
     #[inline(always)]
     fn force(&self, bead: Bead, x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         // Added as a negation: f + (-d) is f - d to the bit.
         Some(-(x.vel[bead.i] * x.params.drag_n_s_per_m))
-    }
-    fn fused(&self) -> Fused {
-        Fused::BeadPass
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(IN_FORCE_PASS)
     }
 }
 
@@ -605,17 +598,21 @@ impl ForceTerm for DragTerm {
 pub struct ObstacleTerm;
 
 impl ForceTerm for ObstacleTerm {
-    fn id(&self) -> TermId {
-        TermId::Obstacles
-    }
-    fn name(&self) -> &'static str {
-        "obstacles"
+    fn row(&self) -> TermRow {
+        TermRow {
+            id: TermId::Obstacles,
+            name: "obstacles",
+            internal: false,
+            joins: Join::Total,
+            fused: Fused::BeadPass,
+            gpu: Some(GpuPlan {
+                stage: "obstacles",
+                before_forces: &[],
+            }),
+        }
     }
     fn enabled(&self, p: &Params) -> bool {
         p.sphere.is_some() || p.floor.is_some()
-    }
-    fn internal(&self) -> bool {
-        false
     }
     fn force(&self, _bead: Bead, _x: &Inputs<'_>, _b: &TermBuffers) -> Option<Vec3A> {
         None
@@ -627,15 +624,6 @@ impl ForceTerm for ObstacleTerm {
             p.sphere.as_ref(),
             p.floor.as_ref(),
         );
-    }
-    fn fused(&self) -> Fused {
-        Fused::BeadPass
-    }
-    fn gpu(&self) -> Option<GpuPlan> {
-        Some(GpuPlan {
-            stage: "obstacles",
-            before_forces: &[],
-        })
     }
 }
 
