@@ -81,6 +81,15 @@ fn compare_with(
         }
         assert_eq!(plain.state, fused.state);
         assert_eq!(plain.table(), fused.table());
+        if packs && fused.springs_cut as usize * 4 > b.table.alive() {
+            // Over a quarter of the springs cut: the packing was made again (at an eighth)
+            // without their slots, and the pass reads fewer.
+            let (read, held) = fused.fused_packed_reads().expect("packed");
+            assert!(
+                read < held,
+                "{scene_name} {kind}: reads {read} of {held} slots"
+            );
+        }
         assert_eq!(plain.springs_cut, fused.springs_cut);
         assert!(plain.finite());
         cut = fused.springs_cut;
@@ -117,6 +126,14 @@ fn fused_equals_plain_on_the_bunny_melting_with_a_ragged_last_group() {
         s.velocity_m_per_s = push_velocity(s.center_m, pos, 1.0);
     });
     assert!(cut > 100, "the run should melt and tear springs, cut {cut}");
+}
+
+#[test]
+fn fused_equals_plain_on_the_bunny_melting_fast_through_repackings() {
+    // Most springs melt, so the packed table is made again several times over the run,
+    // each time leaving the melted springs' slots out (checked in `compare_with`).
+    let cut = compare("bunny", 3000, 600, |p, _| p.melt_rate_per_s = 6.0);
+    assert!(cut > 12_000, "the run should melt most springs, cut {cut}");
 }
 
 #[test]

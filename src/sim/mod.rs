@@ -302,6 +302,13 @@ impl Simulation {
         self.fused_scratch.packed()
     }
 
+    /// The slots the fused step's spring pass reads from the packed table, and the slots
+    /// the packing holds, where it holds the springs packed: cut springs leave the slots it
+    /// reads once it is packed again.
+    pub fn fused_packed_reads(&self) -> Option<(usize, usize)> {
+        self.fused_scratch.packed_reads()
+    }
+
     /// Advances the simulation by one step of `params.dt_s` (none once the blow-up guard
     /// has stopped it: see [`Simulation::halted`]).
     pub fn step(&mut self) {

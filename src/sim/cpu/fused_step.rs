@@ -60,6 +60,15 @@ enum Packing {
     Unpackable,
 }
 
+impl Packing {
+    fn of(table: &NeighborTable) -> Self {
+        match PackedRows::pack(table, CHUNK) {
+            Some(p) => Packing::Packed(p),
+            None => Packing::Unpackable,
+        }
+    }
+}
+
 impl FusedScratch {
     /// The neighbour table was changed other than by the fused step: pack it again.
     pub fn table_changed(&mut self) {
@@ -70,6 +79,15 @@ impl FusedScratch {
     /// table is changed from outside the step.
     pub fn packed(&self) -> bool {
         matches!(self.packing, Packing::Packed(_))
+    }
+
+    /// The slots the packed spring pass reads and the slots the packing holds
+    /// ([`PackedRows::reads`]), where the table is held packed.
+    pub fn packed_reads(&self) -> Option<(usize, usize)> {
+        match &self.packing {
+            Packing::Packed(p) => Some(p.reads_and_slots()),
+            _ => None,
+        }
     }
 }
 
@@ -248,10 +266,7 @@ pub fn fused_euler_step(
         // Another kernel cuts the table alone.
         *packing = Packing::Stale;
     } else if matches!(packing, Packing::Stale) {
-        *packing = match PackedRows::pack(table, CHUNK) {
-            Some(p) => Packing::Packed(p),
-            None => Packing::Unpackable,
-        };
+        *packing = Packing::of(table);
     }
     let packed = match packing {
         Packing::Packed(p) => Some(p),
@@ -329,6 +344,13 @@ pub fn fused_euler_step(
             (pairs_ms + hist_ms, cuts)
         }
     };
+    if let Packing::Packed(p) = packing {
+        // Cut springs stay in the packing as empty slots until it is made again.
+        p.cut += cuts as usize;
+        if p.worth_repacking() {
+            *packing = Packing::of(table);
+        }
+    }
     buffers.ready = on;
     // The chains overlap the spring pass and each other: the histogram's time is theirs, to
     // at most the join's.
@@ -440,22 +462,32 @@ impl SpringPass<'_> {
             .zip(
                 p.partner
                     .par_chunks_mut(p.chunk * w * packed_rows::PARTNER_BYTES)
-                    .zip(p.rest.par_chunks(p.chunk * w)),
+                    .zip(p.rest.par_chunks(p.chunk * w))
+                    .zip(p.origin.par_chunks(p.chunk * w))
+                    .zip(p.reads.par_chunks(p.chunk / packed_rows::LANES)),
             )
             .enumerate()
             .with_max_len(1)
-            .map(|(c, (((slots, rests), fs), (pp, pr)))| {
-                s.vectorize(Chunk {
-                    s,
-                    i0: c * CHUNK,
-                    width: w,
-                    slots,
-                    rests,
-                    inputs,
-                    fs,
-                    packed: (pp, pr, scale),
-                }) as u64
-            })
+            .map(
+                |(c, (((slots, rests), fs), (((partner, rest), origin), reads)))| {
+                    s.vectorize(Chunk {
+                        s,
+                        i0: c * CHUNK,
+                        width: w,
+                        slots,
+                        rests,
+                        inputs,
+                        fs,
+                        packed: spring_lanes::PackedChunk {
+                            partner,
+                            rest,
+                            origin,
+                            reads,
+                            scale,
+                        },
+                    }) as u64
+                },
+            )
             .sum()
     }
 

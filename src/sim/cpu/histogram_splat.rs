@@ -95,6 +95,24 @@ fn floor_i32(x: f32) -> i32 {
     t.saturating_sub(((t as f32) > x) as i32)
 }
 
+/// What the momentum splat adds for one bead: its first cell, its eight corners' weights
+/// (times its material's), and its velocity as [`momentum_velocity`] takes it; `None` for a
+/// bead of no weight or outside the grid.
+#[inline(always)]
+fn momentum_bead(
+    grid: &GridSpec,
+    p: Vec3A,
+    v: Vec3A,
+    wm: u32,
+) -> Option<(usize, [u32; 8], [f32; 3])> {
+    if wm == 0 {
+        return None;
+    }
+    let (base, q, _) = grid.locate(p)?;
+    let v = [v.x, v.y, v.z].map(momentum_velocity);
+    Some((base, corner_weights(q).map(|w| w * wm), v))
+}
+
 /// Stage `momentum_splat` (the liquid viscosity's): adds every bead's viscosity-weighted
 /// momentum and weight to `momentum` ([x, y, z] as wrapping i32 sums, then the weight), by the
 /// splat's own cloud-in-cell weights, as integers so the sums do not depend on the order.
@@ -110,8 +128,16 @@ pub fn momentum_splat(
     momentum.clear();
     momentum.resize(grid.cells(), [0; 4]);
     #[cfg(target_arch = "x86_64")]
-    if crate::sim::cpu::avx2::available() {
-        lanes8::momentum(grid, pos, vel, material, weight, momentum);
+    #[expect(
+        unsafe_code,
+        reason = "target-feature functions, each called where its feature was checked"
+    )]
+    if crate::sim::cpu::avx512::available() {
+        // SAFETY: the CPU has AVX-512F (checked just above); the kernel is safe code.
+        unsafe { lanes16::momentum_avx512(grid, pos, vel, material, weight, momentum) };
+    } else if crate::sim::cpu::avx2::available() {
+        // SAFETY: the CPU has AVX2 (checked just above); the kernel is safe code.
+        unsafe { lanes8::momentum_avx2(grid, pos, vel, material, weight, momentum) };
     } else {
         momentum_splat_sse(grid, pos, vel, material, weight, momentum);
     }
@@ -169,19 +195,13 @@ fn momentum_splat_sse(
     use safe_arch::*;
     let offsets = grid.corner_offsets();
     let (scale, half) = (set_splat_m128(MOMENTUM_SCALE), set_splat_m128(0.5));
-    let clamp = momentum_velocity;
     for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
-        let wm = weight[m as usize];
-        if wm == 0 {
-            continue;
-        }
-        let Some((base, q, _)) = grid.locate(*p) else {
+        let Some((base, w, [x, y, z])) = momentum_bead(grid, *p, *v, weight[m as usize]) else {
             continue;
         };
-        let w = corner_weights(q);
-        let v = m128::from([clamp(v.x), clamp(v.y), clamp(v.z), 0.0]);
+        let v = m128::from([x, y, z, 0.0]);
         for c in 0..8 {
-            let w = w[c] * wm;
+            let w = w[c];
             // round(v w / 256): floor(x) as the truncation, less one where it went above.
             let x = add_m128(mul_m128(mul_m128(v, set_splat_m128(w as f32)), scale), half);
             let t = truncate_m128_to_m128i(x);
@@ -226,6 +246,78 @@ pub fn histogram_splat_fast_bounded(
     b
 }
 
+/// The momentum splat four corners at a time, in the quarters of AVX-512 lanes.
+#[cfg(target_arch = "x86_64")]
+mod lanes16 {
+    use std::arch::x86_64::*;
+
+    use glam::Vec3A;
+
+    use crate::model::grid::GridSpec;
+    use crate::sim::cpu::avx2;
+
+    /// The eight-lane momentum splat with four corners at a time (two neighbours along x
+    /// in two rows): the same operations per lane, so the same counts.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn momentum_avx512(
+        grid: &GridSpec,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        material: &[u8],
+        weight: &[u32; crate::model::MAX_MATERIALS],
+        momentum: &mut [[u32; 4]],
+    ) {
+        use super::{MOMENTUM_SCALE, momentum_bead};
+        let offsets = grid.corner_offsets();
+        // Corners 2k, 2k + 1 are neighbours along x, and a row is more than two cells.
+        debug_assert!((0..4).all(|p| offsets[2 * p + 1] == offsets[2 * p] + 1));
+        debug_assert!(offsets[2] >= 2 && offsets[6] - offsets[4] >= 2);
+        let (scale, half, one) = (
+            _mm512_set1_ps(MOMENTUM_SCALE),
+            _mm512_set1_ps(0.5),
+            _mm512_set1_epi32(1),
+        );
+        // The fourth lane of each corner holds its weight.
+        const WEIGHT_LANES: u16 = 0x8888;
+        for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
+            let Some((base, w, [x, y, z])) = momentum_bead(grid, *p, *v, weight[m as usize]) else {
+                continue;
+            };
+            let v = _mm512_broadcast_f32x4(_mm_setr_ps(x, y, z, 0.0));
+            for c in [0, 4] {
+                let ws = [w[c], w[c + 1], w[c + 2], w[c + 3]].map(|x| x as i32);
+                let wi = _mm512_setr_epi32(
+                    ws[0], ws[0], ws[0], ws[0], ws[1], ws[1], ws[1], ws[1], ws[2], ws[2], ws[2],
+                    ws[2], ws[3], ws[3], ws[3], ws[3],
+                );
+                // round(v w / 256) as the eight-lane splat takes it: `w as f32`, then floor
+                // as the truncation, less one where it went above.
+                let wf = _mm512_cvtepu32_ps(wi);
+                let x = _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(v, wf), scale), half);
+                let t = _mm512_cvttps_epi32(x);
+                let above = _mm512_cmp_ps_mask::<_CMP_GT_OS>(_mm512_cvtepi32_ps(t), x);
+                let counts = _mm512_mask_sub_epi32(t, above, t, one);
+                let counts = _mm512_mask_mov_epi32(counts, WEIGHT_LANES, wi);
+                // (No closures for the two rows: a closure does not take the target
+                // features, and its loads would be left calls.)
+                let (a0, a1) = (base + offsets[c], base + offsets[c + 2]);
+                let lo = avx2::load_cells((&momentum[a0..a0 + 2]).try_into().expect("x pair"));
+                let hi = avx2::load_cells((&momentum[a1..a1 + 2]).try_into().expect("x pair"));
+                let sum = _mm512_add_epi32(
+                    _mm512_inserti64x4::<1>(_mm512_castsi256_si512(lo), hi),
+                    counts,
+                );
+                let lo: &mut [[u32; 4]; 2] =
+                    (&mut momentum[a0..a0 + 2]).try_into().expect("x pair");
+                avx2::store_cells(lo, _mm512_castsi512_si256(sum));
+                let hi: &mut [[u32; 4]; 2] =
+                    (&mut momentum[a1..a1 + 2]).try_into().expect("x pair");
+                avx2::store_cells(hi, _mm512_extracti64x4_epi64::<1>(sum));
+            }
+        }
+    }
+}
+
 /// The splat eight beads at a time: [`GridSpec::locate`] and [`corner_weights`] in the eight
 /// AVX lanes, each lane doing the scalar operations in the same order (so the same cells,
 /// weights), then the additions one by one.
@@ -261,30 +353,8 @@ mod lanes8 {
     /// [`super::momentum_splat_sse`] with two corners at a time, neighbours along x, in the
     /// halves of AVX2 lanes (the same operations per lane, so the same counts), and their two
     /// cells updated as one.
-    pub fn momentum(
-        grid: &GridSpec,
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        material: &[u8],
-        weight: &[u32; crate::model::MAX_MATERIALS],
-        momentum: &mut [[u32; 4]],
-    ) {
-        assert!(
-            avx2::available(),
-            "the eight-lane momentum splat needs AVX2"
-        );
-        #[expect(
-            unsafe_code,
-            reason = "a target-feature function; AVX2 was checked just above"
-        )]
-        // SAFETY: the CPU has AVX2 (asserted above); the kernel itself is safe code.
-        unsafe {
-            momentum_avx2(grid, pos, vel, material, weight, momentum)
-        }
-    }
-
     #[target_feature(enable = "avx2")]
-    fn momentum_avx2(
+    pub(super) fn momentum_avx2(
         grid: &GridSpec,
         pos: &[Vec3A],
         vel: &[Vec3A],
@@ -292,24 +362,17 @@ mod lanes8 {
         weight: &[u32; crate::model::MAX_MATERIALS],
         momentum: &mut [[u32; 4]],
     ) {
-        use super::{MOMENTUM_SCALE, corner_weights, momentum_velocity};
+        use super::{MOMENTUM_SCALE, momentum_bead};
         let offsets = grid.corner_offsets();
         debug_assert!((0..4).all(|p| offsets[2 * p + 1] == offsets[2 * p] + 1));
         let (scale, half) = (_mm256_set1_ps(MOMENTUM_SCALE), _mm256_set1_ps(0.5));
-        let clamp = momentum_velocity;
         for ((p, v), &m) in pos.iter().zip(vel).zip(material) {
-            let wm = weight[m as usize];
-            if wm == 0 {
-                continue;
-            }
-            let Some((base, q, _)) = grid.locate(*p) else {
+            let Some((base, w, [x, y, z])) = momentum_bead(grid, *p, *v, weight[m as usize]) else {
                 continue;
             };
-            let w = corner_weights(q);
-            let (x, y, z) = (clamp(v.x), clamp(v.y), clamp(v.z));
             let v = _mm256_setr_ps(x, y, z, 0.0, x, y, z, 0.0);
             for pair in 0..4 {
-                let (w0, w1) = (w[2 * pair] * wm, w[2 * pair + 1] * wm);
+                let (w0, w1) = (w[2 * pair], w[2 * pair + 1]);
                 let wf = _mm256_setr_ps(
                     w0 as f32, w0 as f32, w0 as f32, w0 as f32, w1 as f32, w1 as f32, w1 as f32,
                     w1 as f32,
@@ -518,6 +581,17 @@ mod tests {
             let mut sse = vec![[0u32; 4]; grid.cells()];
             super::momentum_splat_sse(&grid, &pos, &vel, &material, &weight, &mut sse);
             assert!(sse == scalar, "the SSE momentum counts differ");
+            // The eight-lane splat, which the sixteen-lane one replaces where the CPU has
+            // AVX-512 (so `fast` above is that one there).
+            if crate::sim::cpu::avx2::available() {
+                let mut eight = vec![[0u32; 4]; grid.cells()];
+                #[expect(unsafe_code, reason = "a target-feature function")]
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe {
+                    super::lanes8::momentum_avx2(&grid, &pos, &vel, &material, &weight, &mut eight)
+                };
+                assert!(eight == scalar, "the eight-lane momentum counts differ");
+            }
         }
         assert!(scalar.iter().filter(|c| c[3] > 0).count() > 1000);
     }

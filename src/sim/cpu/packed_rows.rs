@@ -7,6 +7,12 @@
 //! ([`NeighborTable::round_rest_lengths`]). A table that does not pack exactly (2^24 - 1
 //! beads or more, or rest lengths made another way) is left unpacked, so the kernel that reads the
 //! packing always does what the one reading the table does, bit for bit.
+//!
+//! Each bead's springs are packed to the front of its lane, in the table's order, and a block
+//! reads only the slots where one of its sixteen beads still has a spring: a cut or melted
+//! spring is skipped once the table is packed again ([`PackedRows::worth_repacking`]). Its
+//! force would have added nothing, and the springs that are left add theirs in the same
+//! order, so the forces are the same bit for bit.
 
 use half::f16;
 
@@ -40,7 +46,18 @@ pub struct PackedRows {
     pub partner: Vec<u8>,
     /// The rest lengths over `scale` as half floats, at `(b * width + s) * 16 + l`.
     pub rest: Vec<u16>,
+    /// The table slot each packed slot holds (at the same place as `rest`), for a cut to
+    /// empty; [`NO_ORIGIN`] where it holds none.
+    pub origin: Vec<u8>,
+    /// The slots each block reads: after them, every lane's slots are empty.
+    pub reads: Vec<u8>,
+    /// Springs packed, and springs cut in the packing since.
+    pub springs: usize,
+    pub cut: usize,
 }
+
+/// The origin of a packed slot that holds no spring.
+pub const NO_ORIGIN: u8 = u8::MAX;
 
 /// `rest_m` as a half float times `scale`, if that is exact.
 fn half_of(rest_m: f32, scale: f32) -> Option<u16> {
@@ -58,24 +75,34 @@ impl PackedRows {
             "chunks of whole blocks"
         );
         let (n, w) = (table.beads, table.width);
-        if n >= EMPTY as usize {
+        if n >= EMPTY as usize || w >= NO_ORIGIN as usize {
             return None;
         }
         let scale = table.rest_scale();
-        let slots = n.div_ceil(chunk) * chunk * w;
+        let blocks = n.div_ceil(chunk) * chunk / LANES;
+        let slots = blocks * LANES * w;
         let mut partner = vec![0xFF; slots * PARTNER_BYTES + TAIL_BYTES];
         let mut rest = vec![0; slots];
+        let mut origin = vec![NO_ORIGIN; slots];
+        let mut reads = vec![0; blocks];
+        let mut springs = 0;
         for i in 0..n / LANES * LANES {
+            let (b, l) = (i / LANES, i % LANES);
+            let mut packed = 0;
             for s in 0..w {
                 let a = table.slot(i, s);
-                let at = ((i / LANES) * w + s) * LANES + i % LANES;
                 let j = table.partner[a];
                 if j != NO_PARTNER {
+                    let at = (b * w + packed) * LANES + l;
                     let bytes = &mut partner[at * PARTNER_BYTES..(at + 1) * PARTNER_BYTES];
                     bytes.copy_from_slice(&j.to_le_bytes()[..PARTNER_BYTES]);
                     rest[at] = half_of(table.rest_m[a], scale)?;
+                    origin[at] = s as u8;
+                    packed += 1;
                 }
             }
+            reads[b] = reads[b].max(packed as u8);
+            springs += packed;
         }
         Some(Self {
             beads: n,
@@ -84,23 +111,48 @@ impl PackedRows {
             scale,
             partner,
             rest,
+            origin,
+            reads,
+            springs,
+            cut: 0,
         })
     }
 
-    /// Partner and rest length of slot `s` (below the width) of bead `i` (`None` for a bead
-    /// left to the table); the rest length of a slot that never had a spring is 0.
+    /// The slots the blocks read, and the slots they hold.
+    pub fn reads_and_slots(&self) -> (usize, usize) {
+        let read = self.reads.iter().map(|&r| r as usize).sum::<usize>();
+        (read * LANES, self.reads.len() * self.width * LANES)
+    }
+
+    /// Whether enough of the packed springs have been cut (an eighth) that packing the
+    /// table again, which leaves their slots out, pays.
+    pub fn worth_repacking(&self) -> bool {
+        self.cut * 8 > self.springs
+    }
+
+    /// Partner and rest length of table slot `s` (below the width) of bead `i` as packed
+    /// (`None` for a bead left to the table); an empty slot is `(NO_PARTNER, 0.0)`.
     #[cfg(test)]
     pub fn get(&self, i: usize, s: usize) -> Option<(u32, f32)> {
         if i >= self.beads / LANES * LANES {
             return None;
         }
-        let at = ((i / LANES) * self.width + s) * LANES + i % LANES;
+        let Some(at) = self.lane(i).find(|&at| self.origin[at] == s as u8) else {
+            return Some((NO_PARTNER, 0.0));
+        };
         let b = &self.partner[at * PARTNER_BYTES..(at + 1) * PARTNER_BYTES];
         let partner = match u32::from_le_bytes([b[0], b[1], b[2], 0]) {
             EMPTY => NO_PARTNER,
             j => j,
         };
         Some((partner, f16::from_bits(self.rest[at]).to_f32() * self.scale))
+    }
+
+    /// Where bead `i`'s packed slots are, in their order, as far as its block reads.
+    #[cfg(test)]
+    fn lane(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        let (b, l) = (i / LANES, i % LANES);
+        (0..self.reads[b] as usize).map(move |p| (b * self.width + p) * LANES + l)
     }
 }
 
@@ -136,8 +188,13 @@ mod tests {
     #[test]
     fn a_packed_table_gives_the_tables_slots() {
         let (n, w) = (70_000 + 37, 5);
-        let t = table(n, w);
+        let mut t = table(n, w);
         assert!(t.is_symmetric());
+        // Cut some springs, so that springs follow empty slots in their rows.
+        for i in (0..n).step_by(3) {
+            let a = t.slot(i, i % 2);
+            t.partner[a] = NO_PARTNER;
+        }
         let p = PackedRows::pack(&t, 1024).expect("rounded rest lengths pack");
         let mut left = 0;
         for i in 0..n {
@@ -162,6 +219,30 @@ mod tests {
         assert!(
             (0..n).any(|i| t.row(i).any(|a| t.partner[a] as usize > i + 65_536)),
             "some partners are more than 16 bits away"
+        );
+        // Each lane holds its row's springs at its front, in the row's order, and its
+        // block reads them all and no slot after the fullest lane's.
+        let mut springs = 0;
+        for i in 0..n / LANES * LANES {
+            let row: Vec<u8> = (0..w)
+                .filter(|&s| t.partner[t.slot(i, s)] != NO_PARTNER)
+                .map(|s| s as u8)
+                .collect();
+            let origins: Vec<u8> = p.lane(i).map(|at| p.origin[at]).collect();
+            assert_eq!(origins[..row.len()], row[..], "bead {i}");
+            assert!(origins[row.len()..].iter().all(|&o| o == NO_ORIGIN));
+            springs += row.len();
+        }
+        assert_eq!(p.springs, springs);
+        for (b, &reads) in p.reads[..n / LANES].iter().enumerate() {
+            let most = (b * LANES..(b + 1) * LANES)
+                .map(|i| t.row(i).filter(|&a| t.partner[a] != NO_PARTNER).count())
+                .max();
+            assert_eq!(Some(reads as usize), most, "block {b}");
+        }
+        assert!(
+            p.reads[..n / LANES].iter().any(|&r| (r as usize) < w),
+            "some blocks read fewer slots than the table's width"
         );
     }
 

@@ -53,15 +53,10 @@ impl Sorted<'_> {
     /// `k` and the next cell along x; returns its end and the box of its positions.
     #[inline(always)]
     fn group(&self, k: usize, end: usize, n: usize) -> (usize, [f32; 3], [f32; 3]) {
-        let c = self.cell[k];
-        let mut e = k + 1;
-        while e < end && e - k < n {
-            let d = self.cell[e];
-            if d.y != c.y || d.z != c.z || d.x > c.x + 1 {
-                break;
-            }
-            e += 1;
-        }
+        // The next cell along x is the next bucket (the box has a cell to spare on each
+        // side), so the two cells' entries end where the bucket after them starts.
+        let b = self.bucket(self.cell[k]);
+        let e = (self.start[b + 2] as usize).min(end).min(k + n);
         let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for k in k..e {
             for ax in 0..3 {
@@ -146,8 +141,11 @@ fn candidates<const N: usize, S: Simd<N>>(
         if run == 4 {
             own = n;
         }
-        let mut base = a;
-        while base < b {
+        // At least two chunks of `N` a run (a run is three cells' beads, rarely more than
+        // two chunks): the count the loop takes is then the same run after run, so its
+        // branch is not mispredicted; a chunk past the run's end keeps nothing.
+        for c in 0..(b - a).div_ceil(N).max(2) {
+            let base = (a + c * N).min(b);
             let x = [
                 s.load(at(t.xyz[0], base)),
                 s.load(at(t.xyz[1], base)),
@@ -158,22 +156,20 @@ fn candidates<const N: usize, S: Simd<N>>(
                 d[ax] = s.max(s.max(s.sub(blo[ax], x[ax]), s.sub(x[ax], bhi[ax])), zero);
             }
             let keep = all_lanes((b - base).min(N)) & s.bits(s.lt(dot(s, &d, &d), h2));
-            if keep != 0 {
-                let cell_x = s.load(at(t.cell_x, base));
-                let m = s.select_idx(
-                    s.bits(s.lt(cell_x, before)),
-                    first_i,
-                    s.select_idx(s.bits(s.gt(cell_x, after)), second_i, all_i),
-                );
-                s.compress_idx(keep, m, &mut cl[n..]);
-                s.compress_idx(keep, s.own(base), &mut ce[n..]);
-                if run == 4 {
-                    // The run's kept entries before the group's own.
-                    own += (keep & all_lanes(g0.saturating_sub(base).min(N))).count_ones() as usize;
-                }
-                n += keep.count_ones() as usize;
+            // Without a branch on `keep` (none kept writes past the kept ones only).
+            let cell_x = s.load(at(t.cell_x, base));
+            let m = s.select_idx(
+                s.bits(s.lt(cell_x, before)),
+                first_i,
+                s.select_idx(s.bits(s.gt(cell_x, after)), second_i, all_i),
+            );
+            s.compress_idx(keep, m, &mut cl[n..]);
+            s.compress_idx(keep, s.own(base), &mut ce[n..]);
+            if run == 4 {
+                // The run's kept entries before the group's own.
+                own += (keep & all_lanes(g0.saturating_sub(base).min(N))).count_ones() as usize;
             }
-            base += N;
+            n += keep.count_ones() as usize;
         }
     }
     // The group's own entries are all kept (they lie in its box), in their order from `own`:

@@ -116,13 +116,20 @@ impl<const N: usize, S: Simd<N>> Slots<N, S> for TableRows<'_> {
     }
     #[inline(always)]
     fn cut(&mut self, s: usize, cut: u32) -> u32 {
-        let g = G * self.width;
         let mut cleared = 0;
         for l in (0..N).filter(|l| cut & (1 << l) != 0) {
-            self.rows[(l / G) * g + s * G + l % G] = NO_PARTNER;
+            self.cut_lane(l, s);
             cleared += 1;
         }
         cleared
+    }
+}
+
+impl TableRows<'_> {
+    /// Empties slot `s` of the block's bead `l`.
+    #[inline(always)]
+    fn cut_lane(&mut self, l: usize, s: usize) {
+        self.rows[(l / G) * G * self.width + s * G + l % G] = NO_PARTNER;
     }
 }
 
@@ -131,11 +138,14 @@ impl<const N: usize, S: Simd<N>> Slots<N, S> for TableRows<'_> {
 const PREFETCH_SLOTS: usize = 40;
 
 /// A block of sixteen beads' slots in the packed table
-/// ([`super::packed_rows::PackedRows`]: its part of `partner` and `rest`, from its slot 0,
-/// and the packing's scale), and the table's rows of the block, which a cut empties too.
+/// ([`super::packed_rows::PackedRows`]: its part of `partner`, `rest` and `origin`, from its
+/// slot 0, the slots it reads and the packing's scale), and the table's rows of the block,
+/// which a cut empties too.
 pub(super) struct PackedSlots<'a> {
     pub partner: &'a mut [u8],
     pub rest: &'a [u16],
+    pub origin: &'a [u8],
+    pub reads: usize,
     pub scale: f32,
     pub rows: TableRows<'a>,
 }
@@ -143,7 +153,7 @@ pub(super) struct PackedSlots<'a> {
 impl<S: Packed16> Slots<16, S> for PackedSlots<'_> {
     #[inline(always)]
     fn width(&self) -> usize {
-        self.rows.width
+        self.reads
     }
     #[inline(always)]
     fn partners(&self, simd: S, s: usize) -> S::I {
@@ -163,12 +173,16 @@ impl<S: Packed16> Slots<16, S> for PackedSlots<'_> {
     }
     #[inline(always)]
     fn cut(&mut self, s: usize, cut: u32) -> u32 {
+        let mut cleared = 0;
         for l in (0..16).filter(|l| cut & (1 << l) != 0) {
             let at = SLOT_BYTES * s + PARTNER_BYTES * l;
             self.partner[at..at + PARTNER_BYTES]
                 .copy_from_slice(&EMPTY.to_le_bytes()[..PARTNER_BYTES]);
+            // The table's slot that this packed slot holds.
+            self.rows.cut_lane(l, self.origin[16 * s + l] as usize);
+            cleared += 1;
         }
-        <TableRows as Slots<16, S>>::cut(&mut self.rows, s, cut)
+        cleared
     }
 }
 
@@ -312,7 +326,14 @@ pub(super) struct Chunk<'a, S, P> {
 }
 
 /// A chunk's part of the packed table (see [`Chunk::packed`]).
-pub(super) type PackedChunk<'a> = (&'a mut [u8], &'a [u16], f32);
+pub(super) struct PackedChunk<'a> {
+    pub partner: &'a mut [u8],
+    pub rest: &'a [u16],
+    pub origin: &'a [u8],
+    /// The slots each of the chunk's blocks reads.
+    pub reads: &'a [u8],
+    pub scale: f32,
+}
 
 impl<const N: usize, S: Simd<N>, const ONE_MATERIAL: bool> Kernel
     for (Chunk<'_, S, ()>, Lanes<N, ONE_MATERIAL>)
@@ -363,7 +384,14 @@ impl<S: Packed16> Kernel for Chunk<'_, S, PackedChunk<'_>> {
             rests,
             inputs,
             fs,
-            packed: (partner, rest, scale),
+            packed:
+                PackedChunk {
+                    partner,
+                    rest,
+                    origin,
+                    reads,
+                    scale,
+                },
         } = self;
         let g = G * width;
         let mut cuts = 0;
@@ -373,6 +401,8 @@ impl<S: Packed16> Kernel for Chunk<'_, S, PackedChunk<'_>> {
             let mut block = PackedSlots {
                 partner: &mut partner[at * PARTNER_BYTES..],
                 rest: &rest[at..],
+                origin: &origin[at..],
+                reads: reads[k / 16] as usize,
                 scale,
                 rows: TableRows {
                     rows: &mut slots[q * g..(q + 16 / G) * g],
