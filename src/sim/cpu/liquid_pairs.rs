@@ -90,8 +90,8 @@ pub struct LiquidPairs {
     /// The counting sort's scratch: each bead's bucket, each bucket's next free entry.
     keys: Vec<u32>,
     next: Vec<u32>,
-    /// The lanes' copy of the binning ([`pair_lanes`]): x, y, z of the entries (padded),
-    /// each entry's bead and each bead's entry.
+    /// The lanes' copy of the binning ([`pair_lanes`]): x, y, z of the entries (padded,
+    /// where the box is dense), and each entry's bead and each bead's entry.
     xyz: [Vec<f32>; 3],
     cell_x: Vec<f32>,
     bead: Vec<u32>,
@@ -296,18 +296,22 @@ impl LiquidPairs {
         let inv_h = 1.0 / h;
         self.mask = table_mask(n);
         self.cell.clear();
+        let (mut lo, mut hi) = (IVec3::MAX, IVec3::MIN);
         if serial {
-            self.cell.extend(pos.iter().map(|&p| cell_of(p, inv_h)));
+            // The cells and their box in one pass.
+            self.cell.extend(pos.iter().map(|&p| {
+                let c = cell_of(p, inv_h);
+                (lo, hi) = (lo.min(c), hi.max(c));
+                c
+            }));
         } else {
             self.cell
                 .par_extend(pos.par_iter().map(|&p| cell_of(p, inv_h)));
+            (lo, hi) = self
+                .cell
+                .iter()
+                .fold((lo, hi), |(lo, hi), c| (lo.min(*c), hi.max(*c)));
         }
-        let (lo, hi) = self
-            .cell
-            .iter()
-            .fold((IVec3::MAX, IVec3::MIN), |(lo, hi), c| {
-                (lo.min(*c), hi.max(*c))
-            });
         // Cells per axis with a cell to spare on each side (non-finite positions make a box
         // too large to count, and so the hash).
         let span =
@@ -330,44 +334,49 @@ impl LiquidPairs {
         };
         let mut keys = std::mem::take(&mut self.keys);
         keys.clear();
-        keys.extend(self.cell.iter().map(|c| self.bucket(*c) as u32));
         self.start.clear();
         self.start.resize(buckets + 1, 0);
-        for &b in &keys {
-            self.start[b as usize + 1] += 1;
+        for c in &self.cell {
+            let b = self.bucket(*c);
+            keys.push(b as u32);
+            self.start[b + 1] += 1;
         }
         for b in 0..buckets {
             self.start[b + 1] += self.start[b];
         }
         let n = pos.len();
-        self.sorted.clear();
-        self.sorted.resize(n, glam::Vec4::ZERO);
-        self.sorted_cell.clear();
-        self.sorted_cell.resize(n, IVec3::ZERO);
         let mut next = std::mem::take(&mut self.next);
         next.clear();
         next.extend_from_slice(&self.start[..buckets]);
-        let dense = self.dense.is_some();
-        if dense {
-            for v in self.xyz.iter_mut().chain([&mut self.cell_x]) {
-                v.clear();
-                v.resize(n + pair_lanes::PAD, 0.0);
-            }
-            self.bead.resize(n, 0);
-            self.slot.resize(n, 0);
-        }
+        // Each bead's entry first, then every sorted array in entry order: written one after
+        // another, each bead read once, rather than seven arrays written at scattered places.
+        self.bead.resize(n, 0);
+        self.slot.resize(n, 0);
         for (i, &b) in keys.iter().enumerate() {
             let k = next[b as usize] as usize;
-            self.sorted[k] = pos[i].extend(f32::from_bits(i as u32));
-            self.sorted_cell[k] = self.cell[i];
-            if dense {
-                let p = pos[i];
-                (self.xyz[0][k], self.xyz[1][k], self.xyz[2][k]) = (p.x, p.y, p.z);
-                self.cell_x[k] = self.cell[i].x as f32;
-                self.bead[k] = i as u32;
-                self.slot[i] = k as u32;
-            }
+            self.bead[k] = i as u32;
+            self.slot[i] = k as u32;
             next[b as usize] += 1;
+        }
+        let (bead, cell) = (&self.bead[..n], &self.cell);
+        self.sorted.clear();
+        self.sorted.extend(
+            bead.iter()
+                .map(|&i| pos[i as usize].extend(f32::from_bits(i))),
+        );
+        self.sorted_cell.clear();
+        self.sorted_cell
+            .extend(bead.iter().map(|&i| cell[i as usize]));
+        if self.dense.is_some() {
+            for (ax, v) in self.xyz.iter_mut().enumerate() {
+                v.clear();
+                v.extend(self.sorted.iter().map(|p| p[ax]));
+                v.resize(n + pair_lanes::PAD, 0.0);
+            }
+            self.cell_x.clear();
+            self.cell_x
+                .extend(self.sorted_cell.iter().map(|c| c.x as f32));
+            self.cell_x.resize(n + pair_lanes::PAD, 0.0);
         }
         self.keys = keys;
         self.next = next;
