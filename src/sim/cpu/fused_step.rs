@@ -346,8 +346,7 @@ pub fn fused_euler_step(
     };
     if let Packing::Packed(p) = packing {
         // Cut springs stay in the packing as empty slots until it is made again.
-        p.cut += cuts as usize;
-        if p.worth_repacking() {
+        if p.cut_and_worth_repacking(cuts as usize) {
             *packing = Packing::of(table);
         }
     }

@@ -10,7 +10,7 @@
 //!
 //! Each bead's springs are packed to the front of its lane, in the table's order, and a block
 //! reads only the slots where one of its sixteen beads still has a spring: a cut or melted
-//! spring is skipped once the table is packed again ([`PackedRows::worth_repacking`]). Its
+//! spring is skipped once the table is packed again ([`PackedRows::cut_and_worth_repacking`]). Its
 //! force would have added nothing, and the springs that are left add theirs in the same
 //! order, so the forces are the same bit for bit.
 
@@ -52,8 +52,8 @@ pub struct PackedRows {
     /// The slots each block reads: after them, every lane's slots are empty.
     pub reads: Vec<u8>,
     /// Springs packed, and springs cut in the packing since.
-    pub springs: usize,
-    pub cut: usize,
+    springs: usize,
+    cut: usize,
 }
 
 /// The origin of a packed slot that holds no spring.
@@ -124,9 +124,11 @@ impl PackedRows {
         (read * LANES, self.reads.len() * self.width * LANES)
     }
 
-    /// Whether enough of the packed springs have been cut (an eighth) that packing the
-    /// table again, which leaves their slots out, pays.
-    pub fn worth_repacking(&self) -> bool {
+    /// Counts `cuts` more springs cut in the packing; returns whether enough of the packed
+    /// springs have been cut (an eighth) that packing the table again, which leaves their
+    /// slots out, pays.
+    pub fn cut_and_worth_repacking(&mut self, cuts: usize) -> bool {
+        self.cut += cuts;
         self.cut * 8 > self.springs
     }
 
