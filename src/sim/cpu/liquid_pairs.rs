@@ -13,8 +13,8 @@
 //!
 //! The beads are binned by a spatial hash of their cell, counting-sorted in bead order, so
 //! every bead visits its neighbours in the same order on every run and on the GPU. Where the
-//! beads' cells fit a small box, the density and force passes run in sixteen lanes
-//! ([`super::pair_lanes`]), which visit and sum every bead's neighbours in that same order;
+//! beads' cells fit a small box, the density and force passes run in lanes (sixteen with
+//! AVX-512, eight with AVX2: [`super::pair_lanes`]), which visit and sum every bead's neighbours in that same order;
 //! every bead's densities and force are its own, so the passes split into fixed chunks over
 //! any number of threads and give the same bytes.
 
@@ -138,6 +138,10 @@ pub enum PairKernel {
     Avx512x16,
     /// Sixteen candidates in two halves of AVX2 lanes.
     Avx2x16,
+    /// Eight candidates in AVX2 lanes: on an AVX2 CPU, faster than sixteen in two halves
+    /// (a group of eight beads has fewer candidates, and its kernel fits the sixteen
+    /// registers), and than the scalar passes (see doc/decisions.md).
+    Avx2x8,
     /// The sixteen-lane kernel in portable lanes (every CPU; slow, for tests).
     Portable16,
     /// One neighbour at a time, in bead order.
@@ -145,9 +149,10 @@ pub enum PairKernel {
 }
 
 impl PairKernel {
-    pub const ALL: [PairKernel; 4] = [
+    pub const ALL: [PairKernel; 5] = [
         PairKernel::Avx512x16,
         PairKernel::Avx2x16,
+        PairKernel::Avx2x8,
         PairKernel::Portable16,
         PairKernel::Scalar,
     ];
@@ -156,6 +161,7 @@ impl PairKernel {
         match self {
             PairKernel::Avx512x16 => Some(lanes::Width::Avx512),
             PairKernel::Avx2x16 => Some(lanes::Width::Avx2x2),
+            PairKernel::Avx2x8 => Some(lanes::Width::Avx2),
             PairKernel::Portable16 => Some(lanes::Width::Portable16),
             PairKernel::Scalar => None,
         }
@@ -170,6 +176,8 @@ impl PairKernel {
     pub fn best() -> Self {
         if PairKernel::Avx512x16.runs() {
             PairKernel::Avx512x16
+        } else if PairKernel::Avx2x8.runs() {
+            PairKernel::Avx2x8
         } else {
             PairKernel::Scalar
         }
@@ -515,9 +523,9 @@ impl LiquidPairs {
             .reduce(|| 0.0, f32::max)
     }
 
-    /// The density and force passes in sixteen lanes ([`pair_lanes`]), over the dense box's
+    /// The density and force passes in `N` lanes ([`pair_lanes`]), over the dense box's
     /// entries in chunks, then the results in bead order.
-    fn lane_passes<S: Packed16>(
+    fn lane_passes<const N: usize, S: Simd<N>>(
         &mut self,
         s: S,
         material: &[u8],
@@ -569,7 +577,7 @@ impl LiquidPairs {
             .enumerate()
             .with_max_len(1)
             .for_each(|(k, (((out, pressure), near), scratch))| {
-                s.vectorize(pair_lanes::Densities {
+                s.vectorize(pair_lanes::Densities::<S, N> {
                     s,
                     sorted,
                     k0: k * CHUNK,
@@ -589,7 +597,7 @@ impl LiquidPairs {
             .enumerate()
             .with_max_len(1)
             .for_each(|(k, (out, scratch))| {
-                s.vectorize(pair_lanes::Forces {
+                s.vectorize(pair_lanes::Forces::<S, N> {
                     s,
                     sorted,
                     k0: k * CHUNK,
@@ -639,7 +647,7 @@ impl LiquidPairs {
     }
 }
 
-/// [`LiquidPairs::lane_passes`] in whichever sixteen lanes it is handed; false for others
+/// [`LiquidPairs::lane_passes`] in whichever sixteen or eight lanes it is handed; false for others
 /// (the scalar passes run instead).
 struct LanePasses<'a> {
     pairs: &'a mut LiquidPairs,
@@ -652,11 +660,13 @@ impl Visit for LanePasses<'_> {
     type Out = bool;
     fn sixteen<S: Packed16>(self, s: S) -> bool {
         self.pairs
-            .lane_passes(s, self.material, self.c, self.by_bead);
+            .lane_passes::<16, S>(s, self.material, self.c, self.by_bead);
         true
     }
-    fn eight<S: Simd<8>>(self, _: S) -> bool {
-        false
+    fn eight<S: Simd<8>>(self, s: S) -> bool {
+        self.pairs
+            .lane_passes::<8, S>(s, self.material, self.c, self.by_bead);
+        true
     }
     fn four<S: Simd<4>>(self, _: S) -> bool {
         false

@@ -1,7 +1,8 @@
 //! The liquid pair pressure's density and force passes ([`super::liquid_pairs`]) in lanes:
-//! `N` candidate neighbours at once, written over the lane types of [`super::lanes`].
+//! `N` beads at once (sixteen with AVX-512, eight with AVX2), written over the lane types of
+//! [`super::lanes`].
 //!
-//! The beads are taken in the binning's bucket order, sixteen at a time, one a lane: a group
+//! The beads are taken in the binning's bucket order, `N` at a time, one a lane: a group
 //! of beads from one cell, or from two neighbouring cells along x. The group's candidates are
 //! the beads of the cells around them, in nine runs along x (the scalar path's order), less
 //! those farther than h from the box of the group's beads, which none of them can reach (the
@@ -183,7 +184,7 @@ fn candidates<const N: usize, S: Simd<N>>(
 /// The density pass over the entries `k0..k0 + out.len()`: each entry's ρ and ρⁿ, and its
 /// pressure and near-pressure with its material's constants; the groups and candidates go
 /// to `scratch`, for [`Forces`].
-pub(super) struct Densities<'a, S> {
+pub(super) struct Densities<'a, S, const N: usize> {
     pub s: S,
     pub sorted: Sorted<'a>,
     pub k0: usize,
@@ -197,11 +198,10 @@ pub(super) struct Densities<'a, S> {
     pub scratch: &'a mut Scratch,
 }
 
-impl<S: Simd<16>> Kernel for Densities<'_, S> {
+impl<const N: usize, S: Simd<N>> Kernel for Densities<'_, S, N> {
     type Out = ();
     #[inline(always)]
     fn run(self) {
-        const N: usize = 16;
         let Densities {
             s,
             sorted: t,
@@ -269,7 +269,7 @@ impl<S: Simd<16>> Kernel for Densities<'_, S> {
 
 /// The force pass over the entries `k0..k0 + out.len()`, from every entry's pressures, over
 /// the groups and candidates [`Densities`] left in `scratch` for the same entries.
-pub(super) struct Forces<'a, S> {
+pub(super) struct Forces<'a, S, const N: usize> {
     pub s: S,
     pub sorted: Sorted<'a>,
     pub k0: usize,
@@ -279,11 +279,10 @@ pub(super) struct Forces<'a, S> {
     pub scratch: &'a Scratch,
 }
 
-impl<S: Simd<16>> Kernel for Forces<'_, S> {
+impl<const N: usize, S: Simd<N>> Kernel for Forces<'_, S, N> {
     type Out = ();
     #[inline(always)]
     fn run(self) {
-        const N: usize = 16;
         let Forces {
             s,
             sorted: t,

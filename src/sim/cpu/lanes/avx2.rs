@@ -16,6 +16,7 @@ use std::arch::x86_64::*;
 use glam::Vec3A;
 
 use super::{Kernel, Packed16, Simd, all_lanes};
+use crate::model::NO_PARTNER;
 use crate::sim::cpu::avx2::{transpose, untranspose};
 
 /// Eight lanes in an AVX register.
@@ -363,11 +364,82 @@ impl Simd<8> for Avx2 {
     }
 
     #[inline(always)]
+    fn melted(self, j: __m256i, i0: usize, melt: (u64, u32)) -> u32 {
+        let step = crate::sim::cpu::springs::melt_step_hash(melt.0);
+        // SAFETY: see `splat`.
+        unsafe {
+            let i = self.own(i0);
+            let (a, b) = (_mm256_min_epu32(i, j), _mm256_max_epu32(i, j));
+            let h = hash32(_mm256_xor_si256(
+                a,
+                hash32(_mm256_xor_si256(b, _mm256_set1_epi32(step as i32))),
+            ));
+            // h < threshold unsigned, as signed after flipping the top bits.
+            let top = _mm256_set1_epi32(i32::MIN);
+            let below = _mm256_cmpgt_epi32(
+                _mm256_xor_si256(_mm256_set1_epi32(melt.1 as i32), top),
+                _mm256_xor_si256(h, top),
+            );
+            let empty = _mm256_cmpeq_epi32(j, _mm256_set1_epi32(NO_PARTNER as i32));
+            _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_andnot_si256(empty, below))) as u32
+        }
+    }
+
+    #[inline(always)]
+    fn compress_idx(self, bits: u32, j: __m256i, out: &mut [u32]) {
+        let out: &mut [u32; 8] = (&mut out[..8]).try_into().expect("eight indices");
+        // SAFETY: see `splat`; `out` is 32 writable bytes.
+        unsafe {
+            // The kept lanes' numbers, three bits each, moved to the front by one permute.
+            let packed = _mm256_set1_epi32(COMPRESS8[(bits & 0xFF) as usize] as i32);
+            let shift = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
+            let from = _mm256_and_si256(_mm256_srlv_epi32(packed, shift), _mm256_set1_epi32(7));
+            _mm256_storeu_si256(
+                out.as_mut_ptr().cast(),
+                _mm256_permutevar8x32_epi32(j, from),
+            );
+        }
+    }
+
+    #[inline(always)]
     fn prefetch<T>(self, p: *const T) {
         // SAFETY: a prefetch reads nothing and never faults, whatever the address.
         unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) }
     }
 }
+
+/// [`crate::sim::cpu::springs::hash32`] lane by lane.
+#[inline(always)]
+fn hash32(mut x: __m256i) -> __m256i {
+    // SAFETY: called only by `Avx2::melted`, whose token proves the CPU has AVX2.
+    unsafe {
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<16>(x));
+        x = _mm256_mullo_epi32(x, _mm256_set1_epi32(0x7feb_352d));
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<15>(x));
+        x = _mm256_mullo_epi32(x, _mm256_set1_epi32(0x846c_a68b_u32 as i32));
+        _mm256_xor_si256(x, _mm256_srli_epi32::<16>(x))
+    }
+}
+
+/// For each mask of eight lanes, its set lanes' numbers in order, three bits each from the
+/// lowest (the rest 0): [`Avx2::compress_idx`]'s permute.
+const COMPRESS8: [u32; 256] = {
+    let mut table = [0u32; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut packed, mut n, mut l) = (0u32, 0, 0);
+        while l < 8 {
+            if m & (1 << l) != 0 {
+                packed |= l << (3 * n);
+                n += 1;
+            }
+            l += 1;
+        }
+        table[m] = packed;
+        m += 1;
+    }
+    table
+};
 
 /// The halves of sixteen lanes' arrays.
 #[inline(always)]
@@ -539,6 +611,18 @@ impl Simd<16> for Avx2x2 {
     #[inline(always)]
     fn add_idx(self, a: [__m256i; 2], k: u32) -> [__m256i; 2] {
         [self.0.add_idx(a[0], k), self.0.add_idx(a[1], k)]
+    }
+
+    #[inline(always)]
+    fn melted(self, j: [__m256i; 2], i0: usize, melt: (u64, u32)) -> u32 {
+        self.0.melted(j[0], i0, melt) | self.0.melted(j[1], i0 + 8, melt) << 8
+    }
+    #[inline(always)]
+    fn compress_idx(self, bits: u32, j: [__m256i; 2], out: &mut [u32]) {
+        let out = &mut out[..16];
+        let low = (bits & 0xFF).count_ones() as usize;
+        self.0.compress_idx(bits, j[0], &mut out[..8]);
+        self.0.compress_idx(bits >> 8, j[1], &mut out[low..low + 8]);
     }
 
     #[inline(always)]
