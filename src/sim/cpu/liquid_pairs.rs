@@ -13,10 +13,10 @@
 //!
 //! The beads are binned by a spatial hash of their cell, counting-sorted in bead order, so
 //! every bead visits its neighbours in the same order on every run and on the GPU. Where the
-//! beads' cells fit a small box, the density and force passes run in lanes (sixteen with
-//! AVX-512, eight with AVX2: [`super::pair_lanes`]), which visit and sum every bead's neighbours in that same order;
-//! every bead's densities and force are its own, so the passes split into fixed chunks over
-//! any number of threads and give the same bytes.
+//! beads' cells fit a small box, the density and force passes run in lanes (sixteen beads
+//! at once with AVX-512, eight with AVX2: [`super::pair_lanes`]), which visit and sum every
+//! bead's neighbours in that same order; every bead's densities and force are its own, so
+//! the passes split into fixed chunks over any number of threads and give the same bytes.
 
 use glam::{IVec3, Vec3A};
 use rayon::prelude::*;
@@ -138,7 +138,7 @@ pub enum PairKernel {
     Avx512x16,
     /// Sixteen candidates in two halves of AVX2 lanes.
     Avx2x16,
-    /// Eight candidates in AVX2 lanes: on an AVX2 CPU, faster than sixteen in two halves
+    /// Eight beads in AVX2 lanes: on an AVX2 CPU, faster than sixteen in two halves
     /// (a group of eight beads has fewer candidates, and its kernel fits the sixteen
     /// registers), and than the scalar passes (see doc/decisions.md).
     Avx2x8,
@@ -647,8 +647,8 @@ impl LiquidPairs {
     }
 }
 
-/// [`LiquidPairs::lane_passes`] in whichever sixteen or eight lanes it is handed; false for others
-/// (the scalar passes run instead).
+/// [`LiquidPairs::lane_passes`] in whichever sixteen or eight lanes it is handed; false for
+/// others (the scalar passes run instead).
 struct LanePasses<'a> {
     pairs: &'a mut LiquidPairs,
     material: &'a [u8],
@@ -705,6 +705,17 @@ mod tests {
         pos[n - 1] = Vec3A::splat(side * 1.4);
         let material = (0..n).map(|i| (i % 3 == 0) as u8).collect();
         (pos, material)
+    }
+
+    /// The stage takes lanes wherever the CPU has AVX2 (an AVX2 CPU once ran the scalar
+    /// passes, about five times slower: doc/decisions.md).
+    #[test]
+    fn the_pair_stage_takes_lanes_on_every_avx_cpu() {
+        let best = PairKernel::best();
+        assert!(best.runs());
+        if PairKernel::Avx2x8.runs() {
+            assert_ne!(best, PairKernel::Scalar);
+        }
     }
 
     /// Every pair kernel this CPU runs gives the scalar passes' densities and forces bit for
