@@ -9,7 +9,8 @@
 //! rounded distance to a bead in the box is never below the rounded distance to the box:
 //! rounding is monotonic); they are gathered once per group and step ([`Simd::compress`]), by
 //! the density pass, each with the lanes it may count for (those of the cells next to its own,
-//! less its own lane), and kept for the force pass. Every lane
+//! less its own lane), and kept for the force pass with their distances to the lanes' beads
+//! (the density pass's roots, the same bits the force pass would take). Every lane
 //! then takes the candidates one after another and adds those within h to its sums, in that
 //! order: the order the scalar path visits them in, so every bead's sums, and so its densities
 //! and forces, are the scalar path's bit for bit, and each bead's result is its own, whatever
@@ -92,6 +93,9 @@ pub(super) struct Scratch {
     /// group's candidates).
     lanes: Vec<u32>,
     entry: Vec<u32>,
+    /// The distance from each kept candidate to each lane's bead, `N` a candidate (the
+    /// density pass's roots, which the force pass would take again).
+    len: Vec<f32>,
 }
 
 /// `N` floats of `v` from `at`.
@@ -231,8 +235,13 @@ impl<const N: usize, S: Simd<N>> Kernel for Densities<'_, S, N> {
                 s.load(at(t.xyz[2], k)),
             ];
             let (mut rho, mut rho_near) = (zero, zero);
-            // The candidates that have a force on some lane, with those lanes, are kept for
-            // the force pass (in their order, over the ones read).
+            let most = (used + n) * N;
+            if scratch.len.len() < most {
+                scratch.len.resize(most, 0.0);
+            }
+            let lens = &mut scratch.len[used * N..most];
+            // The candidates that have a force on some lane, with those lanes and their
+            // distances, are kept for the force pass (in their order, over the ones read).
             let mut kept = 0;
             for t_ in 0..n {
                 let (m, e) = (lanes[t_], entry[t_]);
@@ -242,10 +251,17 @@ impl<const N: usize, S: Simd<N>> Kernel for Densities<'_, S, N> {
                 let d2 = dot(s, &r, &r);
                 let near_bits = m & s.bits(s.lt(d2, h2));
                 let pushed = near_bits & s.bits(s.gt(d2, zero));
+                let len = s.sqrt(d2);
+                // Written for every candidate, kept or not (the next one overwrites those
+                // not kept).
+                let at: &mut [f32; N] = (&mut lens[kept * N..kept * N + N])
+                    .try_into()
+                    .expect("N lengths");
+                *at = s.store(len);
                 (lanes[kept], entry[kept]) = (pushed, e);
                 kept += (pushed != 0) as usize;
                 let hit = s.mask(near_bits);
-                let q = s.sub(one, s.mul(s.sqrt(d2), inv_h));
+                let q = s.sub(one, s.mul(len, inv_h));
                 let q2 = s.mul(q, q);
                 rho = s.select(hit, s.add(rho, q2), rho);
                 rho_near = s.select(hit, s.add(rho_near, s.mul(q2, q)), rho_near);
@@ -297,6 +313,7 @@ impl<const N: usize, S: Simd<N>> Kernel for Forces<'_, S, N> {
         for &[g0, g1, c0, c1] in &scratch.groups {
             let (k, g1) = (g0 as usize, g1 as usize);
             let r = c0 as usize..c1 as usize;
+            let lens = &scratch.len[r.start * N..r.end * N];
             let (lanes, entry) = (&scratch.lanes[r.clone()], &scratch.entry[r]);
             let xi = [
                 s.load(at(t.xyz[0], k)),
@@ -305,16 +322,16 @@ impl<const N: usize, S: Simd<N>> Kernel for Forces<'_, S, N> {
             ];
             let (pi, ni) = (s.load(at(pressure, k)), s.load(at(near, k)));
             let mut sum = [zero; 3];
-            for (&m, &e) in lanes.iter().zip(entry) {
+            for ((&m, &e), len) in lanes.iter().zip(entry).zip(lens.chunks_exact(N)) {
                 let e = e as usize;
                 let x = t.xyzw[e];
                 let xj = [s.splat(x.x), s.splat(x.y), s.splat(x.z)];
                 let r = sub3(s, &xi, &xj);
-                let d2 = dot(s, &r, &r);
                 // The density pass's neighbours, less those at the bead's own place (no
-                // direction: the scalar path skips them), as it found them.
+                // direction: the scalar path skips them), as it found them, and their
+                // distances.
                 let hit = s.mask(m);
-                let len = s.sqrt(d2);
+                let len = s.load(len.try_into().expect("N lengths"));
                 let inv_len = s.div(one, len);
                 let q = s.sub(one, s.mul(len, inv_h));
                 let push = s.add(
