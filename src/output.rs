@@ -27,12 +27,12 @@ use std::time::{Duration, Instant};
 
 use crate::input_file;
 
-/// The marker file of a finished output folder: its first line is [`MARKER_HEADER`], the
+/// The marker file of a finished output folder: its first line is `MARKER_HEADER`, the
 /// others name the files springbead wrote.
 pub const MARKER: &str = ".springbead-output";
 const MARKER_HEADER: &str = "springbead output: the files below were written by springbead";
 
-/// The marker of a working folder: its first line is [`PARTIAL_HEADER`], its second the id of
+/// The marker of a working folder: its first line is `PARTIAL_HEADER`, its second the id of
 /// the process writing it.
 pub const PARTIAL_MARKER: &str = ".springbead-partial";
 const PARTIAL_HEADER: &str = "springbead working folder: removed when its run ends";

@@ -88,7 +88,7 @@ impl std::fmt::Display for PlacementError {
 }
 
 /// Fills the union of `solids` with exactly `count` beads. The later solid owns a bead
-/// where solids overlap. The effort is bounded: at most [`TRIES`] lattices (and the
+/// where solids overlap. The effort is bounded: at most `TRIES` lattices (and the
 /// closest one above the count made again where none was within a few percent of it), each
 /// of at most `max(LATTICE_NODES_PER_BEAD * count, MIN_LATTICE_NODES)` nodes.
 pub fn fill(solids: &[Solid], count: usize, seed: u64) -> Result<Placement, PlacementError> {

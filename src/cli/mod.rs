@@ -91,7 +91,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 const STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// Catches SIGINT and SIGTERM: the frame loops stop at their next frame and return
-/// [`crate::output::Interrupted`]; a run that does not stop within [`STOP_GRACE`] (a long
+/// [`crate::output::Interrupted`]; a run that does not stop within `STOP_GRACE` (a long
 /// build, a benchmark), or a second signal, has its working folders removed and the process
 /// ends with 128 + the signal. Call once, first.
 pub fn catch_signals() {

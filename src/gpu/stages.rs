@@ -101,7 +101,7 @@ impl Form {
 }
 
 /// A `#[repr(C)]` Rust struct that mirrors a WGSL struct: its size and field offsets, which
-/// `tests/shaders.rs` compares with naga's layout (made with [`mirror!`]).
+/// `tests/shaders.rs` compares with naga's layout (made with `mirror!`).
 #[derive(Debug)]
 pub struct Mirror {
     /// The WGSL struct's name.

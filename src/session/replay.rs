@@ -302,7 +302,7 @@ pub struct CameraKey {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CutWhat {
-    /// Every spring with an end within [`crate::sim::CUT_REACH`] radii of the sphere's centre.
+    /// Every spring with an end within [`crate::session::CUT_REACH`] radii of the sphere's centre.
     Sphere,
     /// Every spring.
     All,

@@ -244,7 +244,7 @@ impl Simulation {
     }
 
     /// Why the blow-up guard stopped the simulation, once it has (see
-    /// [`blowup_guard::MIN_DT_S`]); the state is the last good one.
+    /// `blowup_guard::MIN_DT_S`); the state is the last good one.
     pub fn halted(&self) -> Option<&str> {
         self.guard.halted.as_deref()
     }

@@ -18,10 +18,10 @@ pub struct Coefficients {
     pub mass: [f32; MAX_MATERIALS],
     pub inv_mass: [f32; MAX_MATERIALS],
     /// Each material's liquid viscosity as the solver applies it, N·s/m: `viscosity_weight`
-    /// times the largest viscosity / [`VISCOSITY_WEIGHT_ONE`], so the momentum splat's
+    /// times the largest viscosity / `VISCOSITY_WEIGHT_ONE`, so the momentum splat's
     /// integer weights and the force agree and the viscous forces sum to zero.
     pub viscosity: [f32; MAX_MATERIALS],
-    /// Each material's weight in the momentum splat, 0 to [`VISCOSITY_WEIGHT_ONE`].
+    /// Each material's weight in the momentum splat, 0 to `VISCOSITY_WEIGHT_ONE`.
     pub viscosity_weight: [u32; MAX_MATERIALS],
 }
 

@@ -5,7 +5,7 @@
 //! passes. Every path reads this table:
 //! - the plain CPU path ([`super::cpu::CpuForces`]) prepares the enabled terms in table
 //!   order and sums their forces per bead in table order ([`force_sum`]);
-//! - the fused step ([`super::cpu::fused_step`]) runs only where every enabled term has a
+//! - the fused step (`super::cpu::fused_step`) runs only where every enabled term has a
 //!   place on it ([`Fused`]), and takes which chains to run from the table;
 //! - the GPU solver dispatches the enabled terms' passes in table order
 //!   ([`GpuPlan::before_forces`]), and refuses a scene with a term that has no GPU stage;

@@ -177,7 +177,7 @@ impl FusedKernel {
             .unwrap_or(FusedKernel::Scalar)
     }
 
-    /// Whether the kernel reads the packed table ([`PackedRows`]) where the table packs, on
+    /// Whether the kernel reads the packed table (`PackedRows`) where the table packs, on
     /// this CPU and a body of one material (`one_material`) or of several.
     pub fn reads_packed(self, one_material: bool) -> bool {
         let k = kernel_used(self, one_material);
@@ -185,7 +185,7 @@ impl FusedKernel {
     }
 }
 
-/// Whether the fused step's default kernel reads the packed table ([`PackedRows`]) on this
+/// Whether the fused step's default kernel reads the packed table (`PackedRows`) on this
 /// CPU, for a body of one material (`one_material`) or of several, where its table packs:
 /// the sixteen-lane kernel with the byte permutes of AVX-512 VBMI.
 pub fn packed_kernel_runs(one_material: bool) -> bool {

@@ -21,10 +21,10 @@ mod pair_lanes;
 mod spring_lanes;
 pub(crate) mod springs;
 
-/// What tests and benchmarks may pick of the fused step ([`fused_step`]): its kernel (see
+/// What tests and benchmarks may pick of the fused step (`fused_step`): its kernel (see
 /// [`crate::sim::Simulation::fused_kernel`]), and whether the default kernel reads the
 /// packed table on this CPU; the pressure's sample at a point; and the liquid's pair stage
-/// on its own ([`liquid_pairs`]), to check its forces and binnings. The kernels themselves
+/// on its own (`liquid_pairs`), to check its forces and binnings. The kernels themselves
 /// are the crate's own.
 pub mod test_knobs {
     pub use super::fused_step::{FusedKernel, packed_kernel_runs};
@@ -55,7 +55,7 @@ pub struct Histogram {
     pub grid: GridSpec,
     pub counts: Vec<u32>,
     /// What the beads sample for their pressure: ∇ρ, or the liquid's α ∇ρ + ∇(α ρ) where
-    /// `rest_density` > 0 (see [`histogram_gradient::histogram_gradient_liquid`]).
+    /// `rest_density` > 0 (see `histogram_gradient::histogram_gradient_liquid`).
     pub gradient: Vec<Vec3A>,
     /// The state equation's rest density (beads per cell); 0: the paper's ∇ρ. Set by the
     /// caller before an update.
@@ -109,7 +109,7 @@ impl Histogram {
     }
 
     /// The same histogram as [`Histogram::update`], made on the calling thread alone (so it
-    /// can run beside the spring pass, see [`fused_step`]). `guess` is the cells the beads
+    /// can run beside the spring pass, see `fused_step`). `guess` is the cells the beads
     /// were found to reach (by an earlier step, as they were written); the splat then takes
     /// the bounds on its way and the histogram is made again from them only where the guess
     /// was wrong, which saves the pass over the beads that finds them.
@@ -145,7 +145,7 @@ impl Histogram {
 }
 
 /// The liquid viscosity's buffers: the cells' viscosity-weighted momentum and weight
-/// ([`histogram_splat::momentum_splat`]) and their mean velocity, m/s.
+/// (`histogram_splat::momentum_splat`) and their mean velocity, m/s.
 #[derive(Clone, Debug, Default)]
 pub struct CellFlow {
     pub momentum: Vec<[u32; 4]>,

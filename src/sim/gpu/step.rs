@@ -178,7 +178,7 @@ impl GpuSolver {
 
     /// Wall-clock ms per step of each stage alone (`histogram`, `cut`, `springs`,
     /// `integrate`, `obstacles`), each run `reps` times in one submission, with the kernels
-    /// of this solver's integrator (see [`Self::stage_dispatches`]; a stage the step skips
+    /// of this solver's integrator (see `Self::stage_dispatches`; a stage the step skips
     /// takes 0 ms). The stages change the state as they run; time a solver that is not
     /// used afterwards.
     pub fn time_stages(&mut self, reps: u64) -> Result<Vec<(&'static str, f64)>, GpuError> {
