@@ -134,9 +134,9 @@ impl PairForces<'_> {
 /// dense box only, and beads below 2^24 - 16 (else the scalar passes run).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PairKernel {
-    /// Sixteen candidates in AVX-512 lanes.
+    /// Sixteen beads in AVX-512 lanes.
     Avx512x16,
-    /// Sixteen candidates in two halves of AVX2 lanes.
+    /// Sixteen beads in two halves of AVX2 lanes.
     Avx2x16,
     /// Eight beads in AVX2 lanes: on an AVX2 CPU, faster than sixteen in two halves
     /// (a group of eight beads has fewer candidates, and its kernel fits the sixteen

@@ -2,19 +2,18 @@
 //! `N` beads at once (sixteen with AVX-512, eight with AVX2), written over the lane types of
 //! [`super::lanes`].
 //!
-//! The beads are taken in the binning's bucket order, `N` at a time, one a lane: a group
-//! of beads from one cell, or from two neighbouring cells along x. The group's candidates are
-//! the beads of the cells around them, in nine runs along x (the scalar path's order), less
-//! those farther than h from the box of the group's beads, which none of them can reach (the
-//! rounded distance to a bead in the box is never below the rounded distance to the box:
-//! rounding is monotonic); they are gathered once per group and step ([`Simd::compress`]), by
-//! the density pass, each with the lanes it may count for (those of the cells next to its own,
-//! less its own lane), and kept for the force pass with their distances to the lanes' beads
-//! (the density pass's roots, the same bits the force pass would take). Every lane
-//! then takes the candidates one after another and adds those within h to its sums, in that
-//! order: the order the scalar path visits them in, so every bead's sums, and so its densities
-//! and forces, are the scalar path's bit for bit, and each bead's result is its own, whatever
-//! chunk or thread computed it.
+//! The beads are taken in the binning's bucket order, `N` at a time, one a lane: a group of beads
+//! from one cell, or from two neighbouring cells along x. The group's candidates are the beads of
+//! the cells around them, in nine runs along x (the scalar path's order), less those farther than h
+//! from the box of the group's beads, which none of them can reach (the rounded distance to a bead
+//! in the box is never below the rounded distance to the box: rounding is monotonic); they are
+//! gathered once per group and step ([`Simd::compress_idx`]), by the density pass, each with the
+//! lanes it may count for (those of the cells next to its own, less its own lane), and kept for the
+//! force pass with their distances to the lanes' beads (the density pass's roots, the same bits the
+//! force pass would take). Every lane then takes the candidates one after another and adds those
+//! within h to its sums, in that order: the order the scalar path visits them in, so every bead's
+//! sums, and so its densities and forces, are the scalar path's bit for bit, and each bead's result
+//! is its own, whatever chunk or thread computed it.
 
 use glam::{IVec3, Vec3A};
 
